@@ -1,0 +1,262 @@
+"""Every ROS message <-> numpy conversion of the project, in one place.
+
+Node modules call only these functions to turn messages into arrays and back,
+so the cores never see a message and the nodes never do arithmetic. Every
+``*_to_*`` reader validates what it reads and raises :class:`MessageError`
+(a ValueError) for NaN/Inf, wrong frames or malformed content, so a node can
+drop, log and count a bad message in one ``except`` clause.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion, Twist
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import ColorRGBA, Header
+from visualization_msgs.msg import Marker, MarkerArray
+
+__all__ = [
+    "MessageError",
+    "time_to_sec",
+    "sec_to_time",
+    "clock_msg",
+    "yaw_to_quaternion",
+    "quaternion_to_yaw",
+    "pose_stamped_to_xy_yaw",
+    "path_to_array",
+    "array_to_path",
+    "grid_to_occupancy",
+    "occupancy_to_values",
+    "odometry_msg",
+    "odometry_to_arrays",
+    "twist_msg",
+    "twist_to_array",
+    "diagnostic_array",
+    "formation_markers",
+]
+
+#: How far a quaternion's norm may stray from 1 before it is refused.
+QUATERNION_NORM_TOLERANCE = 1e-3
+
+
+class MessageError(ValueError):
+    """A received message is malformed (non-finite values, wrong frame, ...)."""
+
+
+# ---------------------------------------------------------------- time
+def time_to_sec(stamp: Time) -> float:
+    """Seconds of a ``builtin_interfaces/Time``."""
+    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+
+
+def sec_to_time(t_s: float) -> Time:
+    """``builtin_interfaces/Time`` of ``t_s`` seconds (rounded to the ns)."""
+    ns = int(round(float(t_s) * 1e9))
+    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def sec_to_duration(t_s: float) -> Duration:
+    """``builtin_interfaces/Duration`` of ``t_s`` seconds."""
+    ns = int(round(float(t_s) * 1e9))
+    return Duration(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+
+
+def clock_msg(t_s: float) -> Clock:
+    """``rosgraph_msgs/Clock`` at ``t_s`` seconds of sim time."""
+    return Clock(clock=sec_to_time(t_s))
+
+
+# ---------------------------------------------------------------- poses
+def yaw_to_quaternion(yaw: float) -> Quaternion:
+    """Quaternion of a rotation by ``yaw`` about z (REP-103, CCW positive)."""
+    half = 0.5 * float(yaw)
+    return Quaternion(x=0.0, y=0.0, z=math.sin(half), w=math.cos(half))
+
+
+def quaternion_to_yaw(q: Quaternion, *, check: bool = True) -> float:
+    """Yaw of a quaternion; refuses non-finite or non-unit ones when ``check``."""
+    v = np.array([q.x, q.y, q.z, q.w], dtype=float)
+    if check:
+        if not np.all(np.isfinite(v)):
+            raise MessageError("orientation quaternion has non-finite components")
+        n = float(np.linalg.norm(v))
+        if abs(n - 1.0) > QUATERNION_NORM_TOLERANCE:
+            raise MessageError(f"orientation quaternion is not unit length (norm {n:.6g})")
+    x, y, z, w = v
+    return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
+
+
+def _finite(name: str, *values: float) -> None:
+    if not all(math.isfinite(float(v)) for v in values):
+        raise MessageError(f"{name} has non-finite values {tuple(float(v) for v in values)}")
+
+
+def _check_frame(header: Header, frame_id: str | None, what: str) -> None:
+    if frame_id is not None and header.frame_id != frame_id:
+        raise MessageError(f"{what} is in frame {header.frame_id!r}, expected {frame_id!r}")
+
+
+def pose_stamped_to_xy_yaw(msg: PoseStamped, frame_id: str | None = "map") -> tuple[float, float, float]:
+    """(x, y, yaw) of a PoseStamped, checked for frame, finiteness and a unit quaternion."""
+    _check_frame(msg.header, frame_id, "pose")
+    p = msg.pose.position
+    _finite("pose position", p.x, p.y, p.z)
+    return float(p.x), float(p.y), quaternion_to_yaw(msg.pose.orientation)
+
+
+def _pose(x: float, y: float, yaw: float) -> Pose:
+    return Pose(position=Point(x=float(x), y=float(y), z=0.0), orientation=yaw_to_quaternion(yaw))
+
+
+# ---------------------------------------------------------------- paths
+def path_to_array(msg: Path, frame_id: str | None = "map") -> np.ndarray:
+    """World points (k, 2) of a nav_msgs/Path; refuses an empty path, a
+    wrong frame and non-finite points."""
+    _check_frame(msg.header, frame_id, "path")
+    if not msg.poses:
+        raise MessageError("path is empty")
+    pts = np.array([[ps.pose.position.x, ps.pose.position.y] for ps in msg.poses], dtype=float)
+    if not np.all(np.isfinite(pts)):
+        raise MessageError("path has non-finite points")
+    return pts
+
+
+def array_to_path(points, stamp: Time, frame_id: str = "map") -> Path:
+    """nav_msgs/Path through world points (k, 2); each pose faces the next
+    point (the last keeps the previous heading)."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    header = Header(stamp=stamp, frame_id=frame_id)
+    msg = Path(header=header)
+    if len(pts) == 0:
+        return msg
+    d = np.diff(pts, axis=0)
+    yaw = np.arctan2(d[:, 1], d[:, 0]) if len(d) else np.zeros(0)
+    yaw = np.append(yaw, yaw[-1] if len(yaw) else 0.0)
+    msg.poses = [
+        PoseStamped(header=header, pose=_pose(x, y, a)) for (x, y), a in zip(pts, yaw, strict=True)
+    ]
+    return msg
+
+
+# ---------------------------------------------------------------- maps
+def grid_to_occupancy(values, resolution: float, origin: Sequence[float], stamp: Time,
+                      frame_id: str = "map") -> OccupancyGrid:
+    """nav_msgs/OccupancyGrid of int8 ``values`` (H, W), row 0 at the bottom
+    (the map's origin), 0 free / 100 occupied / -1 unknown."""
+    v = np.asarray(values)
+    if v.dtype == bool:
+        v = np.where(v, 100, 0)
+    v = v.astype(np.int8)
+    msg = OccupancyGrid()
+    msg.header = Header(stamp=stamp, frame_id=frame_id)
+    msg.info.map_load_time = stamp
+    msg.info.resolution = float(resolution)
+    msg.info.width = int(v.shape[1])
+    msg.info.height = int(v.shape[0])
+    msg.info.origin = _pose(origin[0], origin[1], 0.0)
+    msg.data = v.ravel().tolist()
+    return msg
+
+
+def occupancy_to_values(msg: OccupancyGrid) -> tuple[np.ndarray, float, tuple[float, float]]:
+    """(values (H, W) int8, resolution, origin (x, y)) of an OccupancyGrid."""
+    h, w = int(msg.info.height), int(msg.info.width)
+    data = np.asarray(msg.data, dtype=np.int8)
+    if data.size != h * w:
+        raise MessageError(f"occupancy grid has {data.size} cells, expected {h} x {w}")
+    o = msg.info.origin.position
+    return data.reshape(h, w), float(msg.info.resolution), (float(o.x), float(o.y))
+
+
+# ---------------------------------------------------------------- odometry
+def odometry_msg(x: float, y: float, yaw: float, v: float, omega: float, stamp: Time,
+                 child_frame_id: str, frame_id: str = "map") -> Odometry:
+    """nav_msgs/Odometry of a planar pose and body-frame twist (v along x)."""
+    msg = Odometry()
+    msg.header = Header(stamp=stamp, frame_id=frame_id)
+    msg.child_frame_id = child_frame_id
+    msg.pose.pose = _pose(x, y, yaw)
+    msg.twist.twist.linear.x = float(v)
+    msg.twist.twist.angular.z = float(omega)
+    return msg
+
+
+def odometry_to_arrays(msg: Odometry, frame_id: str | None = "map") -> tuple[np.ndarray, np.ndarray, float]:
+    """(pose [x, y, yaw], velocity [v, omega], stamp seconds) of an Odometry,
+    checked for frame and finiteness."""
+    _check_frame(msg.header, frame_id, "odometry")
+    p = msg.pose.pose.position
+    _finite("odometry position", p.x, p.y)
+    yaw = quaternion_to_yaw(msg.pose.pose.orientation)
+    t = msg.twist.twist
+    _finite("odometry twist", t.linear.x, t.angular.z)
+    return (np.array([p.x, p.y, yaw]), np.array([t.linear.x, t.angular.z]),
+            time_to_sec(msg.header.stamp))
+
+
+# ---------------------------------------------------------------- commands
+def twist_msg(v: float, omega: float) -> Twist:
+    """geometry_msgs/Twist of a unicycle command."""
+    msg = Twist()
+    msg.linear.x = float(v)
+    msg.angular.z = float(omega)
+    return msg
+
+
+def twist_to_array(msg: Twist) -> np.ndarray:
+    """[v, omega] of a Twist; refuses non-finite fields. Components a
+    unicycle cannot follow (linear.y, linear.z, angular.x, angular.y) are
+    ignored, as diff_drive_controller does."""
+    _finite("twist", msg.linear.x, msg.linear.y, msg.linear.z,
+            msg.angular.x, msg.angular.y, msg.angular.z)
+    return np.array([msg.linear.x, msg.angular.z], dtype=float)
+
+
+# ---------------------------------------------------------------- status
+_LEVELS = {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN,
+           "ERROR": DiagnosticStatus.ERROR, "STALE": DiagnosticStatus.STALE}
+
+
+def diagnostic_array(name: str, level: str, message: str, values: dict | None = None,
+                     stamp: Time | None = None, hardware_id: str = "") -> DiagnosticArray:
+    """A one-status diagnostic_msgs/DiagnosticArray for ``/diagnostics``.
+
+    ``level`` is one of OK, WARN, ERROR, STALE; ``values`` become key/value
+    pairs (as strings).
+    """
+    status = DiagnosticStatus(level=_LEVELS[level], name=name, message=message,
+                              hardware_id=hardware_id)
+    status.values = [KeyValue(key=str(k), value=str(v)) for k, v in (values or {}).items()]
+    arr = DiagnosticArray(status=[status])
+    if stamp is not None:
+        arr.header.stamp = stamp
+    return arr
+
+
+def formation_markers(positions, slots, links, stamp: Time, frame_id: str = "map",
+                      ns: str = "formation") -> MarkerArray:
+    """RViz markers: LINE_LIST of the communication links between AGV
+    positions (``links`` as index pairs into ``positions``) and SPHERE_LIST
+    of the desired slots (world points)."""
+    header = Header(stamp=stamp, frame_id=frame_id)
+    pos = np.asarray(positions, dtype=float).reshape(-1, 2)
+    sl = np.asarray(slots, dtype=float).reshape(-1, 2)
+    link = Marker(header=header, ns=ns, id=0, type=Marker.LINE_LIST, action=Marker.ADD)
+    link.scale.x = 0.05
+    link.color = ColorRGBA(r=0.1, g=0.6, b=1.0, a=0.9)
+    link.pose.orientation.w = 1.0
+    for i, j in links:
+        link.points.append(Point(x=pos[i, 0], y=pos[i, 1], z=0.0))
+        link.points.append(Point(x=pos[j, 0], y=pos[j, 1], z=0.0))
+    slot = Marker(header=header, ns=ns, id=1, type=Marker.SPHERE_LIST, action=Marker.ADD)
+    slot.scale.x = slot.scale.y = slot.scale.z = 0.25
+    slot.color = ColorRGBA(r=1.0, g=0.5, b=0.0, a=0.8)
+    slot.pose.orientation.w = 1.0
+    slot.points = [Point(x=float(x), y=float(y), z=0.0) for x, y in sl]
+    return MarkerArray(markers=[link, slot])

@@ -449,12 +449,20 @@ def load_scenarios(path) -> list[Scenario]:
 def load_map(path) -> LoadedMap:
     """Load a map by extension: ``.yaml``/``.yml`` (Nav2) or ``.map`` (Moving AI).
 
+    ``path`` may also name a shipped map (``"warehouse"``, see :func:`package_map`)
+    when no such file exists.
+
     Raises
     ------
     MapError
         For any other extension or a malformed file.
     """
     p = pathlib.Path(path)
+    if not p.exists() and not p.is_absolute():
+        try:
+            p = package_map(str(path))
+        except MapError:
+            pass
     ext = p.suffix.lower()
     if ext in (".yaml", ".yml"):
         return load_nav2_map(p)

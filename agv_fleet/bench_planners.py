@@ -1,0 +1,269 @@
+"""``agv-fleet bench planners``: planner quality and speed against the exact
+optimum on public Moving AI maps, and how the cost grows with map size.
+
+Every figure is measured in this run: lengths are divided by the exact
+8-connected optimum (the .scen file's for the random map, A*'s elsewhere),
+times by the A* time of the same query, and scipy.sparse.csgraph's Dijkstra
+(the baseline a user would reach for) is timed on the same grids.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from formation_planner.grid import GridMap
+from formation_planner.maps import load_map, load_scenarios, package_map
+from formation_planner.planning import plan
+
+__all__ = ["main"]
+
+#: Planner rows of the quality table: (label, planner name, smooth).
+ROWS = [
+    ("astar", "astar", False),
+    ("apf", "apf", False),
+    ("aco", "aco", False),
+    ("aco-goal", "aco-goal", False),
+    ("apf-aco", "apf-aco", False),
+    ("apf-aco+smooth", "apf-aco", True),
+    ("geodesic-aco", "geodesic-aco", False),
+]
+STOCHASTIC = {"aco", "aco-goal", "apf-aco", "geodesic-aco"}
+
+#: Corner-to-corner queries in Moving AI (column, row), row 0 at the top, with
+#: the optimum quoted in the shared data README (checked against A* here).
+CORNERS = {
+    "room-32-32-4": ((3, 0), (31, 31)),
+    "maze-32-32-2": ((1, 1), (31, 31)),
+    "warehouse-10-20-10-2-1": ((1, 1), (159, 61)),
+}
+
+
+@dataclass
+class Query:
+    map_name: str
+    grid: GridMap
+    start_xy: tuple[float, float]
+    goal_xy: tuple[float, float]
+    optimum: float
+    astar_s: float = float("nan")
+    scipy_s: float = float("nan")
+
+
+@dataclass
+class Tally:
+    ratios: list[float] = field(default_factory=list)
+    times: list[float] = field(default_factory=list)
+    time_ratios: list[float] = field(default_factory=list)
+    runs: int = 0
+    ok: int = 0
+
+
+def _mai_xy(grid: GridMap, col: int, row: int) -> tuple[float, float]:
+    return grid.cell_to_world(col, grid.height - 1 - row)
+
+
+def _time_astar_and_scipy(q: Query) -> None:
+    from formation_planner.exact import dijkstra_path
+
+    res = plan(q.grid, q.start_xy, q.goal_xy, "astar")
+    q.astar_s = res.time_s
+    s = q.grid.index(*q.grid.world_to_cell(*q.start_xy))
+    g = q.grid.index(*q.grid.world_to_cell(*q.goal_xy))
+    t0 = time.perf_counter()
+    dijkstra_path(q.grid, int(s), int(g))
+    q.scipy_s = time.perf_counter() - t0
+
+
+def build_queries(n_pairs: int | None) -> list[Query]:
+    """The random-32-32-10 scenario pairs (all, or the first ``n_pairs``)
+    and the three corner-to-corner queries."""
+    root = "benchmarks/movingai/"
+    queries = []
+    grid = load_map(package_map(root + "random-32-32-10.map")).grid()
+    scen = load_scenarios(package_map(root + "random-32-32-10-random-1.scen"))
+    for sc in scen[: n_pairs or None]:
+        queries.append(Query("random-32-32-10", grid, tuple(sc.start_xy), tuple(sc.goal_xy), sc.optimal_length))
+    for name, (s, g) in CORNERS.items():
+        grid = load_map(package_map(root + name + ".map")).grid()
+        q = Query(name, grid, _mai_xy(grid, *s), _mai_xy(grid, *g), float("nan"))
+        q.optimum = plan(grid, q.start_xy, q.goal_xy, "astar").grid_length_m
+        queries.append(q)
+    for q in queries:
+        _time_astar_and_scipy(q)
+    return queries
+
+
+def _pct(a, p) -> float:
+    return float(np.percentile(a, p)) if len(a) else float("nan")
+
+
+def run_quality(queries: list[Query], seeds: list[int], rows, progress) -> dict:
+    """Run every planner row on every query; returns {(map group, label): Tally}."""
+    out: dict[tuple[str, str], Tally] = {}
+    total = len(rows) * len(queries)
+    done = 0
+    for label, name, smooth in rows:
+        for q in queries:
+            group = q.map_name
+            t = out.setdefault((group, label), Tally())
+            for seed in seeds if name in STOCHASTIC else [0]:
+                res = plan(q.grid, q.start_xy, q.goal_xy, name, seed=seed, smooth=smooth)
+                t.runs += 1
+                if res.ok:
+                    t.ok += 1
+                    t.ratios.append(res.length_m / q.optimum)
+                    t.times.append(res.time_s)
+                    t.time_ratios.append(res.time_s / q.astar_s)
+            done += 1
+            progress(done, total, label)
+    return out
+
+
+def print_quality(table: dict, queries: list[Query]) -> list[dict]:
+    rows = []
+    groups = list(dict.fromkeys(q.map_name for q in queries))
+    hdr = (f"{'map':<24}{'planner':<16}{'success':>10}{'len/opt med':>12}{'p95':>8}{'worst':>8}"
+           f"{'time med ms':>12}{'t/astar':>9}")
+    print(hdr)
+    print("-" * len(hdr))
+    for g in groups:
+        qs = [q for q in queries if q.map_name == g]
+        astar_ms = 1000 * float(np.median([q.astar_s for q in qs]))
+        scipy_ms = 1000 * float(np.median([q.scipy_s for q in qs]))
+        opt = np.median([q.optimum for q in qs])
+        for (grp, label), t in table.items():
+            if grp != g:
+                continue
+            r = {
+                "map": g, "planner": label, "runs": t.runs, "success": t.ok,
+                "ratio_median": float(np.median(t.ratios)) if t.ratios else None,
+                "ratio_p95": _pct(t.ratios, 95) if t.ratios else None,
+                "ratio_worst": max(t.ratios) if t.ratios else None,
+                "time_median_s": float(np.median(t.times)) if t.times else None,
+                "time_over_astar_median": float(np.median(t.time_ratios)) if t.time_ratios else None,
+            }
+            rows.append(r)
+            if t.ratios:
+                print(f"{g:<24}{label:<16}{t.ok:>5}/{t.runs:<4}{r['ratio_median']:>12.4f}{r['ratio_p95']:>8.4f}"
+                      f"{r['ratio_worst']:>8.4f}{1000 * r['time_median_s']:>12.2f}{r['time_over_astar_median']:>9.1f}")
+            else:
+                print(f"{g:<24}{label:<16}{t.ok:>5}/{t.runs:<4}{'-':>12}")
+        print(f"{'':<24}(exact optimum median {opt:.4f} m over {len(qs)} queries; A* median {astar_ms:.2f} ms, "
+              f"scipy csgraph Dijkstra median {scipy_ms:.2f} ms)")
+    return rows
+
+
+def upscale(grid: GridMap, size: int) -> GridMap:
+    """Nearest-neighbour resampling of a square grid to ``size`` x ``size``."""
+    idx = (np.arange(size) * grid.height) // size
+    jdx = (np.arange(size) * grid.width) // size
+    return GridMap(grid.occupied[np.ix_(idx, jdx)], 1.0, (0.0, 0.0))
+
+
+def run_scaling(sizes: list[int], seeds: list[int], progress) -> list[dict]:
+    """Median time of apf-aco, A* and scipy Dijkstra corner to corner on the
+    complex 10 x 10 paper map upscaled to each size."""
+    from formation_planner.exact import dijkstra_path
+
+    base = load_map(package_map("benchmarks/paper/paper-complex-10x10.map")).grid()
+    rows = []
+    for k, n in enumerate(sizes):
+        g = upscale(base, n)
+        s, goal = g.cell_to_world(0, 0), g.cell_to_world(n - 1, n - 1)
+        ref = plan(g, s, goal, "astar")
+        t0 = time.perf_counter()
+        dijkstra_path(g, 0, g.n_cells - 1)
+        t_scipy = time.perf_counter() - t0
+        runs = [plan(g, s, goal, "apf-aco", seed=sd) for sd in seeds]
+        ok = [r for r in runs if r.ok]
+        rows.append({
+            "size": n, "cells": n * n, "optimum_m": ref.grid_length_m,
+            "apf_aco_time_median_s": float(np.median([r.time_s for r in runs])),
+            "apf_aco_success": len(ok), "runs": len(runs),
+            "apf_aco_ratio_median": float(np.median([r.length_m / ref.grid_length_m for r in ok])) if ok else None,
+            "astar_time_s": ref.time_s, "scipy_dijkstra_time_s": t_scipy,
+        })
+        progress(k + 1, len(sizes), f"scaling {n}x{n}")
+    print(f"\n{'size':>8}{'cells':>8}{'optimum m':>11}{'apf-aco s':>11}{'len/opt':>9}{'ok':>6}"
+          f"{'A* s':>10}{'scipy s':>10}{'aco/A*':>9}")
+    for r in rows:
+        ratio = f"{r['apf_aco_ratio_median']:.4f}" if r["apf_aco_ratio_median"] else "-"
+        print(f"{r['size']:>5}x{r['size']:<3}{r['cells']:>7}{r['optimum_m']:>11.3f}{r['apf_aco_time_median_s']:>11.4f}"
+              f"{ratio:>9}{r['apf_aco_success']:>3}/{r['runs']:<2}{r['astar_time_s']:>10.4f}"
+              f"{r['scipy_dijkstra_time_s']:>10.4f}{r['apf_aco_time_median_s'] / r['astar_time_s']:>9.1f}")
+    if len(rows) >= 2:
+        c = np.log([r["cells"] for r in rows])
+        for key, label in (("apf_aco_time_median_s", "apf-aco"), ("astar_time_s", "A*"),
+                           ("scipy_dijkstra_time_s", "scipy Dijkstra")):
+            slope = np.polyfit(c, np.log([r[key] for r in rows]), 1)[0]
+            print(f"  log-log slope of {label} time vs cells: {slope:.2f}")
+    return rows
+
+
+def plot_scaling(rows: list[dict], out: pathlib.Path) -> pathlib.Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cells = [r["cells"] for r in rows]
+    fig, ax = plt.subplots(figsize=(6, 4.5))
+    ax.loglog(cells, [r["apf_aco_time_median_s"] for r in rows], "o-", label="APF-ACO (M=30, N=50)")
+    ax.loglog(cells, [r["astar_time_s"] for r in rows], "s-", label="A* (exact)")
+    ax.loglog(cells, [r["scipy_dijkstra_time_s"] for r in rows], "^-", label="scipy csgraph Dijkstra")
+    ax.set_xlabel("map cells")
+    ax.set_ylabel("planning time [s]")
+    ax.set_title("Planning cost vs map size (paper-complex map upscaled)")
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    path = out / "scaling.png"
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``agv-fleet bench planners``."""
+    p = argparse.ArgumentParser(prog="agv-fleet bench planners", description=__doc__.splitlines()[0])
+    p.add_argument("--seeds", type=int, default=3, help="seeds per stochastic planner (default 3)")
+    p.add_argument("--pairs", type=int, default=None, help="use only the first N scenario pairs (default all 461)")
+    p.add_argument("--sizes", default="10,20,40,80,160,256", help="map sizes of the scaling run")
+    p.add_argument("--scaling-seeds", type=int, default=3)
+    p.add_argument("--skip-quality", action="store_true")
+    p.add_argument("--skip-scaling", action="store_true")
+    p.add_argument("--planners", default=",".join(r[0] for r in ROWS),
+                   help="comma-separated subset of rows: " + ",".join(r[0] for r in ROWS))
+    p.add_argument("--out", type=pathlib.Path, default=pathlib.Path("out/bench/planners"))
+    args = p.parse_args(argv)
+    wanted = args.planners.split(",")
+    unknown = sorted(set(wanted) - {r[0] for r in ROWS})
+    if unknown:
+        p.error(f"unknown planner rows {unknown}")
+    rows = [r for r in ROWS if r[0] in wanted]
+    args.out.mkdir(parents=True, exist_ok=True)
+    t_start = time.perf_counter()
+
+    def progress(done: int, total: int, what: str) -> None:
+        print(f"\r[bench planners] {done}/{total} {what:<24} {time.perf_counter() - t_start:7.1f} s",
+              end="" if done < total else "\n", file=sys.stderr, flush=True)
+
+    result: dict = {"seeds": list(range(args.seeds))}
+    if not args.skip_quality:
+        queries = build_queries(args.pairs)
+        table = run_quality(queries, list(range(args.seeds)), rows, progress)
+        result["quality"] = print_quality(table, queries)
+    if not args.skip_scaling:
+        sizes = [int(s) for s in args.sizes.split(",")]
+        result["scaling"] = run_scaling(sizes, list(range(args.scaling_seeds)), progress)
+        print(f"  plot: {plot_scaling(result['scaling'], args.out)}")
+    (args.out / "planners.json").write_text(json.dumps(result, indent=1))
+    print(f"  results: {args.out / 'planners.json'}  ({time.perf_counter() - t_start:.0f} s)")
+    return 0

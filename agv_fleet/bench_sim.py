@@ -1,0 +1,240 @@
+"""Benchmark of the kinematic simulator step (``agv-fleet bench sim``).
+
+Times one :func:`agv_sim.kinematics.step` for N = 1, 3, 10, 100, 300 AGVs on
+the 50 x 50 warehouse map (``formation_planner/maps/warehouse.yaml``; a
+synthetic 50 x 50 shelf map when it cannot be loaded), and, in the same run,
+a naive per-AGV Python-loop reference step with the same semantics
+(:func:`naive_step`), whose end state is compared with the vectorised one.
+
+The AGVs start on free cells two cells apart, spread over the map, and get
+seeded random commands (held for 10 steps each, within the limits), so they
+drive, turn, reverse and, over time, collide and stop as in a real run.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import time
+
+import numpy as np
+
+from agv_sim.kinematics import (
+    Collision,
+    CollisionMap,
+    FleetState,
+    SimConfig,
+    collision_map_for,
+    make_state,
+    step,
+    wrap_angle,
+)
+from formation_planner.grid import GridMap
+
+__all__ = ["main", "naive_step", "bench_grid", "start_poses"]
+
+
+def _synthetic_grid() -> GridMap:
+    rows = []
+    for r in range(50):
+        if 5 <= r < 45 and r % 6 in (0, 1):
+            rows.append("....." + ("@" * 16 + "...." + "@" * 16).ljust(40, ".") + ".....")
+        else:
+            rows.append("." * 50)
+    return GridMap.from_rows(rows)
+
+
+def bench_grid() -> tuple[GridMap, str]:
+    """The 50 x 50 benchmark map and a label saying where it came from."""
+    try:
+        from formation_planner.maps import load_map, package_map
+
+        return load_map(package_map("warehouse")).grid(), "formation_planner/maps/warehouse.yaml"
+    except Exception:  # noqa: BLE001 - fall back to a built-in map for the bench only
+        return _synthetic_grid(), "synthetic 50x50 shelf map"
+
+
+def start_poses(grid: GridMap, n: int, cfg: SimConfig) -> np.ndarray:
+    """``n`` collision-free start poses on free cells two cells apart, spread
+    evenly over the map (deterministic), shape (n, 3)."""
+    iy, ix = np.nonzero(~grid.occupied)
+    keep = (ix % 2 == 0) & (iy % 2 == 0)
+    ix, iy = ix[keep], iy[keep]
+    xy = np.column_stack(grid.cell_to_world(ix, iy))
+    wall, edge = collision_map_for(grid, cfg.radius_m).check(xy)
+    xy = xy[~(wall | edge)]
+    if n > xy.shape[0]:
+        raise ValueError(f"map has room for {xy.shape[0]} AGVs two cells apart, asked {n}")
+    pick = np.unique(np.round(np.linspace(0, xy.shape[0] - 1, n)).astype(np.int64))
+    k = np.arange(n)
+    yaw = wrap_angle(k * 2.399963229728653)  # golden angle: varied headings
+    return np.column_stack([xy[pick], yaw])
+
+
+def _commands(rng: np.random.Generator, n_steps: int, n: int, cfg: SimConfig) -> np.ndarray:
+    lim = cfg.limits
+    hold = 10
+    k = -(-n_steps // hold)
+    v = rng.uniform(lim.min_v_mps, lim.max_v_mps, size=(k, n))
+    w = rng.uniform(-lim.max_omega_radps, lim.max_omega_radps, size=(k, n))
+    cmd = np.stack([v, w], axis=-1)
+    return np.repeat(cmd, hold, axis=0)[:n_steps]
+
+
+# ------------------------------------------------------------------ reference
+def naive_step(state: FleetState, cmd, cmd_age_s, grid: GridMap | None,
+               cfg: SimConfig) -> tuple[FleetState, list[Collision]]:
+    """Reference step: the semantics of :func:`agv_sim.kinematics.step` written
+    as plain per-AGV Python loops over cells and pairs (``math`` only).
+    Used by the benchmark for the speed ratio and by the tests as an oracle."""
+    n = state.n_agvs
+    lim = cfg.limits
+    dt = cfg.dt_s
+    r = cfg.radius_m
+    t_new = state.t0_s + (state.n_steps + 1) * dt
+    ages = [float(cmd_age_s)] * n if np.ndim(cmd_age_s) == 0 else [float(a) for a in cmd_age_s]
+    old = [tuple(float(c) for c in p) for p in state.pose]
+    new, vels, invalid, timed = [], [], [], []
+    for i in range(n):
+        cv, cw = float(cmd[i][0]), float(cmd[i][1])
+        bad = not (math.isfinite(cv) and math.isfinite(cw))
+        late = not (ages[i] <= cfg.cmd_timeout_s)
+        invalid.append(bad)
+        timed.append(late)
+        if bad or late or state.stopped[i]:
+            cv, cw = 0.0, 0.0
+        tv = min(max(cv, lim.min_v_mps), lim.max_v_mps)
+        tw = min(max(cw, -lim.max_omega_radps), lim.max_omega_radps)
+        v0, w0 = float(state.vel[i][0]), float(state.vel[i][1])
+        dvm, dwm = lim.max_accel_mps2 * dt, lim.max_alpha_radps2 * dt
+        v = v0 + min(max(tv - v0, -dvm), dvm)
+        w = w0 + min(max(tw - w0, -dwm), dwm)
+        if state.stopped[i]:
+            v = w = 0.0
+        x, y, yaw = old[i]
+        if abs(w) < 1e-12:
+            nx, ny = x + v * dt * math.cos(yaw), y + v * dt * math.sin(yaw)
+        else:
+            nx = x + v / w * (math.sin(yaw + w * dt) - math.sin(yaw))
+            ny = y - v / w * (math.cos(yaw + w * dt) - math.cos(yaw))
+        nyaw = yaw + w * dt
+        if not -math.pi < nyaw <= math.pi:
+            nyaw = math.atan2(math.sin(nyaw), math.cos(nyaw))
+        new.append((nx, ny, nyaw))
+        vels.append((v, w))
+    kind: list[str | None] = [None] * n
+    other: list[int | None] = [None] * n
+    revert = [False] * n
+    if grid is not None:
+        res, (x0, y0) = grid.resolution, grid.origin
+        x1, y1 = x0 + grid.width * res, y0 + grid.height * res
+        for i in range(n):
+            if state.stopped[i]:
+                continue
+            px, py = new[i][0], new[i][1]
+            on_edge = not (x0 + r <= px <= x1 - r and y0 + r <= py <= y1 - r)
+            on_wall = False
+            if x0 <= px < x1 and y0 <= py < y1:  # only cells near the centre can touch
+                k = int(math.ceil(r / res))
+                ix, iy = int(math.floor((px - x0) / res)), int(math.floor((py - y0) / res))
+                for cy in range(max(iy - k, 0), min(iy + k, grid.height - 1) + 1):
+                    for cx in range(max(ix - k, 0), min(ix + k, grid.width - 1) + 1):
+                        if not grid.occupied[cy, cx]:
+                            continue
+                        lx, ly = x0 + cx * res, y0 + cy * res
+                        dx = max(lx - px, 0.0, px - (lx + res))
+                        dy = max(ly - py, 0.0, py - (ly + res))
+                        if dx * dx + dy * dy < r * r:
+                            on_wall = True
+            if on_wall or on_edge:
+                kind[i] = "wall" if on_wall else "map_edge"
+                revert[i] = True
+    while True:
+        pos = [old[i] if (revert[i] or state.stopped[i]) else new[i] for i in range(n)]
+        flagged = []
+        for i in range(n):
+            if revert[i] or state.stopped[i]:
+                continue
+            for j in range(n):
+                if j != i and ((pos[i][0] - pos[j][0]) ** 2 + (pos[i][1] - pos[j][1]) ** 2
+                               < (2.0 * r) ** 2):
+                    flagged.append((i, j))
+                    break
+        if not flagged:
+            break
+        for i, j in flagged:
+            kind[i], other[i], revert[i] = "agv", j, True
+    stopped = [bool(state.stopped[i]) or revert[i] for i in range(n)]
+    pose = np.array([old[i] if (revert[i] or state.stopped[i]) else new[i] for i in range(n)],
+                    dtype=float).reshape(n, 3)
+    vel = np.array([(0.0, 0.0) if stopped[i] else vels[i] for i in range(n)],
+                   dtype=float).reshape(n, 2)
+    cols = [Collision(t_new, i, other[i], kind[i], float(pose[i, 0]), float(pose[i, 1]))
+            for i in range(n) if revert[i]]
+    st = FleetState(t_new, pose, vel, np.array(stopped, dtype=bool),
+                    np.array(invalid, dtype=bool), np.array(timed, dtype=bool),
+                    state.n_steps + 1, state.t0_s)
+    return st, cols
+
+
+# ---------------------------------------------------------------------- bench
+def _run(step_fn, state: FleetState, cmds: np.ndarray, grid, cfg: SimConfig):
+    times = np.empty(cmds.shape[0])
+    for k in range(cmds.shape[0]):
+        t0 = time.perf_counter()
+        state, _ = step_fn(state, cmds[k], 0.0, grid, cfg)
+        times[k] = time.perf_counter() - t0
+    return state, times
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Print the median and p95 cost of one step per fleet size.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Command-line arguments (``--steps``, ``--naive-steps``, ``--sizes``,
+        ``--seed``); ``sys.argv[1:]`` when None.
+
+    Returns
+    -------
+    int
+        0 on success.
+    """
+    ap = argparse.ArgumentParser(prog="agv-fleet bench sim", description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=400, help="timed steps per size (default 400)")
+    ap.add_argument("--naive-steps", type=int, default=40,
+                    help="timed steps of the naive reference per size (default 40)")
+    ap.add_argument("--sizes", type=int, nargs="+", default=[1, 3, 10, 100, 300])
+    ap.add_argument("--seed", type=int, default=1)
+    args = ap.parse_args(argv)
+
+    cfg = SimConfig()
+    grid, label = bench_grid()
+    cmap: CollisionMap = collision_map_for(grid, cfg.radius_m)
+    print(f"map: {label} ({grid.width} x {grid.height} cells, {grid.resolution} m); "
+          f"dt {cfg.dt_s} s, radius {cfg.radius_m} m, stencil {len(cmap.offsets)} cells")
+    print(f"{'N':>5} {'median us':>10} {'p95 us':>9} {'naive med us':>13} {'ratio':>7} "
+          f"{'stopped':>8} {'naive==vec':>10}")
+    for n in args.sizes:
+        rng = np.random.default_rng(args.seed)
+        s0 = make_state(start_poses(grid, n, cfg), check=grid, cfg=cfg)
+        cmds = _commands(rng, args.steps, n, cfg)
+        _run(step, s0, cmds[:20], cmap, cfg)  # warm-up
+        s_vec, t_vec = _run(step, s0, cmds, cmap, cfg)
+        k = min(args.naive_steps, args.steps)
+        s_nv, t_nv = _run(naive_step, s0, cmds[:k], grid, cfg)
+        s_chk, _ = _run(step, s0, cmds[:k], cmap, cfg)
+        same = (np.array_equal(s_nv.stopped, s_chk.stopped)
+                and np.allclose(s_nv.pose, s_chk.pose, rtol=0, atol=1e-9))
+        med, p95 = np.median(t_vec) * 1e6, np.percentile(t_vec, 95) * 1e6
+        nmed = np.median(t_nv) * 1e6
+        print(f"{n:>5} {med:>10.1f} {p95:>9.1f} {nmed:>13.1f} {nmed / med:>6.1f}x "
+              f"{int(s_vec.stopped.sum()):>4}/{n:<3} {'yes' if same else 'NO':>10}")
+    print(f"({args.steps} steps per size, naive {min(args.naive_steps, args.steps)}; "
+          "'stopped' = AGVs frozen by collisions at the end of the run)")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

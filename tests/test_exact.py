@@ -156,13 +156,8 @@ def test_astar_deterministic_and_open_map_straight():
     assert len(a.cells) == 20
 
 
-def test_astar_fast_on_open_256():
-    import time
-
+def test_astar_on_open_256():
+    # Speed is measured by `agv-fleet bench planners`, not asserted here.
     grid = GridMap(np.zeros((256, 256), bool))
-    _ = grid.neighbour_table
-    t0 = time.perf_counter()
     plan = astar(grid, int(grid.index(0, 0)), int(grid.index(255, 200)))
-    dt = time.perf_counter() - t0
     np.testing.assert_allclose(grid.path_length_cells(plan.cells), 55 + 200 * SQRT2)
-    assert dt < 1.0

@@ -94,7 +94,8 @@ class PlanResult:
             "iterations": int(self.iterations),
             "best_iteration": int(self.best_iteration),
             "time_s": round(float(self.time_s), 6),
-            "history": [round(float(h), 6) for h in self.history_m],
+            # null for iterations before the first ant reached the goal
+            "history": [num(h) for h in self.history_m],
             "smoothed": self.smoothed,
         }
 

@@ -1,0 +1,356 @@
+"""The global planner node: map in, the leader's path out.
+
+Node ``planner`` (namespace ``/``). At start-up it loads ``map_yaml`` (a
+file, or a shipped map name such as ``warehouse``) and publishes it on
+``map`` (latched), inflates it by ``inflation_radius`` and waits for the
+leader's odometry on ``/<leader>/odom``. It plans from the leader's latest
+pose to the goal given by the ``goal`` parameter (at start-up or when the
+parameter is set) or by a ``goal_pose`` message, with
+:func:`formation_planner.planning.plan`, and publishes ``leader_path``
+(nav_msgs/Path in frame ``map``, latched). Every answer is reported on
+``/diagnostics``: OK with length, time and iterations, or ERROR with the
+Nav2 error name and code; a failed plan publishes no path, so the last good
+one stays latched.
+
+Planning runs in a worker thread (an ACO run may take seconds), so the node
+keeps taking odometry, goals and parameter requests meanwhile; a goal that
+arrives while a plan runs replaces any goal still waiting (latest wins).
+"""
+
+from __future__ import annotations
+
+import math
+import sys
+import threading
+from dataclasses import replace
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from rcl_interfaces.msg import (
+    FloatingPointRange,
+    IntegerRange,
+    ParameterDescriptor,
+    ParameterType,
+    SetParametersResult,
+)
+from rclpy.exceptions import ParameterException, ParameterUninitializedException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+
+from agv_fleet.conversions import (
+    MessageError,
+    array_to_path,
+    diagnostic_array,
+    grid_to_occupancy,
+    odometry_to_arrays,
+    pose_stamped_to_xy_yaw,
+    yaw_to_quaternion,
+)
+from agv_fleet.qos import LATCHED, STATE, STATUS
+from formation_planner.errors import ErrorCode, MapError, ParameterError, PlanningError
+from formation_planner.maps import load_map, package_map
+from formation_planner.planning import PLANNERS, PlanResult, plan
+
+__all__ = ["PlannerNode", "main", "resolve_map_parameter"]
+
+_ACO = ("aco", "aco-goal", "apf-aco", "geodesic-aco")
+_INT_MAX = 2**31 - 1
+
+
+def resolve_map_parameter(value: str):
+    """Path of the map named by ``map_yaml``: an existing file, else a shipped map name.
+
+    Raises
+    ------
+    MapError
+        When it is neither (the message names both attempts).
+    """
+    import pathlib
+
+    p = pathlib.Path(value).expanduser()
+    if p.is_file():
+        return p
+    if p.is_absolute() or value.startswith(".") or p.suffix:
+        raise MapError(f"map file {value!r} does not exist")
+    return package_map(value)
+
+
+def _desc(text: str, *, read_only: bool = False, fmin=None, fmax=None, imin=None, imax=None,
+          ptype: int | None = None) -> ParameterDescriptor:
+    d = ParameterDescriptor(description=text, read_only=read_only)
+    if ptype is not None:
+        d.type = ptype
+    if fmin is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=float(fmin), to_value=float(fmax), step=0.0)]
+    if imin is not None:
+        d.integer_range = [IntegerRange(from_value=int(imin), to_value=int(imax), step=0)]
+    return d
+
+
+#: name -> (default, descriptor)
+_PARAMS = {
+    "map_yaml": ("warehouse", _desc("Nav2 map YAML or Moving AI .map file, or a shipped map name",
+                                    read_only=True)),
+    "leader": ("agv1", _desc("name (namespace) of the leader AGV; its odometry /<leader>/odom is the start",
+                             read_only=True)),
+    "planner": ("apf-aco", _desc(f"planner: one of {', '.join(PLANNERS)}")),
+    "seed": (0, _desc("seed of the stochastic planners (one fresh generator per plan)", imin=0, imax=_INT_MAX)),
+    "ants": (30, _desc("ACO ants per iteration M", imin=1, imax=100000)),
+    "iterations": (50, _desc("ACO iterations N_max", imin=1, imax=100000)),
+    "alpha": (1.0, _desc("ACO pheromone exponent", fmin=0.0, fmax=100.0)),
+    "beta": (6.0, _desc("ACO heuristic exponent", fmin=0.0, fmax=100.0)),
+    "rho": (0.1, _desc("ACO evaporation rate, in (0, 1)", fmin=0.0, fmax=1.0)),
+    "q": (10.0, _desc("ACO pheromone intensity Q, > 0", fmin=0.0, fmax=1e9)),
+    "smooth": (True, _desc("shorten the grid path by line-of-sight shortcuts")),
+    "inflation_radius": (0.0, _desc("m; obstacles grow by this before planning "
+                                    "(formation footprint radius + AGV radius)",
+                                    read_only=True, fmin=0.0, fmax=1000.0)),
+    "allow_unknown": (False, _desc("plan through unknown (-1) cells", read_only=True)),
+    "goal": (None, _desc("goal [x, y] or [x, y, yaw] in the map frame (m, rad); empty: wait for goal_pose",
+                         ptype=ParameterType.PARAMETER_DOUBLE_ARRAY)),
+}
+
+
+def _check_goal_values(values) -> tuple[float, ...] | None:
+    """Goal tuple of a ``goal`` parameter value (None when empty)."""
+    if values is None or len(values) == 0:
+        return None
+    vals = tuple(float(v) for v in values)
+    if len(vals) not in (2, 3):
+        raise ParameterError(f"goal must be [x, y] or [x, y, yaw], got {len(vals)} values")
+    if not all(math.isfinite(v) for v in vals):
+        raise ParameterError(f"goal must hold finite numbers, got {list(vals)}")
+    return vals
+
+
+def _planner_params(planner: str, ants: int, iterations: int, alpha: float, beta: float,
+                    rho: float, q: float):
+    """The planner's parameter dataclass (None for planners without parameters).
+    The ACO settings are checked for every planner."""
+    if planner not in PLANNERS:
+        raise ParameterError(f"planner must be one of {', '.join(PLANNERS)}, got {planner!r}")
+    from formation_planner.aco import AcoParams
+
+    # validated whatever the planner, so that switching planner later cannot fail
+    aco = replace(AcoParams(), n_ants=int(ants), n_iterations=int(iterations), alpha=float(alpha),
+                  beta=float(beta), rho=float(rho), q=float(q))
+    return aco if planner in _ACO else None
+
+
+class PlannerNode(Node):
+    """Plans the leader's path; see the module docstring.
+
+    Raises
+    ------
+    MapError
+        When the map cannot be loaded or inflated.
+    ParameterError
+        When a parameter is invalid at start-up.
+    """
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("planner", **kwargs)
+        for name, (default, desc) in _PARAMS.items():
+            if default is None:
+                self.declare_parameter(name, rclpy.Parameter.Type.DOUBLE_ARRAY, desc)
+            else:
+                self.declare_parameter(name, default, desc)
+        self._lock = threading.Condition()
+        self._config = self._read_config({})  # raises ParameterError
+        self._goal = self._config.pop("goal")
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        src = resolve_map_parameter(str(self.get_parameter("map_yaml").value))
+        self._loaded = load_map(src)
+        allow_unknown = bool(self.get_parameter("allow_unknown").value)
+        radius = float(self.get_parameter("inflation_radius").value)
+        self._grid = self._loaded.grid(allow_unknown=allow_unknown).inflate(radius)
+        self._leader = str(self.get_parameter("leader").value)
+
+        self._map_pub = self.create_publisher(OccupancyGrid, "map", LATCHED)
+        self._path_pub = self.create_publisher(Path, "leader_path", LATCHED)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STATUS)
+        self._map_pub.publish(grid_to_occupancy(self._loaded.values, self._loaded.resolution,
+                                                self._loaded.origin, self.get_clock().now().to_msg()))
+        self.create_subscription(Odometry, f"/{self._leader}/odom", self._on_odom, STATE)
+        self.create_subscription(PoseStamped, "goal_pose", self._on_goal_pose, 10)
+
+        self._odom: tuple[float, float, float] | None = None
+        self._pending: tuple[tuple[float, ...], str] | None = None
+        self._closing = False
+        self.plans_published = 0
+        self._worker = threading.Thread(target=self._work, name="planner-worker", daemon=True)
+        self._worker.start()
+        self.get_logger().info(
+            f"map {src} ({self._grid.width} x {self._grid.height} cells of {self._grid.resolution:g} m, "
+            f"inflated by {radius:g} m); planner {self._config['planner']}; leader odometry /{self._leader}/odom")
+        if self._goal is not None:
+            self._request(self._goal, "goal parameter")
+
+    # ------------------------------------------------------------ parameters
+    def _read_config(self, changes: dict) -> dict:
+        """Validated planner settings from the current parameters plus ``changes``."""
+        def val(name):
+            if name in changes:
+                return changes[name]
+            try:
+                return self.get_parameter(name).value
+            except ParameterUninitializedException:
+                return None
+
+        cfg = {k: val(k) for k in ("planner", "seed", "ants", "iterations", "alpha", "beta", "rho", "q",
+                                   "smooth", "goal")}
+        try:
+            cfg["params"] = _planner_params(cfg["planner"], cfg["ants"], cfg["iterations"], cfg["alpha"],
+                                            cfg["beta"], cfg["rho"], cfg["q"])
+        except ParameterError as exc:
+            raise ParameterError(str(exc)) from None
+        cfg["goal"] = _check_goal_values(cfg["goal"])
+        return cfg
+
+    def _on_set_parameters(self, params) -> SetParametersResult:
+        changes = {p.name: p.value for p in params}
+        try:
+            cfg = self._read_config(changes)
+        except (ParameterError, ValueError, TypeError) as exc:
+            return SetParametersResult(successful=False, reason=str(exc))
+        goal = cfg.pop("goal")
+        with self._lock:
+            self._config = cfg
+        if "goal" in changes and goal is not None:
+            self._request(goal, "goal parameter")
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------ inputs
+    def _on_odom(self, msg: Odometry) -> None:
+        try:
+            pose, _vel, _t = odometry_to_arrays(msg, "map")
+        except MessageError as exc:
+            self.get_logger().warn(f"ignoring leader odometry: {exc}", throttle_duration_sec=5.0)
+            return
+        with self._lock:
+            self._odom = (float(pose[0]), float(pose[1]), float(pose[2]))
+            self._lock.notify_all()
+
+    def _on_goal_pose(self, msg: PoseStamped) -> None:
+        if msg.header.frame_id != "map":
+            self._report_failure(ErrorCode.TF_ERROR, f"goal_pose is in frame {msg.header.frame_id!r}; "
+                                 "only 'map' is supported (no tf in this system)", None)
+            return
+        p = msg.pose.position
+        try:
+            x, y, yaw = pose_stamped_to_xy_yaw(msg, "map")
+        except MessageError as exc:
+            finite = all(math.isfinite(v) for v in (p.x, p.y, p.z))
+            code = ErrorCode.UNKNOWN if finite else ErrorCode.GOAL_OUTSIDE_MAP
+            self._report_failure(code, f"invalid goal_pose: {exc}", None)
+            return
+        self._request((x, y, yaw), "goal_pose")
+
+    def _request(self, goal: tuple[float, ...], origin: str) -> None:
+        with self._lock:
+            self._pending = (tuple(goal), origin)
+            waiting = self._odom is None
+            self._lock.notify_all()
+        if waiting:
+            self.get_logger().info(f"goal {list(goal)} from {origin}: waiting for /{self._leader}/odom")
+
+    # ------------------------------------------------------------ planning
+    def _work(self) -> None:
+        while True:
+            with self._lock:
+                self._lock.wait_for(lambda: self._closing or (self._pending is not None and self._odom is not None))
+                if self._closing:
+                    return
+                (goal, origin), self._pending = self._pending, None
+                start, cfg = self._odom, dict(self._config)
+            try:
+                self._plan_once(start, goal, origin, cfg)
+            except Exception as exc:  # noqa: BLE001 - keep the worker alive; shutdown races end here
+                if self._closing:
+                    return
+                self.get_logger().error(f"planning crashed: {type(exc).__name__}: {exc}")
+
+    def _plan_once(self, start, goal, origin: str, cfg: dict) -> None:
+        res: PlanResult = plan(self._grid, start[:2], goal[:2], cfg["planner"], params=cfg["params"],
+                               seed=int(cfg["seed"]), smooth=bool(cfg["smooth"]))
+        if self._closing:
+            return
+        if not res.ok:
+            self._report_failure(ErrorCode(res.error_code), res.message, goal, start, res)
+            return
+        stamp = self.get_clock().now().to_msg()
+        msg = array_to_path(res.path, stamp, "map")
+        if len(goal) == 3 and msg.poses:
+            msg.poses[-1].pose.orientation = yaw_to_quaternion(goal[2])
+        self._path_pub.publish(msg)
+        self.plans_published += 1
+        values = {"planner": res.planner, "length_m": f"{res.length_m:.6f}",
+                  "grid_length_m": f"{res.grid_length_m:.6f}", "poses": len(res.path),
+                  "time_s": f"{res.time_s:.6f}", "iterations": res.iterations,
+                  "best_iteration": res.best_iteration, "seed": int(cfg["seed"]),
+                  "start": _fmt(start[:2]), "goal": _fmt(goal), "source": origin}
+        self.get_logger().info(f"{res.planner}: {res.message} from {_fmt(start[:2])} to {_fmt(goal)} "
+                               f"in {res.time_s * 1000:.1f} ms ({origin})")
+        self._diag_pub.publish(diagnostic_array(self._diag_name(), "OK", res.message, values, stamp))
+
+    def _diag_name(self) -> str:
+        return f"{self.get_fully_qualified_name()}: global path"
+
+    def _report_failure(self, code: ErrorCode, message: str, goal, start=None, res: PlanResult | None = None) -> None:
+        code = ErrorCode(code)
+        with self._lock:
+            planner = self._config["planner"]
+        values = {"error_code": int(code), "error": code.name, "planner": planner, "message": message}
+        if goal is not None:
+            values["goal"] = _fmt(goal)
+        if start is not None:
+            values["start"] = _fmt(start[:2])
+        if res is not None:
+            values["time_s"] = f"{res.time_s:.6f}"
+        self.get_logger().error(f"planning failed: {code.name} ({int(code)}): {message}; "
+                                "no path published (the last good path stays latched)")
+        self._diag_pub.publish(diagnostic_array(self._diag_name(), "ERROR", f"{code.name}: {message}", values,
+                                                self.get_clock().now().to_msg()))
+
+    def close(self) -> None:
+        """Stop the worker thread (waits up to 2 s for a running plan)."""
+        with self._lock:
+            self._closing = True
+            self._lock.notify_all()
+        self._worker.join(timeout=2.0)
+
+
+def _fmt(values) -> str:
+    return "[" + ", ".join(f"{float(v):.6g}" for v in values) + "]"
+
+
+def main(args=None) -> int:
+    """Run the planner node until Ctrl-C / SIGTERM; returns the exit code
+    (1 when the map or a parameter is invalid at start-up)."""
+    rclpy.init(args=args)
+    node = None
+    rc = 0
+    try:
+        node = PlannerNode()
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (MapError, ParameterError, ParameterException, PlanningError) as exc:
+        kind = "bad map" if isinstance(exc, MapError) else "bad parameter"
+        rclpy.logging.get_logger("planner").fatal(f"refusing to start: {kind}: {exc}")
+        rc = 1
+    finally:
+        if node is not None:
+            node.close()
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return rc
+
+
+if __name__ == "__main__":
+    sys.exit(main())

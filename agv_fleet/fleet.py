@@ -1,0 +1,622 @@
+"""Fleet description files: load, validate, and turn into node processes.
+
+A fleet file (YAML) names the map, the planner/control/simulator settings,
+the AGVs and the communication graph::
+
+    map: warehouse                # shipped map name, or a path relative to this file
+    planner: {planner: apf-aco, seed: 0, inflation_radius: 1.6}
+    control: {epsilon: 0.5}
+    sim: {mode: lockstep, dt: 0.05, radius: 0.3}
+    agvs:
+      - {name: agv1, role: leader, start: [1.8, 48.5, 0.0], goal: [49.5, 0.5]}
+      - {name: agv2, role: follower, start: [1.5, 49.5, 0.0], slot: [-0.3, 1.0]}
+      - {name: agv3, role: follower, start: [0.5, 48.5, 0.0], slot: [-1.3, 0.0]}
+    graph: {agv2: [agv1], agv3: [agv1, agv2]}   # receiver: [senders it listens to]
+
+Rules (every violation raises :class:`FleetError` naming the key at fault):
+
+* Top-level keys: ``map`` (required), ``agvs`` (required), ``planner``,
+  ``control``, ``sim``, ``graph`` (optional). Unknown keys are refused at
+  every level.
+* ``planner`` / ``control`` / ``sim`` hold parameters of the planner node,
+  of every formation node and of the simulator node; the accepted keys and
+  their ROS types are :data:`PLANNER_PARAMS`, :data:`CONTROL_PARAMS`,
+  :data:`SIM_PARAMS` (integers are accepted for doubles and converted, so
+  the ``--params-file`` types always match the nodes' declarations).
+* ``agvs``: a non-empty list; each entry has ``name`` (a ROS namespace
+  token: ``[A-Za-z_][A-Za-z0-9_]*``, unique), ``role`` (``leader`` or
+  ``follower``; exactly one leader), ``start`` ``[x, y, yaw]`` (3 finite
+  numbers, metres/radians, on the map and in a free cell), the leader's
+  ``goal`` ``[x, y]`` or ``[x, y, yaw]`` (required, on the map, free), and
+  for a follower ``slot`` ``[x, y]`` (required; its place in the leader's
+  body frame). A leader may give ``slot: [0, 0]`` only.
+* ``graph``: ``{receiver: [senders]}``; robots not listed listen to nobody.
+  Omitted: every follower listens to the leader (a star). The graph must
+  have a spanning tree rooted at the leader and the consensus gain
+  ``control.epsilon`` must be stable on it (checked with
+  :class:`formation_control.graph.CommGraph`).
+
+:func:`node_commands` then writes one ``--params-file`` per node process
+and returns the command lines (:class:`NodeSpec`).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import pathlib
+import re
+import sys
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+
+import yaml
+
+from formation_planner.errors import MapError
+from formation_planner.maps import load_map, package_map
+from formation_planner.planning import PLANNERS
+
+__all__ = [
+    "AgvSpec",
+    "Fleet",
+    "FleetError",
+    "NodeSpec",
+    "PLANNER_PARAMS",
+    "CONTROL_PARAMS",
+    "SIM_PARAMS",
+    "load_fleet",
+    "parse_fleet",
+    "planner_parameters",
+    "formation_parameters",
+    "sim_parameters",
+    "node_commands",
+    "resolve_map",
+]
+
+#: Parameters of the planner node that a fleet file may set (``planner:``):
+#: name -> (ROS type, range check: ">0", ">=0", "<=0" or "" for none).
+PLANNER_PARAMS: dict[str, tuple[str, str]] = {
+    "planner": ("string", ""),
+    "seed": ("int", ">=0"),
+    "ants": ("int", ">0"),
+    "iterations": ("int", ">0"),
+    "alpha": ("double", ">=0"),
+    "beta": ("double", ">=0"),
+    "rho": ("double", ">0"),
+    "q": ("double", ">0"),
+    "smooth": ("bool", ""),
+    "inflation_radius": ("double", ">=0"),
+    "allow_unknown": ("bool", ""),
+}
+
+#: Parameters of every formation node that a fleet file may set (``control:``).
+CONTROL_PARAMS: dict[str, tuple[str, str]] = {
+    "rate_hz": ("double", ">0"),
+    "epsilon": ("double", ">0"),
+    "k": ("double", ">0"),
+    "desired_speed": ("double", ">0"),
+    "lookahead": ("double", ">0"),
+    "max_v": ("double", ">=0"),
+    "max_omega": ("double", ">=0"),
+    "xy_goal_tolerance": ("double", ">0"),
+    "odom_timeout_s": ("double", ">0"),
+}
+
+#: Parameters of the simulator node that a fleet file may set (``sim:``).
+SIM_PARAMS: dict[str, tuple[str, str]] = {
+    "mode": ("string", ""),
+    "dt": ("double", ">0"),
+    "radius": ("double", ">0"),
+    "max_v": ("double", ">=0"),
+    "min_v": ("double", "<=0"),
+    "max_omega": ("double", ">=0"),
+    "max_accel": ("double", ">=0"),
+    "max_alpha": ("double", ">=0"),
+    "cmd_timeout": ("double", ">=0"),
+    "real_time_factor": ("double", ">0"),
+    "lockstep_timeout": ("double", ">0"),
+    "dead_after_steps": ("int", ">0"),
+    "wait_for_agents": ("double", ">=0"),
+    "diagnostics_period": ("double", ">=0"),
+}
+
+#: AGV radius (m) assumed for the start-overlap check when ``sim.radius`` is not given.
+DEFAULT_RADIUS = 0.3
+
+_TOP_KEYS = ("map", "planner", "control", "sim", "agvs", "graph")
+_AGV_KEYS = ("name", "role", "start", "goal", "slot")
+_NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+_RESERVED = {"planner", "agv_sim", "map", "clock", "diagnostics"}
+
+
+class FleetError(ValueError):
+    """A fleet file is invalid; the message starts with the key at fault."""
+
+
+@dataclass(frozen=True)
+class AgvSpec:
+    """One AGV of a fleet.
+
+    Attributes
+    ----------
+    name : str
+        ROS namespace token (the AGV runs in ``/<name>``).
+    role : str
+        ``"leader"`` or ``"follower"``.
+    start : tuple of float
+        Start pose (x, y, yaw) in the map frame, metres and radians.
+    slot : tuple of float
+        Place (x, y) in the leader's body frame, metres; (0, 0) for the leader.
+    goal : tuple of float or None
+        The leader's goal (x, y) or (x, y, yaw); None for a follower.
+    """
+
+    name: str
+    role: str
+    start: tuple[float, float, float]
+    slot: tuple[float, float] = (0.0, 0.0)
+    goal: tuple[float, ...] | None = None
+
+
+@dataclass(frozen=True, eq=False)
+class Fleet:
+    """A validated fleet file.
+
+    Attributes
+    ----------
+    map_yaml : str
+        Absolute path of the map file every node loads.
+    agvs : tuple of AgvSpec
+        The AGVs in file order.
+    graph : dict
+        ``receiver -> tuple of senders`` for every AGV (empty tuple: listens to nobody).
+    planner, control, sim : dict
+        Parameter overrides of the planner, formation and simulator nodes,
+        with ROS-typed values.
+    source : str
+        The fleet file the description came from ("" for an in-memory one).
+    """
+
+    map_yaml: str
+    agvs: tuple[AgvSpec, ...]
+    graph: Mapping[str, tuple[str, ...]]
+    planner: Mapping[str, object] = field(default_factory=dict)
+    control: Mapping[str, object] = field(default_factory=dict)
+    sim: Mapping[str, object] = field(default_factory=dict)
+    source: str = ""
+
+    @property
+    def names(self) -> list[str]:
+        """AGV names in file order."""
+        return [a.name for a in self.agvs]
+
+    @property
+    def leader(self) -> AgvSpec:
+        """The leader AGV."""
+        return next(a for a in self.agvs if a.role == "leader")
+
+    @property
+    def edges(self) -> list[str]:
+        """Graph edges as ``"receiver<-sender"`` strings (the formation node's ``edges`` parameter)."""
+        return [f"{r}<-{s}" for r in self.names for s in self.graph.get(r, ())]
+
+    def agv(self, name: str) -> AgvSpec:
+        """The AGV called ``name`` (KeyError if none)."""
+        for a in self.agvs:
+            if a.name == name:
+                return a
+        raise KeyError(name)
+
+
+@dataclass(frozen=True)
+class NodeSpec:
+    """One node process of a fleet.
+
+    Attributes
+    ----------
+    name : str
+        Label for logs: ``"planner"``, ``"agv_sim"`` or ``"<agv>/formation"``.
+    argv : list of str
+        Command line (``python -m module --ros-args ... --params-file F``).
+    env : dict of str
+        Complete environment for the process.
+    params_file : str
+        The parameters YAML written for it.
+    """
+
+    name: str
+    argv: list[str]
+    env: dict[str, str]
+    params_file: str = ""
+
+
+# ----------------------------------------------------------------- parsing
+def _err(key: str, msg: str) -> FleetError:
+    return FleetError(f"{key}: {msg}")
+
+
+def _check_keys(d: Mapping, allowed, where: str) -> None:
+    for k in d:
+        if k not in allowed:
+            raise _err(f"{where}{k}" if where else str(k),
+                       f"unknown key; allowed keys are {', '.join(allowed)}")
+
+
+def _mapping(v, key: str) -> dict:
+    if v is None:
+        return {}
+    if not isinstance(v, Mapping):
+        raise _err(key, f"must be a mapping, got {type(v).__name__} {v!r}")
+    return dict(v)
+
+
+def _is_number(v) -> bool:
+    return isinstance(v, (int, float)) and not isinstance(v, bool)
+
+
+def _numbers(v, key: str, lengths: tuple[int, ...]) -> tuple[float, ...]:
+    what = " or ".join(str(n) for n in lengths)
+    if not isinstance(v, (list, tuple)) or len(v) not in lengths or not all(_is_number(x) for x in v):
+        raise _err(key, f"must be a list of {what} numbers, got {v!r}")
+    out = tuple(float(x) for x in v)
+    if not all(math.isfinite(x) for x in out):
+        raise _err(key, f"must hold finite numbers, got {v!r}")
+    return out
+
+
+def _typed(value, ros_type: str, key: str):
+    """Check one parameter value against its ROS type; converts ints to doubles."""
+    if ros_type == "bool":
+        if isinstance(value, bool):
+            return value
+    elif ros_type == "int":
+        if isinstance(value, int) and not isinstance(value, bool):
+            return int(value)
+    elif ros_type == "double":
+        if _is_number(value):
+            out = float(value)
+            if math.isfinite(out):
+                return out
+            raise _err(key, f"must be a finite number, got {value!r}")
+    elif ros_type == "string":
+        if isinstance(value, str):
+            return value
+    else:  # pragma: no cover - tables are fixed
+        raise AssertionError(ros_type)
+    raise _err(key, f"must be of type {ros_type}, got {type(value).__name__} {value!r}")
+
+
+_RANGES = {">0": (lambda v: v > 0, "> 0"), ">=0": (lambda v: v >= 0, ">= 0"), "<=0": (lambda v: v <= 0, "<= 0")}
+
+
+def _section(doc: Mapping, name: str, table: Mapping[str, tuple[str, str]]) -> dict:
+    d = _mapping(doc.get(name), name)
+    _check_keys(d, tuple(table), f"{name}.")
+    out = {}
+    for k, v in d.items():
+        ros_type, rng = table[k]
+        out[k] = _typed(v, ros_type, f"{name}.{k}")
+        if rng and not _RANGES[rng][0](out[k]):
+            raise _err(f"{name}.{k}", f"must be {_RANGES[rng][1]}, got {v!r}")
+    return out
+
+
+def resolve_map(value, base_dir: pathlib.Path | None = None) -> pathlib.Path:
+    """The map file meant by a fleet's (or node's) ``map`` value.
+
+    An existing file path (absolute, or relative to ``base_dir``) wins;
+    otherwise the value is a shipped map name (``"warehouse"``).
+
+    Raises
+    ------
+    MapError
+        When it is neither.
+    """
+    s = str(value)
+    p = pathlib.Path(s).expanduser()
+    if not p.is_absolute() and base_dir is not None:
+        p = base_dir / p
+    if p.is_file():
+        return p.resolve()
+    if pathlib.Path(s).is_absolute() or s.startswith("."):
+        raise MapError(f"map file {str(p)!r} does not exist")
+    try:
+        return package_map(s)
+    except MapError as exc:
+        raise MapError(f"{s!r} is neither a map file (looked for {str(p)!r}) nor a shipped map: {exc}") from None
+
+
+def _check_point(grid, xy, key: str, what: str) -> None:
+    x, y = xy[0], xy[1]
+    if not grid.contains_world(x, y):
+        x0, y0 = grid.origin
+        x1, y1 = x0 + grid.width * grid.resolution, y0 + grid.height * grid.resolution
+        raise _err(key, f"{what} ({x:g}, {y:g}) lies off the map [{x0:g}, {x1:g}) x [{y0:g}, {y1:g})")
+    ix, iy = grid.world_to_cell(x, y)
+    if grid.occupied[iy, ix]:
+        raise _err(key, f"{what} ({x:g}, {y:g}) lies inside a wall (cell ({ix}, {iy}) is occupied)")
+
+
+def parse_fleet(doc, base_dir=None, source: str = "") -> Fleet:
+    """Validate a fleet description already read from YAML.
+
+    Parameters
+    ----------
+    doc : mapping
+        The parsed YAML document.
+    base_dir : path-like, optional
+        Directory a relative ``map`` path is resolved against.
+    source : str
+        File name for messages.
+
+    Raises
+    ------
+    FleetError
+        For any invalid content; the message starts with the key at fault
+        (``agvs[1].start: ...``).
+    """
+    base = pathlib.Path(base_dir) if base_dir is not None else None
+    if not isinstance(doc, Mapping):
+        raise FleetError(f"(top level): a fleet file must be a mapping, got {type(doc).__name__}")
+    _check_keys(doc, _TOP_KEYS, "")
+    for req in ("map", "agvs"):
+        if req not in doc:
+            raise _err(req, "required key is missing")
+
+    # ---- map
+    if not isinstance(doc["map"], str) or not doc["map"].strip():
+        raise _err("map", f"must be a shipped map name or a file path, got {doc['map']!r}")
+    try:
+        map_path = resolve_map(doc["map"], base)
+        loaded = load_map(map_path)
+    except MapError as exc:
+        raise _err("map", str(exc)) from None
+
+    planner = _section(doc, "planner", PLANNER_PARAMS)
+    control = _section(doc, "control", CONTROL_PARAMS)
+    sim = _section(doc, "sim", SIM_PARAMS)
+    if "planner" in planner and planner["planner"] not in PLANNERS:
+        raise _err("planner.planner", f"unknown planner {planner['planner']!r}; choose one of {', '.join(PLANNERS)}")
+    if "mode" in sim and sim["mode"] not in ("lockstep", "realtime"):
+        raise _err("sim.mode", f"must be 'lockstep' or 'realtime', got {sim['mode']!r}")
+    grid = loaded.grid(allow_unknown=bool(planner.get("allow_unknown", False)))
+
+    # ---- agvs
+    raw = doc["agvs"]
+    if not isinstance(raw, list) or not raw:
+        raise _err("agvs", f"must be a non-empty list of AGVs, got {raw!r}")
+    agvs: list[AgvSpec] = []
+    seen: dict[str, int] = {}
+    for i, entry in enumerate(raw):
+        key = f"agvs[{i}]"
+        if not isinstance(entry, Mapping):
+            raise _err(key, f"must be a mapping, got {entry!r}")
+        _check_keys(entry, _AGV_KEYS, f"{key}.")
+        for req in ("name", "role", "start"):
+            if req not in entry:
+                raise _err(f"{key}.{req}", "required key is missing")
+        name = entry["name"]
+        if not isinstance(name, str) or not _NAME_RE.match(name):
+            raise _err(f"{key}.name", f"{name!r} is not a valid ROS namespace token "
+                       "(letters, digits and '_', not starting with a digit)")
+        if "__" in name or name.endswith("_") or name in _RESERVED:
+            raise _err(f"{key}.name", f"{name!r} is not allowed (no '__', no trailing '_', "
+                       f"not one of {', '.join(sorted(_RESERVED))})")
+        if name in seen:
+            raise _err(f"{key}.name", f"duplicate AGV name {name!r} (also agvs[{seen[name]}])")
+        seen[name] = i
+        role = entry["role"]
+        if role not in ("leader", "follower"):
+            raise _err(f"{key}.role", f"must be 'leader' or 'follower', got {role!r}")
+        start = _numbers(entry["start"], f"{key}.start", (3,))
+        _check_point(grid, start, f"{key}.start", "start")
+        goal = None
+        if role == "leader":
+            if "goal" not in entry:
+                raise _err(f"{key}.goal", "the leader needs a goal [x, y] or [x, y, yaw]")
+            goal = _numbers(entry["goal"], f"{key}.goal", (2, 3))
+            _check_point(grid, goal, f"{key}.goal", "goal")
+            slot = (0.0, 0.0)
+            if "slot" in entry:
+                s = _numbers(entry["slot"], f"{key}.slot", (2,))
+                if s != (0.0, 0.0):
+                    raise _err(f"{key}.slot", f"the leader's slot is the origin of the formation: "
+                               f"[0, 0] or omitted, got {entry['slot']!r}")
+        else:
+            if "goal" in entry:
+                raise _err(f"{key}.goal", "only the leader has a goal (followers keep their slot)")
+            if "slot" not in entry:
+                raise _err(f"{key}.slot", "a follower needs its slot [x, y] in the leader's body frame")
+            slot = _numbers(entry["slot"], f"{key}.slot", (2,))
+        agvs.append(AgvSpec(name=name, role=role, start=start, slot=slot, goal=goal))
+    leaders = [i for i, a in enumerate(agvs) if a.role == "leader"]
+    if len(leaders) != 1:
+        raise _err("agvs", f"exactly one AGV must have role 'leader', found {len(leaders)}"
+                   + (f" (agvs{leaders})" if leaders else ""))
+    radius = float(sim.get("radius", DEFAULT_RADIUS))
+    for i, a in enumerate(agvs):
+        for j in range(i):
+            b = agvs[j]
+            d = math.hypot(a.start[0] - b.start[0], a.start[1] - b.start[1])
+            if d < 2.0 * radius:
+                raise _err(f"agvs[{i}].start", f"{a.name} starts {d:.3g} m from {b.name}, "
+                           f"closer than two AGV radii ({2 * radius:g} m)")
+    slots = {}
+    for i, a in enumerate(agvs):
+        if a.slot in slots:
+            raise _err(f"agvs[{i}].slot", f"{a.name} has the same slot as {slots[a.slot]}")
+        slots[a.slot] = a.name
+    leader = agvs[leaders[0]].name
+    names = [a.name for a in agvs]
+    inflation = float(planner.get("inflation_radius", 0.0))
+    if inflation > 0.0:  # the planner plans on the inflated grid: catch 205/206 before starting
+        inflated = grid.inflate(inflation)
+        lead = agvs[leaders[0]]
+        for what, xy in (("start", lead.start), ("goal", lead.goal)):
+            try:
+                _check_point(inflated, xy, f"agvs[{leaders[0]}].{what}", what)
+            except FleetError as exc:
+                raise FleetError(f"{exc} once obstacles are inflated by planner.inflation_radius "
+                                 f"= {inflation:g} m") from None
+
+    # ---- graph
+    if "graph" in doc and doc["graph"] is not None:
+        g = _mapping(doc["graph"], "graph")
+        graph: dict[str, tuple[str, ...]] = {n: () for n in names}
+        for recv, senders in g.items():
+            key = f"graph.{recv}"
+            if recv not in seen:
+                raise _err(key, f"unknown robot {recv!r}; robots are {', '.join(names)}")
+            if isinstance(senders, str):
+                senders = [senders]
+            if not isinstance(senders, list) or not all(isinstance(s, str) for s in senders):
+                raise _err(key, f"must be a list of robot names, got {senders!r}")
+            for s in senders:
+                if s not in seen:
+                    raise _err(key, f"unknown robot {s!r}; robots are {', '.join(names)}")
+                if s == recv:
+                    raise _err(key, f"{recv} cannot listen to itself")
+            if len(set(senders)) != len(senders):
+                raise _err(key, f"lists a sender twice: {senders!r}")
+            graph[recv] = tuple(senders)
+    else:
+        graph = {n: (() if n == leader else (leader,)) for n in names}
+
+    from formation_control.graph import CommGraph, GraphError
+
+    try:
+        cg = CommGraph(tuple(names), tuple((r, s) for r in names for s in graph[r]), leader)
+        if "epsilon" in control:
+            try:
+                cg.check_gain(control["epsilon"])
+            except GraphError as exc:
+                raise _err("control.epsilon", str(exc)) from None
+    except GraphError as exc:
+        raise _err("graph", str(exc)) from None
+
+    return Fleet(map_yaml=str(map_path), agvs=tuple(agvs), graph=graph, planner=planner,
+                 control=control, sim=sim, source=source)
+
+
+def load_fleet(path) -> Fleet:
+    """Read and validate a fleet YAML file (see the module docstring).
+
+    Raises
+    ------
+    FleetError
+        For a missing or unreadable file, bad YAML or invalid content.
+    """
+    p = pathlib.Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise FleetError(f"(file): fleet file {str(p)!r} does not exist") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise FleetError(f"(file): cannot read fleet file {str(p)!r}: {exc}") from None
+    try:
+        doc = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise FleetError(f"(file): {str(p)!r} is not valid YAML: {exc}") from None
+    try:
+        return parse_fleet(doc, base_dir=p.resolve().parent, source=str(p))
+    except FleetError as exc:
+        raise FleetError(f"{p}: {exc}") from None
+
+
+# ------------------------------------------------------ node parameters
+def planner_parameters(fleet: Fleet) -> dict[str, object]:
+    """Parameters of the planner node (``/planner``)."""
+    lead = fleet.leader
+    params: dict[str, object] = {"map_yaml": fleet.map_yaml, "leader": lead.name,
+                                 "goal": [float(v) for v in (lead.goal or ())]}
+    params.update(fleet.planner)
+    return params
+
+
+def formation_parameters(fleet: Fleet, name: str) -> dict[str, object]:
+    """Parameters of AGV ``name``'s formation node (``/<name>/formation``)."""
+    agv = fleet.agv(name)
+    slots: list[float] = []
+    for a in fleet.agvs:
+        slots += [float(a.slot[0]), float(a.slot[1])]
+    params: dict[str, object] = {
+        "role": agv.role,
+        "agents": fleet.names,
+        "edges": fleet.edges,
+        "slots": slots,
+        "leader": fleet.leader.name,
+        "path_topic": "/leader_path",
+    }
+    params.update(fleet.control)
+    return params
+
+
+def sim_parameters(fleet: Fleet) -> dict[str, object]:
+    """Parameters of the simulator node (``/agv_sim``)."""
+    poses: list[float] = []
+    for a in fleet.agvs:
+        poses += [float(v) for v in a.start]
+    params: dict[str, object] = {"map_yaml": fleet.map_yaml, "agents": fleet.names, "start_poses": poses}
+    params.update(fleet.sim)
+    return params
+
+
+def _write_params(path: pathlib.Path, full_name: str, params: Mapping[str, object]) -> None:
+    doc = {full_name: {"ros__parameters": dict(params)}}
+    path.write_text(yaml.safe_dump(doc, sort_keys=False, default_flow_style=None), encoding="utf-8")
+
+
+def _repo_root() -> str:
+    return str(pathlib.Path(__file__).resolve().parents[1])
+
+
+def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
+                  env: Mapping[str, str] | None = None, use_sim_time: bool = True) -> list[NodeSpec]:
+    """Command lines of every node of ``fleet``: simulator, planner, formation nodes.
+
+    Writes one ``<label>.params.yaml`` per node into ``workdir`` (keyed by
+    the node's full name, e.g. ``/agv2/formation``) and passes it with
+    ``--ros-args --params-file``; the node name and namespace are set by
+    remapping (``-r __node:=... -r __ns:=...``) and ``use_sim_time`` by ``-p``.
+
+    Parameters
+    ----------
+    fleet : Fleet
+        A validated fleet.
+    workdir : path-like
+        Directory for the parameter files (created if needed).
+    python : str, optional
+        Interpreter (default ``sys.executable``).
+    env : mapping, optional
+        Base environment (default ``os.environ``); the repository root is
+        prepended to ``PYTHONPATH`` so the modules import from any cwd.
+    use_sim_time : bool
+        Value of every node's ``use_sim_time`` (default True).
+
+    Returns
+    -------
+    list of NodeSpec
+        The simulator first, then the planner, then one formation node per AGV.
+    """
+    wd = pathlib.Path(workdir)
+    wd.mkdir(parents=True, exist_ok=True)
+    py = python or sys.executable
+    base = dict(os.environ if env is None else env)
+    parts = [_repo_root()] + [p for p in base.get("PYTHONPATH", "").split(os.pathsep) if p]
+    base["PYTHONPATH"] = os.pathsep.join(dict.fromkeys(parts))
+    base.setdefault("PYTHONUNBUFFERED", "1")
+    sim_time = "true" if use_sim_time else "false"
+
+    jobs = [("agv_sim", "agv_sim.sim_node", "agv_sim", "/", sim_parameters(fleet)),
+            ("planner", "formation_planner.planner_node", "planner", "/", planner_parameters(fleet))]
+    jobs += [(f"{a.name}/formation", "formation_control.formation_node", "formation", f"/{a.name}",
+              formation_parameters(fleet, a.name)) for a in fleet.agvs]
+    specs = []
+    for label, module, node, ns, params in jobs:
+        full = f"{ns.rstrip('/')}/{node}"
+        pf = wd / f"{label.replace('/', '_')}.params.yaml"
+        _write_params(pf, full, params)
+        argv = [py, "-m", module, "--ros-args", "-r", f"__node:={node}", "-r", f"__ns:={ns}",
+                "--params-file", str(pf), "-p", f"use_sim_time:={sim_time}"]
+        specs.append(NodeSpec(name=label, argv=argv, env=dict(base), params_file=str(pf)))
+    return specs

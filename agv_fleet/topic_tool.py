@@ -1,0 +1,178 @@
+"""``agv-fleet topic list|echo``: a small ``ros2 topic`` for the pip world (no ros2cli).
+
+* ``agv-fleet topic list [-t] [--wait S]``: topic names (and types with
+  ``-t``) seen in the graph after ``S`` seconds of discovery (default 1).
+* ``agv-fleet topic echo TOPIC [--once] [--timeout S] [--no-arr]``: waits
+  for a publisher of TOPIC, takes the message type from the graph, subscribes
+  with the publishers' reliability and durability (so a latched topic such
+  as ``/map`` or ``/leader_path`` reaches a late joiner) and prints each
+  message as YAML followed by ``---``. ``--once`` exits 0 after the first
+  message; ``--timeout`` exits 1 if none arrived within S seconds.
+
+Uses the environment's ``ROS_DOMAIN_ID`` and ``ROS_AUTOMATIC_DISCOVERY_RANGE``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import array
+import importlib
+import os
+import sys
+import time
+
+import numpy as np
+import yaml
+
+__all__ = ["main", "message_to_dict", "message_class", "matching_qos"]
+
+
+def message_class(type_name: str):
+    """The Python class of a ROS type name such as ``nav_msgs/msg/Path``.
+
+    Raises
+    ------
+    ValueError
+        For a malformed name or a type whose package is not installed.
+    """
+    parts = type_name.split("/")
+    if len(parts) != 3 or not all(parts):
+        raise ValueError(f"malformed message type {type_name!r} (expected pkg/msg/Type)")
+    pkg, kind, name = parts
+    try:
+        return getattr(importlib.import_module(f"{pkg}.{kind}"), name)
+    except (ImportError, AttributeError):
+        raise ValueError(f"message type {type_name!r} is not available in this Python environment") from None
+
+
+def message_to_dict(msg, no_arr: bool = False):
+    """A ROS message as plain dicts/lists/scalars, field order kept (for YAML)."""
+    if hasattr(msg, "get_fields_and_field_types"):
+        return {k: message_to_dict(getattr(msg, k), no_arr) for k in msg.get_fields_and_field_types()}
+    if isinstance(msg, (bytes, bytearray)):
+        msg = list(msg)
+    if isinstance(msg, (list, tuple, array.array, np.ndarray)):
+        if no_arr:
+            return f"<sequence of length {len(msg)}>"
+        return [message_to_dict(v, no_arr) for v in msg]
+    if isinstance(msg, np.generic):
+        return msg.item()
+    return msg
+
+
+def matching_qos(infos, depth: int = 10):
+    """A subscription QoS compatible with every publisher in ``infos``
+    (``Node.get_publishers_info_by_topic``): reliable only if all are,
+    transient local only if all are (as ``ros2 topic echo`` chooses)."""
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+    rel = ReliabilityPolicy.RELIABLE
+    dur = DurabilityPolicy.TRANSIENT_LOCAL
+    for info in infos:
+        q = info.qos_profile
+        if q.reliability != ReliabilityPolicy.RELIABLE:
+            rel = ReliabilityPolicy.BEST_EFFORT
+        if q.durability != DurabilityPolicy.TRANSIENT_LOCAL:
+            dur = DurabilityPolicy.VOLATILE
+    return QoSProfile(depth=depth, history=HistoryPolicy.KEEP_LAST, reliability=rel, durability=dur)
+
+
+def _parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="agv-fleet topic", description=__doc__.splitlines()[0])
+    sub = ap.add_subparsers(dest="cmd", required=True)
+    ls = sub.add_parser("list", help="list the topics in the graph")
+    ls.add_argument("-t", "--show-types", action="store_true", help="also print each topic's type(s)")
+    ls.add_argument("--wait", type=float, default=1.0, help="seconds of discovery before listing (default 1)")
+    ec = sub.add_parser("echo", help="print the messages of a topic as YAML")
+    ec.add_argument("topic", help="topic name, e.g. /map or /agv1/odom")
+    ec.add_argument("--once", action="store_true", help="exit after the first message")
+    ec.add_argument("--timeout", type=float, default=None,
+                    help="exit 1 if no message arrived within this many seconds")
+    ec.add_argument("--no-arr", action="store_true", help="print array fields as their length only")
+    return ap
+
+
+def _list(node, executor, args) -> int:
+    deadline = time.monotonic() + max(0.0, args.wait)
+    while time.monotonic() < deadline:
+        executor.spin_once(timeout_sec=min(0.1, max(0.0, deadline - time.monotonic())))
+    for name, types in sorted(node.get_topic_names_and_types()):
+        sys.stdout.write(f"{name} [{', '.join(types)}]\n" if args.show_types else f"{name}\n")
+    sys.stdout.flush()
+    return 0
+
+
+def _echo(node, executor, args) -> int:
+    topic = args.topic if args.topic.startswith("/") else "/" + args.topic
+    deadline = None if args.timeout is None else time.monotonic() + args.timeout
+
+    def left() -> float:
+        return 0.1 if deadline is None else min(0.1, deadline - time.monotonic())
+
+    infos = []
+    while not infos:
+        infos = [i for i in node.get_publishers_info_by_topic(topic) if i.node_name != node.get_name()]
+        if infos:
+            break
+        if left() <= 0:
+            sys.stderr.write(f"agv-fleet topic echo: no publisher of {topic} within {args.timeout:g} s\n")
+            return 1
+        executor.spin_once(timeout_sec=left())
+    types = sorted({i.topic_type for i in infos})
+    if len(types) != 1:
+        sys.stderr.write(f"agv-fleet topic echo: {topic} has several types {types}; cannot choose\n")
+        return 1
+    try:
+        cls = message_class(types[0])
+    except ValueError as exc:
+        sys.stderr.write(f"agv-fleet topic echo: {exc}\n")
+        return 1
+    got: list = []
+
+    def on_msg(msg) -> None:
+        got.append(msg)
+        sys.stdout.write(yaml.safe_dump(message_to_dict(msg, args.no_arr), sort_keys=False,
+                                        default_flow_style=False, allow_unicode=True))
+        sys.stdout.write("---\n")
+        sys.stdout.flush()
+
+    node.create_subscription(cls, topic, on_msg, matching_qos(infos))
+    while not (args.once and got):
+        if left() <= 0:
+            if not got:
+                sys.stderr.write(f"agv-fleet topic echo: no message on {topic} within {args.timeout:g} s\n")
+                return 1
+            return 0
+        executor.spin_once(timeout_sec=left())
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``agv-fleet topic``; returns the exit code."""
+    args_list = list(sys.argv[1:] if argv is None else argv)
+    if args_list[:1] == ["topic"]:
+        args_list = args_list[1:]
+    args = _parser().parse_args(args_list)
+
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+
+    ctx = Context()
+    rclpy.init(args=[], context=ctx)
+    node = rclpy.create_node(f"_agv_fleet_topic_{os.getpid()}", context=ctx,
+                             start_parameter_services=False)
+    executor = SingleThreadedExecutor(context=ctx)
+    executor.add_node(node)
+    try:
+        return _list(node, executor, args) if args.cmd == "list" else _echo(node, executor, args)
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        executor.shutdown(timeout_sec=1.0)
+        node.destroy_node()
+        ctx.try_shutdown()
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,195 @@
+"""The planner node in a subprocess, driven over real DDS from a test node."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import PoseStamped
+from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.msg import ParameterType, ParameterValue
+from rcl_interfaces.srv import SetParameters
+
+from agv_fleet.conversions import odometry_msg, path_to_array, sec_to_time, yaw_to_quaternion
+from agv_fleet.qos import LATCHED, STATE, STATUS
+from formation_planner.grid import GridMap
+from formation_planner.maps import load_map, write_nav2_map
+
+from .helpers import spin_until
+
+MODULE = "formation_planner.planner_node"
+INFLATION = 0.5
+# 20 x 20 m, drawn top row first. A wall with a gap splits the map; the box
+# at the top right encloses free cells that no path can reach.
+ROWS = [
+    "....................",
+    "..............######",
+    "..............#....#",
+    "..............#....#",
+    "..............#....#",
+    "..............######",
+    "....................",
+    "....................",
+    "....................",
+    "....................",
+    "######.#############",
+    "....................",
+    "....................",
+    "....................",
+    "....................",
+    "....................",
+    "....................",
+    "....................",
+    "....................",
+    "....................",
+]
+START = (1.2, 1.7)  # inside cell (1, 1): the path must start at its centre (1.5, 1.5)
+GOAL = (10.5, 17.5)
+
+
+@pytest.fixture
+def test_map(tmp_path):
+    return write_nav2_map(GridMap.from_rows(ROWS), tmp_path / "split.yaml")
+
+
+def _planner_args(map_yaml, goal=GOAL, planner="astar"):
+    return ["--ros-args", "-p", f"map_yaml:={map_yaml}", "-p", f"planner:={planner}",
+            "-p", f"inflation_radius:={INFLATION}", "-p", "smooth:=true", "-p", "use_sim_time:=true",
+            "-p", f"goal:=[{goal[0]}, {goal[1]}]"]
+
+
+class Recorder:
+    """Keeps every message a subscription delivers."""
+
+    def __init__(self, node, msg_type, topic, qos):
+        self.msgs = []
+        self.sub = node.create_subscription(msg_type, topic, self.msgs.append, qos)
+
+
+def _goal(x, y, frame="map", q=None) -> PoseStamped:
+    msg = PoseStamped()
+    msg.header.frame_id = frame
+    msg.header.stamp = sec_to_time(0.0)
+    msg.pose.position.x, msg.pose.position.y = float(x), float(y)
+    msg.pose.orientation = q if q is not None else yaw_to_quaternion(0.0)
+    return msg
+
+
+def _values(status: DiagnosticStatus) -> dict[str, str]:
+    return {kv.key: kv.value for kv in status.values}
+
+
+def _assert_path_valid(path_msg: Path, grid: GridMap, start_xy, goal_xy) -> np.ndarray:
+    assert path_msg.header.frame_id == "map"
+    pts = path_to_array(path_msg)
+    ix, iy = grid.world_to_cell(*start_xy)
+    np.testing.assert_allclose(pts[0], grid.cell_to_world(ix, iy), atol=1e-9)
+    np.testing.assert_allclose(pts[-1], goal_xy, atol=1e-9)
+    # every point along every segment (5 cm samples) lies in a free cell of the inflated grid
+    for a, b in zip(pts[:-1], pts[1:], strict=True):
+        n = max(2, int(np.ceil(np.hypot(*(b - a)) / 0.05)) + 1)
+        for x, y in np.linspace(a, b, n):
+            cx, cy = grid.world_to_cell(x, y)
+            assert grid.is_free(cx, cy), f"path point ({x:.3f}, {y:.3f}) is in blocked cell ({cx}, {cy})"
+    return pts
+
+
+def test_latched_map_and_path_bad_goals_keep_last_path(ros_node, node_processes, test_map):
+    node, ex = ros_node
+    diags = Recorder(node, DiagnosticArray, "/diagnostics", STATUS)
+    odom_pub = node.create_publisher(Odometry, "/agv1/odom", STATE)
+    goal_pub = node.create_publisher(PoseStamped, "/goal_pose", 10)
+    node.create_timer(0.1, lambda: odom_pub.publish(
+        odometry_msg(START[0], START[1], 0.0, 0.0, 0.0, sec_to_time(0.0), "agv1/base_link")))
+    proc = node_processes(MODULE, *_planner_args(test_map))
+
+    def statuses(level):
+        return [s for a in diags.msgs for s in a.status if s.name.startswith("/planner") and s.level == level]
+
+    assert spin_until(ex, lambda: statuses(DiagnosticStatus.OK) or proc.proc.poll() is not None, 20.0), \
+        proc.describe()
+    ok = _values(statuses(DiagnosticStatus.OK)[0])
+    assert ok["planner"] == "astar" and float(ok["length_m"]) > 0, ok
+
+    # late joiners get the latched map and path
+    maps = Recorder(node, OccupancyGrid, "/map", LATCHED)
+    paths = Recorder(node, Path, "/leader_path", LATCHED)
+    assert spin_until(ex, lambda: maps.msgs and paths.msgs, 10.0), proc.describe()
+    m = maps.msgs[0]
+    assert (m.info.width, m.info.height, m.header.frame_id) == (20, 20, "map")
+    loaded = load_map(test_map)
+    np.testing.assert_array_equal(np.asarray(m.data, dtype=np.int8).reshape(20, 20), loaded.values)
+    inflated = loaded.grid().inflate(INFLATION)
+    good = _assert_path_valid(paths.msgs[0], inflated, START, GOAL)
+    np.testing.assert_allclose(float(ok["length_m"]), np.sum(np.hypot(*np.diff(good, axis=0).T)), rtol=1e-5)
+
+    nan_q = yaw_to_quaternion(0.0)
+    nan_q.w = 2.0
+    bad_goals = [
+        (_goal(25.0, 5.0), "GOAL_OUTSIDE_MAP", 204),
+        (_goal(3.5, 9.5), "GOAL_OCCUPIED", 206),  # a wall cell
+        (_goal(17.5, 16.5), "NO_VALID_PATH", 208),  # inside the closed box
+        (_goal(math.nan, 5.0), "GOAL_OUTSIDE_MAP", 204),
+        (_goal(5.5, 5.5, frame="odom"), "TF_ERROR", 202),
+        (_goal(5.5, 5.5, q=nan_q), "UNKNOWN", 200),
+    ]
+    for msg, name, code in bad_goals:
+        before = len(statuses(DiagnosticStatus.ERROR))
+        goal_pub.publish(msg)
+        assert spin_until(ex, lambda b=before: len(statuses(DiagnosticStatus.ERROR)) > b, 10.0), \
+            f"no ERROR for {name}\n{proc.describe()}"
+        vals = _values(statuses(DiagnosticStatus.ERROR)[-1])
+        assert (vals["error"], vals["error_code"]) == (name, str(code)), vals
+        assert vals["planner"] == "astar" and vals["message"], vals
+    # no new path was published, and a new late joiner still gets the good one
+    paths2 = Recorder(node, Path, "/leader_path", LATCHED)
+    assert spin_until(ex, lambda: paths2.msgs, 10.0)
+    assert len(paths.msgs) == 1 and len(statuses(DiagnosticStatus.OK)) == 1
+    np.testing.assert_allclose(path_to_array(paths2.msgs[0]), good)
+
+    # a good goal_pose re-plans from the latest odometry
+    goal_pub.publish(_goal(18.5, 2.5))
+    assert spin_until(ex, lambda: len(paths.msgs) == 2, 10.0), proc.describe()
+    _assert_path_valid(paths.msgs[1], inflated, START, (18.5, 2.5))
+    assert "Traceback" not in proc.output()
+
+
+def test_parameter_set_is_validated(ros_node, node_processes, test_map):
+    node, ex = ros_node
+    proc = node_processes(MODULE, *_planner_args(test_map))
+    cli = node.create_client(SetParameters, "/planner/set_parameters")
+    assert spin_until(ex, cli.service_is_ready, 20.0), proc.describe()
+
+    def set_param(name, ptype, **value):
+        req = SetParameters.Request(parameters=[ParameterMsg(name=name, value=ParameterValue(type=ptype, **value))])
+        fut = cli.call_async(req)
+        assert spin_until(ex, fut.done, 10.0), proc.describe()
+        return fut.result().results[0]
+
+    r = set_param("planner", ParameterType.PARAMETER_STRING, string_value="bogus")
+    assert not r.successful and "bogus" in r.reason
+    r = set_param("rho", ParameterType.PARAMETER_DOUBLE, double_value=0.01)  # below AcoParams.rho_min
+    assert not r.successful and "rho" in r.reason
+    r = set_param("goal", ParameterType.PARAMETER_DOUBLE_ARRAY, double_array_value=[1.0])
+    assert not r.successful and "goal" in r.reason
+    r = set_param("inflation_radius", ParameterType.PARAMETER_DOUBLE, double_value=2.0)
+    assert not r.successful  # read-only after start-up
+    r = set_param("ants", ParameterType.PARAMETER_INTEGER, integer_value=5)
+    assert r.successful, r.reason
+
+
+@pytest.mark.parametrize("case", ["missing", "bad_key"])
+def test_bad_map_refuses_start(node_processes, tmp_path, case):
+    if case == "missing":
+        path, expect = tmp_path / "nope.yaml", "does not exist"
+    else:
+        path, expect = tmp_path / "broken.yaml", "'image'"
+        path.write_text("resolution: 1.0\norigin: [0, 0, 0]\n")
+    proc = node_processes(MODULE, "--ros-args", "-p", f"map_yaml:={path}")
+    assert proc.wait(20.0) == 1, proc.describe()
+    out = proc.output()
+    assert "bad map" in out and expect in out, out
+    assert "Traceback" not in out, out

@@ -1,0 +1,151 @@
+"""Fleet files: the example loads; every invalid case is refused naming its key."""
+
+from __future__ import annotations
+
+import copy
+import pathlib
+
+import pytest
+import yaml
+
+from agv_fleet.fleet import FleetError, load_fleet, node_commands, parse_fleet
+from formation_planner.maps import package_map
+
+EXAMPLE = pathlib.Path(__file__).resolve().parents[1] / "agv_fleet" / "fleets" / "example.yaml"
+
+
+@pytest.fixture(scope="module")
+def example_doc() -> dict:
+    return yaml.safe_load(EXAMPLE.read_text())
+
+
+def test_example_loads():
+    fleet = load_fleet(EXAMPLE)
+    assert fleet.names == ["agv1", "agv2", "agv3"]
+    assert fleet.leader.name == "agv1" and fleet.leader.goal == (49.5, 0.5)
+    assert fleet.agv("agv2").start == (1.5, 49.5, 0.0)
+    assert fleet.edges == ["agv2<-agv1", "agv3<-agv1", "agv3<-agv2"]
+    assert pathlib.Path(fleet.map_yaml) == package_map("warehouse")
+
+
+def test_node_commands_write_params_files(tmp_path):
+    fleet = load_fleet(EXAMPLE)
+    specs = node_commands(fleet, tmp_path)
+    assert [s.name for s in specs] == ["agv_sim", "planner", "agv1/formation", "agv2/formation", "agv3/formation"]
+    by = {s.name: s for s in specs}
+    f2 = by["agv2/formation"]
+    assert f2.argv[1:3] == ["-m", "formation_control.formation_node"]
+    assert f2.argv[f2.argv.index("--params-file") + 1] == f2.params_file
+    assert "__ns:=/agv2" in f2.argv and "use_sim_time:=true" in f2.argv
+    doc = yaml.safe_load(pathlib.Path(f2.params_file).read_text())
+    p = doc["/agv2/formation"]["ros__parameters"]
+    assert p["role"] == "follower" and p["leader"] == "agv1"
+    assert p["slots"] == [0.0, 0.0, -0.3, 1.0, -1.3, 0.0]
+    assert p["edges"] == ["agv2<-agv1", "agv3<-agv1", "agv3<-agv2"]
+    sim = yaml.safe_load(pathlib.Path(by["agv_sim"].params_file).read_text())["/agv_sim"]["ros__parameters"]
+    assert sim["start_poses"] == [1.8, 48.5, 0.0, 1.5, 49.5, 0.0, 0.5, 48.5, 0.0]
+    assert all(isinstance(v, float) for v in sim["start_poses"])
+    pl = yaml.safe_load(pathlib.Path(by["planner"].params_file).read_text())["/planner"]["ros__parameters"]
+    assert pl["goal"] == [49.5, 0.5] and pl["leader"] == "agv1" and pl["inflation_radius"] == 1.6
+    assert str(pathlib.Path(__file__).resolve().parents[1]) in f2.env["PYTHONPATH"].split(":")
+
+
+def test_default_graph_is_a_star_and_ints_become_doubles(example_doc):
+    doc = copy.deepcopy(example_doc)
+    del doc["graph"]
+    doc["sim"]["dt"] = 1  # an int for a double parameter
+    fleet = parse_fleet(doc)
+    assert fleet.edges == ["agv2<-agv1", "agv3<-agv1"]
+    assert isinstance(fleet.sim["dt"], float)
+
+
+def _set(doc, path, value):
+    *head, last = path
+    d = doc
+    for k in head:
+        d = d[k]
+    if value is _DEL:
+        del d[last]
+    else:
+        d[last] = value
+
+
+_DEL = object()
+
+INVALID = [
+    # (path into the document, new value, key named in the message, text in the message)
+    (("colour",), "red", "colour", "unknown key"),
+    (("planner", "ants_per_iteration"), 5, "planner.ants_per_iteration", "unknown key"),
+    (("sim", "mode"), "fast", "sim.mode", "lockstep"),
+    (("sim", "dt"), -0.1, "sim.dt", "> 0"),
+    (("sim", "dt"), "0.05", "sim.dt", "type double"),
+    (("planner", "planner"), "dijkstra", "planner.planner", "unknown planner"),
+    (("planner", "smooth"), 1, "planner.smooth", "type bool"),
+    (("planner", "inflation_radius"), 12.0, "agvs[0].start", "inflated"),
+    (("control", "epsilon"), 0.6, "control.epsilon", "unstable gain"),
+    (("map",), "no_such_map", "map", "no_such_map"),
+    (("agvs",), [], "agvs", "non-empty"),
+    (("agvs", 0, "speed"), 1.0, "agvs[0].speed", "unknown key"),
+    (("agvs", 1, "name"), "agv1", "agvs[1].name", "duplicate"),
+    (("agvs", 1, "name"), "2agv", "agvs[1].name", "namespace"),
+    (("agvs", 1, "name"), "agv-2", "agvs[1].name", "namespace"),
+    (("agvs", 1, "role"), "boss", "agvs[1].role", "leader"),
+    (("agvs", 1, "role"), "leader", "agvs[1].goal", "leader needs a goal"),
+    (("agvs", 0, "role"), "follower", "agvs[0].goal", "only the leader"),
+    (("agvs", 0, "goal"), _DEL, "agvs[0].goal", "leader needs a goal"),
+    (("agvs", 0, "goal"), [60.0, 0.5], "agvs[0].goal", "off the map"),
+    (("agvs", 0, "start"), [1.8, 48.5], "agvs[0].start", "3 numbers"),
+    (("agvs", 0, "start"), [1.8, ".nan", 0.0], "agvs[0].start", "3 numbers"),
+    (("agvs", 0, "start"), [1.8, float("nan"), 0.0], "agvs[0].start", "finite"),
+    (("agvs", 2, "start"), [-0.5, 48.5, 0.0], "agvs[2].start", "off the map"),
+    (("agvs", 2, "start"), [15.5, 43.5, 0.0], "agvs[2].start", "inside a wall"),
+    (("agvs", 2, "start"), [1.9, 48.6, 0.0], "agvs[2].start", "closer than two AGV radii"),
+    (("agvs", 2, "slot"), _DEL, "agvs[2].slot", "needs its slot"),
+    (("agvs", 2, "slot"), [-0.3, 1.0], "agvs[2].slot", "same slot"),
+    (("agvs", 0, "slot"), [1.0, 0.0], "agvs[0].slot", "[0, 0]"),
+    (("graph", "agv4"), ["agv1"], "graph.agv4", "unknown robot"),
+    (("graph", "agv2"), ["agv9"], "graph.agv2", "unknown robot"),
+    (("graph", "agv2"), ["agv2"], "graph.agv2", "itself"),
+    (("graph",), {"agv2": ["agv3"], "agv3": ["agv2"]}, "graph", "no spanning tree"),
+]
+
+
+@pytest.mark.parametrize(("path", "value", "key", "text"), INVALID, ids=[f"{c[2]}:{c[3]}" for c in INVALID])
+def test_invalid_fleet_is_refused(example_doc, path, value, key, text):
+    doc = copy.deepcopy(example_doc)
+    _set(doc, path, value)
+    with pytest.raises(FleetError) as info:
+        parse_fleet(doc)
+    msg = str(info.value)
+    assert msg.startswith(f"{key}:"), msg
+    assert text in msg, msg
+
+
+def test_two_leaders_refused(example_doc):
+    doc = copy.deepcopy(example_doc)
+    doc["agvs"][1] = {"name": "agv2", "role": "leader", "start": [1.5, 49.5, 0.0], "goal": [49.5, 1.5]}
+    with pytest.raises(FleetError, match=r"^agvs: exactly one AGV must have role 'leader', found 2"):
+        parse_fleet(doc)
+
+
+def test_file_errors_and_relative_map(tmp_path, example_doc):
+    with pytest.raises(FleetError, match="does not exist"):
+        load_fleet(tmp_path / "missing.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("map: [unclosed\n")
+    with pytest.raises(FleetError, match="not valid YAML"):
+        load_fleet(bad)
+    # a map path relative to the fleet file
+    (tmp_path / "maps").mkdir()
+    (tmp_path / "maps" / "w.yaml").write_text(package_map("warehouse").read_text())
+    (tmp_path / "maps" / "warehouse.pgm").write_bytes(package_map("warehouse").with_suffix(".pgm").read_bytes())
+    doc = copy.deepcopy(example_doc)
+    doc["map"] = "maps/w.yaml"
+    f = tmp_path / "fleet.yaml"
+    f.write_text(yaml.safe_dump(doc))
+    assert load_fleet(f).map_yaml == str((tmp_path / "maps" / "w.yaml").resolve())
+    # the error of a fleet file names the file and the key
+    doc["agvs"][0]["start"] = [15.5, 43.5, 0.0]
+    f.write_text(yaml.safe_dump(doc))
+    with pytest.raises(FleetError, match=r"fleet\.yaml: agvs\[0\]\.start: .*inside a wall"):
+        load_fleet(f)

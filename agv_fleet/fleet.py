@@ -53,7 +53,7 @@ from dataclasses import dataclass, field
 import yaml
 
 from formation_planner.errors import MapError
-from formation_planner.maps import load_map, package_map
+from formation_planner.maps import load_map, resolve_map
 from formation_planner.planning import PLANNERS
 
 __all__ = [
@@ -299,31 +299,6 @@ def _section(doc: Mapping, name: str, table: Mapping[str, tuple[str, str]]) -> d
         if rng and not _RANGES[rng][0](out[k]):
             raise _err(f"{name}.{k}", f"must be {_RANGES[rng][1]}, got {v!r}")
     return out
-
-
-def resolve_map(value, base_dir: pathlib.Path | None = None) -> pathlib.Path:
-    """The map file meant by a fleet's (or node's) ``map`` value.
-
-    An existing file path (absolute, or relative to ``base_dir``) wins;
-    otherwise the value is a shipped map name (``"warehouse"``).
-
-    Raises
-    ------
-    MapError
-        When it is neither.
-    """
-    s = str(value)
-    p = pathlib.Path(s).expanduser()
-    if not p.is_absolute() and base_dir is not None:
-        p = base_dir / p
-    if p.is_file():
-        return p.resolve()
-    if pathlib.Path(s).is_absolute() or s.startswith("."):
-        raise MapError(f"map file {str(p)!r} does not exist")
-    try:
-        return package_map(s)
-    except MapError as exc:
-        raise MapError(f"{s!r} is neither a map file (looked for {str(p)!r}) nor a shipped map: {exc}") from None
 
 
 def _check_point(grid, xy, key: str, what: str) -> None:

@@ -29,6 +29,7 @@ __all__ = [
     "LoadedMap",
     "Scenario",
     "load_map",
+    "resolve_map",
     "load_nav2_map",
     "load_movingai_map",
     "load_scenarios",
@@ -446,23 +447,43 @@ def load_scenarios(path) -> list[Scenario]:
 
 
 # ------------------------------------------------------------------ dispatch
-def load_map(path) -> LoadedMap:
-    """Load a map by extension: ``.yaml``/``.yml`` (Nav2) or ``.map`` (Moving AI).
+def resolve_map(value, base_dir: pathlib.Path | None = None) -> pathlib.Path:
+    """The map file meant by a map argument, parameter or fleet-file value.
 
-    ``path`` may also name a shipped map (``"warehouse"``, see :func:`package_map`)
-    when no such file exists.
+    An existing file path (absolute, or relative to ``base_dir`` when given,
+    else to the working directory) wins; otherwise the value names a shipped
+    map (``"warehouse"``, see :func:`package_map`).
 
     Raises
     ------
     MapError
-        For any other extension or a malformed file.
+        When it is neither.
     """
-    p = pathlib.Path(path)
-    if not p.exists() and not p.is_absolute():
-        try:
-            p = package_map(str(path))
-        except MapError:
-            pass
+    s = str(value)
+    p = pathlib.Path(s).expanduser()
+    if not p.is_absolute() and base_dir is not None:
+        p = pathlib.Path(base_dir) / p
+    if p.is_file():
+        return p.resolve()
+    if pathlib.Path(s).is_absolute() or s.startswith("."):
+        raise MapError(f"map file {str(p)!r} does not exist")
+    try:
+        return package_map(s)
+    except MapError as exc:
+        raise MapError(f"{s!r} is neither a map file (looked for {str(p)!r}) nor a shipped map: {exc}") from None
+
+
+def load_map(path) -> LoadedMap:
+    """Load a map by extension: ``.yaml``/``.yml`` (Nav2) or ``.map`` (Moving AI).
+
+    ``path`` may also name a shipped map (``"warehouse"``): see :func:`resolve_map`.
+
+    Raises
+    ------
+    MapError
+        For a missing file, any other extension or a malformed file.
+    """
+    p = resolve_map(path)
     ext = p.suffix.lower()
     if ext in (".yaml", ".yml"):
         return load_nav2_map(p)

@@ -50,31 +50,13 @@ from agv_fleet.conversions import (
 )
 from agv_fleet.qos import LATCHED, STATE, STATUS
 from formation_planner.errors import ErrorCode, MapError, ParameterError, PlanningError
-from formation_planner.maps import load_map, package_map
+from formation_planner.maps import load_map
 from formation_planner.planning import PLANNERS, PlanResult, plan
 
-__all__ = ["PlannerNode", "main", "resolve_map_parameter"]
+__all__ = ["PlannerNode", "main"]
 
 _ACO = ("aco", "aco-goal", "apf-aco", "geodesic-aco")
 _INT_MAX = 2**31 - 1
-
-
-def resolve_map_parameter(value: str):
-    """Path of the map named by ``map_yaml``: an existing file, else a shipped map name.
-
-    Raises
-    ------
-    MapError
-        When it is neither (the message names both attempts).
-    """
-    import pathlib
-
-    p = pathlib.Path(value).expanduser()
-    if p.is_file():
-        return p
-    if p.is_absolute() or value.startswith(".") or p.suffix:
-        raise MapError(f"map file {value!r} does not exist")
-    return package_map(value)
 
 
 def _desc(text: str, *, read_only: bool = False, fmin=None, fmax=None, imin=None, imax=None,
@@ -162,8 +144,7 @@ class PlannerNode(Node):
         self._goal = self._config.pop("goal")
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        src = resolve_map_parameter(str(self.get_parameter("map_yaml").value))
-        self._loaded = load_map(src)
+        self._loaded = load_map(str(self.get_parameter("map_yaml").value))
         allow_unknown = bool(self.get_parameter("allow_unknown").value)
         radius = float(self.get_parameter("inflation_radius").value)
         self._grid = self._loaded.grid(allow_unknown=allow_unknown).inflate(radius)
@@ -184,7 +165,8 @@ class PlannerNode(Node):
         self._worker = threading.Thread(target=self._work, name="planner-worker", daemon=True)
         self._worker.start()
         self.get_logger().info(
-            f"map {src} ({self._grid.width} x {self._grid.height} cells of {self._grid.resolution:g} m, "
+            f"map {self._loaded.source} ({self._grid.width} x {self._grid.height} cells "
+            f"of {self._grid.resolution:g} m, "
             f"inflated by {radius:g} m); planner {self._config['planner']}; leader odometry /{self._leader}/odom")
         if self._goal is not None:
             self._request(self._goal, "goal parameter")

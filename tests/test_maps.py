@@ -291,8 +291,16 @@ def test_missing_yaml_file(tmp_path):
 
 
 def test_unknown_extension(tmp_path):
+    (tmp_path / "map.txt").write_text("not a map\n")
     with pytest.raises(MapError, match="unknown map format"):
         load_map(tmp_path / "map.txt")
+
+
+def test_missing_file_is_named(tmp_path):
+    with pytest.raises(MapError, match="does not exist"):
+        load_map(tmp_path / "missing.yaml")
+    with pytest.raises(MapError, match="neither a map file"):
+        load_map("no-such-shipped-map")
 
 
 # ---------------------------------------------------------------- Moving AI

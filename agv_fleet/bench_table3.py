@@ -34,7 +34,15 @@ MAPS = (
      "14.7286 @29", "14.4854 @14"),
     ("classic-20x20", "benchmarks/paper/classic-20x20.map", (0.5, 19.5), (19.5, 0.5), "-", "-"),
 )
-PLANNERS = ("aco", "aco-goal", "apf-aco")
+#: (row label, planner, AcoParams overrides). "apf-aco-rules" is apf-aco with
+#: the geometric shortening of ant paths switched off: the paper's Eqs. 16-19
+#: alone, so that what the shortening adds is measured, not assumed.
+PLANNERS = (
+    ("aco", "aco", {}),
+    ("aco-goal", "aco-goal", {}),
+    ("apf-aco", "apf-aco", {}),
+    ("apf-aco-rules", "apf-aco", {"improve": False}),
+)
 SWEEPS = (("alpha", (0.0, 0.5, 1.0, 2.0, 4.0)), ("beta", (0.0, 3.0, 6.0, 7.0, 10.0)),
           ("rho", (0.1, 0.3, 0.5, 0.7, 0.9)))
 
@@ -46,7 +54,7 @@ def _progress(msg: str) -> None:
 def _table3(seeds: int, out: pathlib.Path) -> dict:
     rows = []
     runs: dict = {}
-    hdr = (f"{'map':14s} {'planner':9s} {'optimum':>8s} {'best':>8s} {'mean':>8s} {'std':>7s} "
+    hdr = (f"{'map':14s} {'planner':13s} {'optimum':>8s} {'best':>8s} {'mean':>8s} {'std':>7s} "
            f"{'hit opt':>8s} {'med it':>6s} {'med t/s':>8s}  paper")
     print("Table 3 (Table 2 parameters: M=30, N_max=50, alpha=1, beta=6, rho=0.1, Q=10)")
     print(hdr)
@@ -55,19 +63,20 @@ def _table3(seeds: int, out: pathlib.Path) -> dict:
         grid = load_map(package_map(rel)).grid()
         a, b = check_query(grid, s, g)
         opt = grid.path_length_cells(astar(grid, a, b).cells) * grid.resolution
-        for name in PLANNERS:
+        for name, planner, overrides in PLANNERS:
             _progress(f"table3: {label} {name} ({seeds} seeds)")
-            res = [plan(grid, s, g, name, seed=k) for k in range(seeds)]
+            params = dataclasses.replace(AcoParams(), **overrides)
+            res = [plan(grid, s, g, planner, params=params, seed=k) for k in range(seeds)]
             bad = [r for r in res if not r.ok]
             if bad:
-                print(f"{label:14s} {name:9s} {len(bad)} failures: {bad[0].message}")
+                print(f"{label:14s} {name:13s} {len(bad)} failures: {bad[0].message}")
             ok = [r for r in res if r.ok]
             lens = np.array([r.length_m for r in ok])
             its = np.array([r.best_iteration for r in ok])
             ts = np.array([r.time_s for r in res])
             hit = int(np.sum(np.abs(lens - opt) < 1e-6))
-            paper = paper_aco if name == "aco" else (paper_apf if name == "apf-aco" else "-")
-            print(f"{label:14s} {name:9s} {opt:8.4f} {lens.min():8.4f} {lens.mean():8.4f} "
+            paper = {"aco": paper_aco, "apf-aco": paper_apf, "apf-aco-rules": paper_apf}.get(name, "-")
+            print(f"{label:14s} {name:13s} {opt:8.4f} {lens.min():8.4f} {lens.mean():8.4f} "
                   f"{lens.std():7.4f} {hit:>3d}/{seeds:<4d} {np.median(its):6.1f} "
                   f"{np.median(ts):8.4f}  {paper}")
             runs[(label, name)] = (grid, ok)
@@ -101,11 +110,11 @@ def _figures(runs: dict, out: pathlib.Path) -> list[pathlib.Path]:
 
     written = []
     labels = sorted({k[0] for k in runs}, key=[m[0] for m in MAPS].index)
-    colours = {"aco": "tab:red", "aco-goal": "tab:orange", "apf-aco": "tab:blue"}
+    colours = {"aco": "tab:red", "aco-goal": "tab:orange", "apf-aco": "tab:blue", "apf-aco-rules": "tab:green"}
     for label in labels:
         fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(10, 4.5))
         grid = None
-        for name in PLANNERS:
+        for name, *_ in PLANNERS:
             grid, ok = runs[(label, name)]
             if not ok:
                 continue

@@ -35,6 +35,10 @@ ROWS = [
     ("geodesic-aco", "geodesic-aco", False),
 ]
 STOCHASTIC = {"aco", "aco-goal", "apf-aco", "geodesic-aco"}
+#: Rows too slow for every pair: classical ACO with the literal Eq. 13
+#: heuristic wanders (each ant may take up to 4 x free-cells steps), so it
+#: runs on the first ``--slow-pairs`` scenario pairs only (the table says so).
+SLOW = {"aco"}
 
 #: Corner-to-corner queries in Moving AI (column, row), row 0 at the top, with
 #: the optimum quoted in the shared data README (checked against A* here).
@@ -104,13 +108,18 @@ def _pct(a, p) -> float:
     return float(np.percentile(a, p)) if len(a) else float("nan")
 
 
-def run_quality(queries: list[Query], seeds: list[int], rows, progress) -> dict:
-    """Run every planner row on every query; returns {(map group, label): Tally}."""
+def run_quality(queries: list[Query], seeds: list[int], rows, progress, slow_pairs: int) -> dict:
+    """Run every planner row on every query (rows in :data:`SLOW` on the first
+    ``slow_pairs`` scenario pairs and the corner queries); returns
+    {(map group, label): Tally}."""
     out: dict[tuple[str, str], Tally] = {}
-    total = len(rows) * len(queries)
+    scen = [q for q in queries if q.map_name == "random-32-32-10"]
+    corners = [q for q in queries if q.map_name != "random-32-32-10"]
+    todo = [(row, scen[:slow_pairs] + corners if row[0] in SLOW else queries) for row in rows]
+    total = sum(len(qs) for _, qs in todo)
     done = 0
-    for label, name, smooth in rows:
-        for q in queries:
+    for (label, name, smooth), qs in todo:
+        for q in qs:
             group = q.map_name
             t = out.setdefault((group, label), Tally())
             for seed in seeds if name in STOCHASTIC else [0]:
@@ -234,6 +243,8 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of ``agv-fleet bench planners``."""
     p = argparse.ArgumentParser(prog="agv-fleet bench planners", description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=3, help="seeds per stochastic planner (default 3)")
+    p.add_argument("--slow-pairs", type=int, default=50,
+                   help="scenario pairs for the slow classical aco row (default 50)")
     p.add_argument("--pairs", type=int, default=None, help="use only the first N scenario pairs (default all 461)")
     p.add_argument("--sizes", default="10,20,40,80,160,256", help="map sizes of the scaling run")
     p.add_argument("--scaling-seeds", type=int, default=3)
@@ -258,7 +269,7 @@ def main(argv: list[str] | None = None) -> int:
     result: dict = {"seeds": list(range(args.seeds))}
     if not args.skip_quality:
         queries = build_queries(args.pairs)
-        table = run_quality(queries, list(range(args.seeds)), rows, progress)
+        table = run_quality(queries, list(range(args.seeds)), rows, progress, args.slow_pairs)
         result["quality"] = print_quality(table, queries)
     if not args.skip_scaling:
         sizes = [int(s) for s in args.sizes.split(",")]

@@ -1,0 +1,448 @@
+"""``agv-fleet demo``: the warehouse case of the paper (Figs. 8-9), headless.
+
+Brings the fleet up with :class:`agv_fleet.bringup.FleetProcessGroup` (every
+node its own process: simulator, planner, one formation node per AGV) in
+lock-step, runs a monitor node in this process (every ``/<agv>/odom``,
+``/leader_path``, ``/diagnostics``) until the formation has arrived or a
+sim-time timeout, stops everything and writes to ``--out``:
+
+* ``summary.json`` (keys documented in :data:`SUMMARY_KEYS`);
+* ``trajectory.png``: map, planned path, every AGV's trajectory, formation
+  snapshots;
+* ``formation_error.png``: each follower's formation error over time.
+
+Formation error of a follower at a step: the distance between its position
+and its desired slot around the leader's *actual* pose, ``|x_i - (x_L +
+R(yaw_L) p_i)|`` (:func:`formation_control.consensus.formation_error`).
+
+Arrival: the leader within ``xy_goal_tolerance`` of its goal, every follower
+within the same tolerance of its slot, every AGV stopped (``|v| < 0.02`` m/s,
+``|omega| < 0.05`` rad/s). Exit status 0 only if the formation arrived with no
+collision; 1 otherwise; 2 for a bad fleet file.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import pathlib
+import sys
+import time
+
+import numpy as np
+
+__all__ = ["main", "run_demo", "SUMMARY_KEYS", "DEFAULT_FLEET"]
+
+#: The shipped fleet file of the paper's AGV case.
+DEFAULT_FLEET = pathlib.Path(__file__).resolve().parent / "fleets" / "warehouse.yaml"
+
+#: What each key of summary.json means.
+SUMMARY_KEYS = {
+    "goal_reached": "leader at its goal and every follower in its slot (within xy_goal_tolerance), all stopped",
+    "collisions": "collisions reported by the simulator on /diagnostics",
+    "planner": "planner name reported by the planner node",
+    "path_length_m": "length of the published /leader_path",
+    "planning_time_s": "planner's own time for the plan (from its /diagnostics)",
+    "formation_rms_error_m": "RMS over followers and steps of |x_i - (x_L + R(yaw_L) p_i)|",
+    "formation_max_error_m": "max over followers and steps of the same error",
+    "formation_rms_error_after_10s_m": "the same RMS, steps after t = 10 s (start transient excluded)",
+    "formation_final_error_m": "each follower's error at the last step",
+    "sim_time_s": "sim time at the end",
+    "wall_time_s": "wall time of the whole demo, process start-up included",
+    "wall_run_s": "wall time from the first odometry to the end",
+    "steps": "simulator steps observed (leader odometry messages)",
+    "steps_per_s": "steps / wall_run_s",
+    "real_time_factor": "sim_time_s / wall_run_s",
+    "arrival_s": "per AGV: first sim time at which it met its arrival tolerance",
+    "min_wall_clearance_m": "smallest distance from any AGV's disc to an occupied cell",
+    "min_agv_distance_m": "smallest centre distance between two AGVs",
+    "error_definition": "text of the formation error definition",
+}
+
+STOP_V, STOP_OMEGA = 0.02, 0.05
+
+
+def _parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="agv-fleet demo", description=__doc__.split("\n\n")[0])
+    p.add_argument("--fleet", default=str(DEFAULT_FLEET), help="fleet YAML (default: the shipped warehouse case)")
+    p.add_argument("--out", default="out/demo", help="output directory (default out/demo)")
+    p.add_argument("--timeout", type=float, default=300.0, metavar="SIM_SECONDS",
+                   help="give up after this much sim time (default 300)")
+    p.add_argument("--wall-timeout", type=float, default=600.0, metavar="SECONDS",
+                   help="give up after this much wall time (default 600)")
+    p.add_argument("--domain-id", type=int, default=None,
+                   help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else derived from the process id)")
+    p.add_argument("--progress", type=float, default=10.0, metavar="SIM_SECONDS",
+                   help="sim seconds between progress lines (default 10)")
+    p.add_argument("--verbose", action="store_true", help="echo the nodes' output")
+    return p
+
+
+class _Monitor:
+    """Subscriptions and recorded data of the demo's monitor node."""
+
+    def __init__(self, node, fleet) -> None:
+        from diagnostic_msgs.msg import DiagnosticArray
+        from nav_msgs.msg import Odometry, Path
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+        from agv_fleet.qos import LATCHED, STATUS
+
+        # deep queue: the monitor must not drop a step while it computes
+        deep = QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE)
+
+        self.node = node
+        self.names = fleet.names
+        self.n = len(self.names)
+        self.leader = self.names.index(fleet.leader.name)
+        self.slots = np.array([a.slot for a in fleet.agvs], dtype=float)
+        self.goal = np.array(fleet.leader.goal[:2], dtype=float)
+        self.tol = float(fleet.control.get("xy_goal_tolerance", 0.25))
+        self._partial: dict[int, np.ndarray] = {}
+        self.t_rows: list[float] = []
+        self.rows: list[np.ndarray] = []  # (n, 5) per complete step
+        self.path = None
+        self.planner = None
+        self.path_length = None
+        self.planning_time = None
+        self.collisions: list[dict] = []
+        self.arrival = {n: None for n in self.names}
+        self.first_wall = None
+        for i, name in enumerate(self.names):
+            node.create_subscription(Odometry, f"/{name}/odom", self._odom_cb(i), deep)
+        node.create_subscription(Path, "/leader_path", self._on_path, LATCHED)
+        node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, STATUS)
+
+    def _odom_cb(self, i: int):
+        from agv_fleet.conversions import MessageError, odometry_to_arrays
+
+        def cb(msg) -> None:
+            try:
+                pose, vel, t = odometry_to_arrays(msg)
+            except MessageError:
+                return
+            if self.first_wall is None:
+                self.first_wall = time.monotonic()
+            key = round(t * 1e6)  # the stamp in microseconds identifies the step
+            row = self._partial.get(key)
+            if row is None:
+                row = self._partial[key] = np.full((self.n, 5), np.nan)
+            row[i, :3] = pose
+            row[i, 3:] = vel
+            if not np.isnan(row[:, 0]).any():  # every AGV's odometry of this step is in
+                del self._partial[key]
+                if not self.t_rows or t > self.t_rows[-1] + 1e-9:
+                    self.t_rows.append(t)
+                    self.rows.append(row)
+                    self._check_arrival(t)
+                for old in [k for k in self._partial if k < key]:  # incomplete older steps: drop
+                    del self._partial[old]
+
+        return cb
+
+    def _on_path(self, msg) -> None:
+        from agv_fleet.conversions import MessageError, path_to_array
+
+        try:
+            self.path = path_to_array(msg)
+        except MessageError:
+            return
+
+    def _on_diag(self, msg) -> None:
+        for st in msg.status:
+            vals = {kv.key: kv.value for kv in st.values}
+            if st.name == "agv_sim: collision":
+                self.collisions.append({"message": st.message, **vals})
+            elif st.name.endswith(": global path") and st.level in (0, b"\x00"):
+                self.planner = vals.get("planner")
+                self.path_length = float(vals["length_m"]) if "length_m" in vals else None
+                self.planning_time = float(vals["time_s"]) if "time_s" in vals else None
+
+    def errors(self, row: np.ndarray) -> np.ndarray:
+        from formation_control.consensus import formation_error
+
+        e = formation_error(row[self.leader, :3], row[:, :2], self.slots)
+        return np.hypot(e[:, 0], e[:, 1])
+
+    def _check_arrival(self, t: float) -> None:
+        row = self.rows[-1]
+        err = self.errors(row)
+        dist = float(np.hypot(*(row[self.leader, :2] - self.goal)))
+        lead = self.names[self.leader]
+        if self.arrival[lead] is None and dist <= self.tol:
+            self.arrival[lead] = t
+        if self.arrival[lead] is not None:
+            for i, name in enumerate(self.names):
+                if i != self.leader and self.arrival[name] is None and err[i] <= self.tol:
+                    self.arrival[name] = t
+
+    def status(self) -> tuple[float, float, float, bool]:
+        """(sim time, leader distance to goal, max follower error, arrived)."""
+        if not self.rows:
+            return 0.0, math.nan, math.nan, False
+        row = self.rows[-1]
+        err = self.errors(row)
+        err[self.leader] = 0.0
+        dist = float(np.hypot(*(row[self.leader, :2] - self.goal)))
+        stopped = bool(np.all(np.abs(row[:, 3]) < STOP_V) and np.all(np.abs(row[:, 4]) < STOP_OMEGA))
+        arrived = dist <= self.tol and bool(np.all(err <= self.tol)) and stopped
+        return self.t_rows[-1], dist, float(err.max()), arrived
+
+
+def _clearances(grid, traj: np.ndarray, radius: float) -> tuple[float, float]:
+    """(min disc-to-occupied-cell distance, min AGV centre distance) over a
+    trajectory array (steps, n, 2)."""
+    xy = traj.reshape(-1, 2)
+    occ = np.argwhere(grid.occupied)
+    wall = math.inf
+    if occ.size:
+        res = grid.resolution
+        lo = grid.origin + occ[:, ::-1] * res
+        for chunk in np.array_split(xy, max(1, xy.shape[0] // 2000)):
+            dx = np.maximum(np.maximum(lo[None, :, 0] - chunk[:, None, 0], chunk[:, None, 0] - lo[None, :, 0] - res), 0)
+            dy = np.maximum(np.maximum(lo[None, :, 1] - chunk[:, None, 1], chunk[:, None, 1] - lo[None, :, 1] - res), 0)
+            wall = min(wall, float(np.sqrt(dx * dx + dy * dy).min()) - radius)
+    n = traj.shape[1]
+    agv = math.inf
+    for i in range(n):
+        for j in range(i + 1, n):
+            agv = min(agv, float(np.hypot(*(traj[:, i] - traj[:, j]).T).min()))
+    return wall, agv
+
+
+def _plots(out: pathlib.Path, grid, mon: _Monitor, times: np.ndarray, traj: np.ndarray, err: np.ndarray) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(8, 8))
+    x0, y0 = grid.origin
+    ext = [x0, x0 + grid.width * grid.resolution, y0, y0 + grid.height * grid.resolution]
+    ax.imshow(grid.occupied, origin="lower", extent=ext, cmap="Greys", vmin=0, vmax=1.5, interpolation="nearest")
+    if mon.path is not None:
+        ax.plot(mon.path[:, 0], mon.path[:, 1], "k--", lw=1.2, label="planned path (leader)")
+    colours = ["tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:brown"]
+    for i, name in enumerate(mon.names):
+        c = colours[i % len(colours)]
+        role = "leader" if i == mon.leader else "follower"
+        ax.plot(traj[:, i, 0], traj[:, i, 1], "-", color=c, lw=1.2, label=f"{name} ({role})")
+        ax.plot(traj[0, i, 0], traj[0, i, 1], "o", color=c, ms=5)
+        ax.plot(traj[-1, i, 0], traj[-1, i, 1], "s", color=c, ms=5)
+    if len(times):
+        for k in np.linspace(0, len(times) - 1, 8).astype(int):
+            ax.plot(traj[k, :, 0], traj[k, :, 1], "-", color="0.4", lw=0.6)
+    ax.plot(*mon.goal, "k*", ms=12, label="goal")
+    ax.set_xlim(ext[0], ext[1])
+    ax.set_ylim(ext[2], ext[3])
+    ax.set_aspect("equal")
+    ax.set_xlabel("x (m)")
+    ax.set_ylabel("y (m)")
+    ax.set_title("Warehouse formation: planned path and AGV trajectories")
+    ax.legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(out / "trajectory.png", dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(8, 3.5))
+    for i, name in enumerate(mon.names):
+        if i != mon.leader:
+            ax.plot(times, err[:, i], label=name)
+    ax.axhline(mon.tol, color="k", ls=":", lw=0.8, label="arrival tolerance")
+    ax.set_xlabel("sim time (s)")
+    ax.set_ylabel("formation error (m)")
+    ax.set_title("Follower distance to its slot around the leader")
+    ax.legend(fontsize=8)
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "formation_error.png", dpi=110)
+    plt.close(fig)
+
+
+def _wait_for_monitor(specs, fleet) -> None:
+    """Make the simulator wait, before its first step, until every odom
+    topic also has this monitor as a subscriber (so no step goes unrecorded):
+    sets ``odom_subscribers`` = own node + graph listeners + planner (leader)
+    + monitor in the simulator's parameters file."""
+    import yaml
+
+    sim = next(s for s in specs if s.name == "agv_sim")
+    doc = yaml.safe_load(pathlib.Path(sim.params_file).read_text(encoding="utf-8"))
+    counts = []
+    for a in fleet.agvs:
+        listeners = sum(1 for r, senders in fleet.graph.items() if a.name in senders)
+        counts.append(1 + listeners + (1 if a.role == "leader" else 0) + 1)
+    next(iter(doc.values()))["ros__parameters"]["odom_subscribers"] = counts
+    pathlib.Path(sim.params_file).write_text(yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
+
+
+def _planner_from_log(path: pathlib.Path) -> tuple[str | None, float | None]:
+    """(planner name, planning time s) from the planner's log line, a
+    fallback when its /diagnostics report was published before the monitor
+    was matched."""
+    import re
+
+    try:
+        text = path.read_text(errors="replace")
+    except OSError:
+        return None, None
+    m = re.search(r"\]: (\S+): path of [\d.]+ m .* in ([\d.]+) ms", text)
+    return (m.group(1), float(m.group(2)) / 1000.0) if m else (None, None)
+
+
+def run_demo(fleet_path, out, *, timeout_s: float = 300.0, wall_timeout_s: float = 600.0,
+             domain_id: int | None = None, progress_s: float = 10.0, verbose: bool = False,
+             stream=sys.stdout) -> dict:
+    """Run the demo and write its outputs; returns the summary dict.
+
+    Raises
+    ------
+    agv_fleet.fleet.FleetError
+        For an invalid fleet file (nothing is started).
+    """
+    import tempfile
+
+    import rclpy
+    from rclpy.context import Context
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    from agv_fleet.bringup import FleetProcessGroup, fleet_env
+    from agv_fleet.fleet import load_fleet, node_commands
+    from formation_planner.maps import load_map
+
+    wall0 = time.monotonic()
+    fleet = load_fleet(fleet_path)
+    out = pathlib.Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    if domain_id is None:
+        domain_id = int(os.environ.get("ROS_DOMAIN_ID") or (1 + os.getpid() % 101))
+    env = fleet_env(domain_id)
+    say = (lambda s: print(s, file=stream, flush=True)) if stream is not None else (lambda s: None)  # noqa: T201
+    workdir = tempfile.mkdtemp(prefix="agv-demo-")
+    specs = node_commands(fleet, workdir, env=env)
+    _wait_for_monitor(specs, fleet)
+    ctx = Context()
+    os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
+    rclpy.init(context=ctx, domain_id=domain_id)
+    node = rclpy.create_node("demo_monitor", context=ctx,
+                             parameter_overrides=[Parameter("use_sim_time", value=True)])
+    mon = _Monitor(node, fleet)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(node)
+    group = FleetProcessGroup(specs, stream=stream if verbose else None, log_dir=out / "logs", grace_s=5.0)
+    say(f"[demo] {len(specs)} node processes, domain {domain_id}, fleet {fleet_path}")
+    reason = "timeout"
+    died: list = []
+    try:
+        group.start()
+        next_print = 0.0
+        while True:
+            ex.spin_once(timeout_sec=0.05)
+            t, dist, emax, arrived = mon.status()
+            if t >= next_print and mon.rows:
+                next_print = t + progress_s
+                say(f"[demo] t={t:6.1f} s  leader to goal {dist:6.2f} m  max formation error {emax:5.2f} m  "
+                    f"(wall {time.monotonic() - wall0:5.1f} s)")
+            if arrived:
+                reason = "arrived"
+                break
+            if t >= timeout_s:
+                reason = f"sim-time timeout ({timeout_s:g} s)"
+                break
+            if time.monotonic() - wall0 > wall_timeout_s:
+                reason = f"wall-time timeout ({wall_timeout_s:g} s)"
+                break
+            died = group.poll()
+            if died:
+                reason = f"node process exited: {died}"
+                break
+        for _ in range(5):  # collect in-flight diagnostics
+            ex.spin_once(timeout_sec=0.02)
+    finally:
+        wall_end_run = time.monotonic()
+        group.stop()
+        ex.shutdown()
+        node.destroy_node()
+        ctx.try_shutdown()
+    wall_total = time.monotonic() - wall0
+
+    times = np.array(mon.t_rows)
+    rows = np.array(mon.rows).reshape(-1, mon.n, 5)
+    err = np.array([mon.errors(r) for r in rows]).reshape(-1, mon.n)
+    foll = [i for i in range(mon.n) if i != mon.leader]
+    ef = err[:, foll]
+    late = ef[times > 10.0] if len(times) else ef
+    grid = load_map(fleet.map_yaml).grid()
+    radius = float(fleet.sim.get("radius", 0.3))
+    wall_c, agv_c = _clearances(grid, rows[:, :, :2], radius) if len(rows) else (math.nan, math.nan)
+    t_end = float(times[-1]) if len(times) else 0.0
+    run_s = wall_end_run - mon.first_wall if mon.first_wall is not None else math.nan
+    n_steps = len(times)
+
+    if mon.planner is None:
+        mon.planner, mon.planning_time = _planner_from_log(out / "logs" / "planner.log")
+    if mon.path_length is None and mon.path is not None and len(mon.path) > 1:
+        mon.path_length = float(np.sum(np.hypot(*np.diff(mon.path, axis=0).T)))
+
+    def r6(v):
+        return None if v is None or not np.isfinite(v) else round(float(v), 4)
+
+    summary = {
+        "goal_reached": reason == "arrived",
+        "end_reason": reason,
+        "collisions": len(mon.collisions),
+        "collision_reports": mon.collisions,
+        "planner": mon.planner,
+        "path_length_m": r6(mon.path_length),
+        "planning_time_s": r6(mon.planning_time),
+        "formation_rms_error_m": r6(float(np.sqrt(np.mean(ef ** 2)))) if ef.size else None,
+        "formation_max_error_m": r6(float(ef.max())) if ef.size else None,
+        "formation_rms_error_after_10s_m": r6(float(np.sqrt(np.mean(late ** 2)))) if late.size else None,
+        "formation_final_error_m": {mon.names[i]: r6(float(err[-1, i])) for i in foll} if len(err) else {},
+        "sim_time_s": r6(t_end),
+        "wall_time_s": r6(wall_total),
+        "wall_run_s": r6(run_s),
+        "steps": n_steps,
+        "steps_per_s": r6(n_steps / run_s) if run_s and np.isfinite(run_s) else None,
+        "real_time_factor": r6(t_end / run_s) if run_s and np.isfinite(run_s) else None,
+        "arrival_s": {k: r6(v) for k, v in mon.arrival.items()},
+        "final_poses": {n: [r6(v) for v in rows[-1, i, :3]] for i, n in enumerate(mon.names)} if len(rows) else {},
+        "min_wall_clearance_m": r6(wall_c),
+        "min_agv_distance_m": r6(agv_c),
+        "fleet": str(fleet_path),
+        "domain_id": domain_id,
+        "error_definition": "for each follower i: |x_i - (x_leader + R(yaw_leader) slot_i)|, slot_i in the "
+                            "leader's body frame; RMS/max over followers and monitor steps",
+        "keys": SUMMARY_KEYS,
+    }
+    (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    np.savez_compressed(out / "trajectory.npz", t=times, odom=rows, names=np.array(mon.names))
+    if len(rows):
+        _plots(out, grid, mon, times, rows, err)
+    ok = summary["goal_reached"] and summary["collisions"] == 0
+    say(f"[demo] {'ARRIVED' if ok else 'FAILED'} ({reason}): sim {t_end:.1f} s in {wall_total:.1f} s wall "
+        f"({summary['steps_per_s']} steps/s), collisions {summary['collisions']}, path "
+        f"{summary['path_length_m']} m by {summary['planner']}, formation error rms "
+        f"{summary['formation_rms_error_m']} m / max {summary['formation_max_error_m']} m; outputs in {out}")
+    return summary
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``agv-fleet demo`` entry point; returns the exit code."""
+    from agv_fleet.fleet import FleetError
+
+    args = _parser().parse_args(argv)
+    try:
+        summary = run_demo(args.fleet, args.out, timeout_s=args.timeout, wall_timeout_s=args.wall_timeout,
+                           domain_id=args.domain_id, progress_s=args.progress, verbose=args.verbose)
+    except FleetError as exc:
+        print(f"agv-fleet demo: {exc}", file=sys.stderr)  # noqa: T201
+        return 2
+    return 0 if summary["goal_reached"] and summary["collisions"] == 0 else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,495 @@
+"""ROS 2 node ``agv_sim``: the fleet simulator (thin layer over
+:mod:`agv_sim.kinematics`).
+
+Publishes ``/clock`` (rosgraph_msgs/Clock), ``/<agv>/odom``
+(nav_msgs/Odometry, frame ``map``, child ``<agv>/base_link``) and
+``/diagnostics``; subscribes ``/<agv>/cmd_vel`` (geometry_msgs/Twist).
+Every step calls :func:`agv_sim.kinematics.step` once; that is the only
+algorithm here.
+
+Modes
+-----
+``lockstep`` (default)
+    At step k the node publishes ``/clock = t_k`` and then every AGV's
+    odometry stamped ``t_k``, then waits for one ``cmd_vel`` from every live
+    AGV. The step is advanced *inside the callback of the last command that
+    completes the step* (no thread, no sleep, no timer tick between the last
+    answer and the next publish), so the fleet runs as fast as the nodes
+    answer. A steady-clock watchdog timer advances the step anyway when
+    ``lockstep_timeout`` wall seconds pass without every answer; the missing
+    AGVs keep their last command, which ages and brakes them once it is
+    older than ``cmd_timeout`` seconds of sim time. An AGV that misses
+    ``dead_after_steps`` consecutive steps is marked dead (no longer waited
+    for, braked, reported on /diagnostics); its next command revives it.
+``realtime``
+    A steady-clock timer steps every ``dt / real_time_factor`` wall seconds
+    with whatever commands have arrived.
+
+A command that is not finite (NaN/Inf in any Twist field) is dropped: it
+counts as the AGV's answer for the step but the AGV brakes
+(``kinematics.step`` treats the NaN row as no command). Collisions are logged
+(WARN: which AGV, what it hit, where, when) and reported on /diagnostics.
+
+Start-up waits up to ``wait_for_agents`` wall seconds for every AGV's
+``cmd_vel`` publisher and ``odom`` subscriber to be matched before the first
+publish, so that no node misses step 0.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import re
+import sys
+import time
+
+import numpy as np
+import rclpy
+import rclpy.logging
+from builtin_interfaces.msg import Time
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import ParameterException, ParameterUninitializedException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock as ClockMsg
+
+from agv_fleet.conversions import MessageError, diagnostic_array, odometry_msg, sec_to_time, twist_to_array
+from agv_fleet.qos import CLOCK, STATE, STATUS
+from agv_sim import kinematics
+from formation_planner.errors import MapError, ParameterError
+
+__all__ = ["SimNode", "SimNodeError", "make_executor", "spin", "main"]
+
+_NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+MODES = ("lockstep", "realtime")
+
+
+class SimNodeError(ParameterError):
+    """The simulator's parameters are invalid (the node refuses to start)."""
+
+
+def _fill_odometry(msg: Odometry, stamp: Time, x: float, y: float, qz: float, qw: float,
+                   v: float, omega: float) -> None:
+    """Update a pre-built Odometry in place (pose in ``map``, body twist).
+
+    This is the in-place twin of :func:`agv_fleet.conversions.odometry_msg`
+    (which builds the message once at start-up); it exists so that a step
+    allocates no messages.
+    """
+    msg.header.stamp = stamp
+    p = msg.pose.pose
+    p.position.x = x
+    p.position.y = y
+    p.orientation.z = qz
+    p.orientation.w = qw
+    msg.twist.twist.linear.x = v
+    msg.twist.twist.angular.z = omega
+
+
+def _desc(text: str, *, read_only: bool = False, lo: float | None = None, hi: float | None = None,
+          ) -> ParameterDescriptor:
+    d = ParameterDescriptor(description=text, read_only=read_only)
+    if lo is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
+    return d
+
+
+class SimNode(Node):
+    """The simulator node (see the module docstring).
+
+    Parameters
+    ----------
+    **kwargs
+        Passed to :class:`rclpy.node.Node` (``context``,
+        ``parameter_overrides``, ``namespace``...).
+
+    Raises
+    ------
+    SimNodeError
+        When a parameter is invalid; the reason is logged first.
+    """
+
+    def __init__(self, **kwargs) -> None:
+        super().__init__("agv_sim", **kwargs)
+        dp = self.declare_parameter
+        dp("map_yaml", "warehouse", _desc("Nav2 map YAML path or shipped map name; '' or 'none' = no walls",
+                                          read_only=True))
+        dp("agents", Parameter.Type.STRING_ARRAY,
+           _desc("AGV names; AGV i lives in namespace /<agents[i]>", read_only=True))
+        dp("start_poses", Parameter.Type.DOUBLE_ARRAY,
+           _desc("flat [x, y, yaw, ...] start pose of every AGV (m, m, rad)", read_only=True))
+        dp("dt", 0.05, _desc("step length (s of sim time)", read_only=True, lo=1e-4, hi=1.0))
+        dp("radius", 0.3, _desc("AGV collision disc radius (m)", read_only=True, lo=0.01, hi=10.0))
+        dp("max_v", 1.0, _desc("max forward speed (m/s)", read_only=True, lo=0.0, hi=100.0))
+        dp("min_v", -0.3, _desc("min (reverse) speed, <= 0 (m/s)", read_only=True, lo=-100.0, hi=0.0))
+        dp("max_omega", 1.5, _desc("max yaw rate (rad/s)", read_only=True, lo=0.0, hi=100.0))
+        dp("max_accel", 1.0, _desc("max linear acceleration (m/s^2)", read_only=True, lo=0.0, hi=1000.0))
+        dp("max_alpha", 3.0, _desc("max angular acceleration (rad/s^2)", read_only=True, lo=0.0, hi=1000.0))
+        dp("cmd_timeout", 0.5, _desc("sim seconds after which an AGV without a new command brakes",
+                                     read_only=True, lo=0.0, hi=1e9))
+        dp("mode", "lockstep", _desc("'lockstep' (advance when every live AGV answered) or 'realtime'",
+                                     read_only=True))
+        dp("real_time_factor", 1.0, _desc("sim seconds per wall second in realtime mode", lo=0.0, hi=1000.0))
+        dp("lockstep_timeout", 0.5, _desc("wall seconds to wait for missing commands of a step", lo=0.0,
+                                          hi=60.0))
+        dp("dead_after_steps", 5, ParameterDescriptor(
+            description="consecutive unanswered steps after which an AGV is no longer waited for"))
+        dp("wait_for_agents", 10.0, _desc("wall seconds to wait at start for every AGV's cmd_vel "
+                                          "publisher and odom subscriber", read_only=True, lo=0.0, hi=3600.0))
+        dp("odom_subscribers", Parameter.Type.INTEGER_ARRAY, ParameterDescriptor(
+            description="per AGV, how many odom subscribers to wait for at start (empty: 1 each)", read_only=True))
+        dp("diagnostics_period", 1.0, _desc("sim seconds between periodic /diagnostics reports",
+                                            lo=0.0, hi=3600.0))
+        try:
+            self._configure()
+        except (ParameterError, MapError, ValueError) as exc:
+            self.get_logger().error(f"refusing to start: {exc}")
+            raise SimNodeError(str(exc)) from None
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+    # ------------------------------------------------------------ set-up
+    def _p(self, name: str):
+        try:
+            return self.get_parameter(name).value
+        except ParameterUninitializedException:
+            return None
+
+    def _configure(self) -> None:
+        agents = list(self._p("agents") or [])
+        if not agents:
+            raise SimNodeError("parameter 'agents' must list at least one AGV name")
+        for a in agents:
+            if not _NAME_RE.match(a):
+                raise SimNodeError(f"parameter 'agents': {a!r} is not a valid ROS name token")
+        if len(set(agents)) != len(agents):
+            raise SimNodeError(f"parameter 'agents' has duplicate names: {agents}")
+        poses = np.asarray(list(self._p("start_poses") or []), dtype=float)
+        if poses.size != 3 * len(agents):
+            raise SimNodeError(f"parameter 'start_poses' must hold 3 numbers (x, y, yaw) per AGV: "
+                               f"{3 * len(agents)} for {len(agents)} agents, got {poses.size}")
+        mode = self._p("mode")
+        if mode not in MODES:
+            raise SimNodeError(f"parameter 'mode' must be one of {MODES}, got {mode!r}")
+        for name in ("real_time_factor", "lockstep_timeout"):
+            v = float(self._p(name))
+            if not (math.isfinite(v) and v > 0.0):
+                raise SimNodeError(f"parameter '{name}' must be a finite number > 0, got {v!r}")
+        if int(self._p("dead_after_steps")) < 1:
+            raise SimNodeError(f"parameter 'dead_after_steps' must be >= 1, got {self._p('dead_after_steps')}")
+        limits = kinematics.AgvLimits(
+            max_v_mps=self._p("max_v"), min_v_mps=self._p("min_v"), max_omega_radps=self._p("max_omega"),
+            max_accel_mps2=self._p("max_accel"), max_alpha_radps2=self._p("max_alpha"))
+        cmd_timeout = float(self._p("cmd_timeout"))
+        self.cfg = kinematics.SimConfig(dt_s=float(self._p("dt")), radius_m=float(self._p("radius")),
+                                        cmd_timeout_s=cmd_timeout if cmd_timeout > 0 else math.inf,
+                                        limits=limits)
+        map_yaml = str(self._p("map_yaml"))
+        self.grid = None
+        if map_yaml.strip() and map_yaml.strip().lower() != "none":
+            from formation_planner.maps import load_map, package_map
+
+            path = map_yaml if (map_yaml.endswith((".yaml", ".yml", ".map")) or "/" in map_yaml) \
+                else package_map(map_yaml)
+            self.grid = load_map(path).grid()
+        self.cmap = kinematics.collision_map_for(self.grid, self.cfg.radius_m) if self.grid is not None else None
+        try:
+            self.state = kinematics.make_state(poses.reshape(-1, 3), check=self.cmap, cfg=self.cfg)
+        except kinematics.SimParameterError as exc:
+            msg = str(exc)
+            for i, a in enumerate(agents):  # name the AGVs instead of indices
+                msg = re.sub(rf"\bAGVs? {i}\b", f"AGV {a}", msg).replace(f"and {i} ", f"and {a} ")
+            raise SimNodeError(f"start poses: {msg}") from None
+
+        self.agents = agents
+        self.mode = mode
+        n = len(agents)
+        self.n = n
+        self.lockstep_timeout = float(self._p("lockstep_timeout"))
+        self.rtf = float(self._p("real_time_factor"))
+        self.dead_after = int(self._p("dead_after_steps"))
+        self.diag_period = float(self._p("diagnostics_period"))
+        self.wait_for_agents = float(self._p("wait_for_agents"))
+        subs = list(self._p("odom_subscribers") or [])
+        if subs and len(subs) != n:
+            raise SimNodeError(f"parameter 'odom_subscribers' must have one entry per agent ({n}), got {len(subs)}")
+        self.min_odom_subs = [int(v) for v in subs] if subs else [1] * n
+
+        # command buffers: last command, sim time it was received, answered flags
+        self._cmd = np.zeros((n, 2))
+        self._cmd_t = np.full(n, -math.inf)
+        self._answered = np.zeros(n, dtype=bool)
+        self._waited = np.zeros(n, dtype=bool)
+        self._missed = np.zeros(n, dtype=np.int64)
+        self._dead = np.zeros(n, dtype=bool)
+        self._n_waiting = 0
+        self._running = False
+        self._stepping = False
+        self._published_wall = 0.0
+        # counters
+        self.n_collisions = 0
+        self.n_invalid_cmds = 0
+        self.n_lockstep_timeouts = 0
+        self.n_steps = 0
+        self.collisions: list[kinematics.Collision] = []
+        self._last_invalid_log = -math.inf
+        self._wall_start = 0.0
+        self._next_diag_t = 0.0
+
+        # one publisher / subscription per AGV, pre-built messages
+        self._clock_pub = self.create_publisher(ClockMsg, "/clock", CLOCK)
+        self._diag_pub = self.create_publisher(type(diagnostic_array("x", "OK", "")), "/diagnostics", STATUS)
+        self._odom_pubs = [self.create_publisher(Odometry, f"/{a}/odom", STATE) for a in agents]
+        self._odom_msgs = [odometry_msg(0.0, 0.0, 0.0, 0.0, 0.0, sec_to_time(0.0), f"{a}/base_link")
+                           for a in agents]
+        self._clock_msg = ClockMsg()
+        self._cmd_subs = [
+            self.create_subscription(Twist, f"/{a}/cmd_vel", self._cmd_callback(i), STATE)
+            for i, a in enumerate(agents)
+        ]
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        if mode == "realtime":
+            period = self.cfg.dt_s / self.rtf
+        else:
+            period = min(0.02, self.lockstep_timeout / 4.0)
+        self._timer = self.create_timer(period, self._on_timer, clock=steady)
+        self._init_wall = time.monotonic()
+        self.get_logger().info(
+            f"{n} AGVs, dt {self.cfg.dt_s} s, mode {mode}, map {map_yaml or '(none)'}; waiting up to "
+            f"{self.wait_for_agents} s for every AGV's cmd_vel publisher and odom subscriber")
+
+    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
+        for p in params:
+            if p.name in ("real_time_factor", "lockstep_timeout", "diagnostics_period"):
+                if p.type_ not in (Parameter.Type.DOUBLE, Parameter.Type.INTEGER):
+                    return SetParametersResult(successful=False, reason=f"{p.name} must be a number")
+                v = float(p.value)
+                if not math.isfinite(v) or v < 0.0 or (v == 0.0 and p.name != "diagnostics_period"):
+                    return SetParametersResult(successful=False, reason=f"{p.name} must be finite and > 0, got {v}")
+            elif p.name == "dead_after_steps":
+                if p.type_ != Parameter.Type.INTEGER or int(p.value) < 1:
+                    return SetParametersResult(successful=False, reason="dead_after_steps must be an integer >= 1")
+        for p in params:
+            if p.name == "real_time_factor":
+                self.rtf = float(p.value)
+                if self.mode == "realtime":
+                    self._timer.timer_period_ns = int(self.cfg.dt_s / self.rtf * 1e9)
+            elif p.name == "lockstep_timeout":
+                self.lockstep_timeout = float(p.value)
+            elif p.name == "diagnostics_period":
+                self.diag_period = float(p.value)
+            elif p.name == "dead_after_steps":
+                self.dead_after = int(p.value)
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------ callbacks
+    def _cmd_callback(self, i: int):
+        def cb(msg: Twist) -> None:
+            self._on_cmd(i, msg)
+
+        return cb
+
+    def _on_cmd(self, i: int, msg: Twist) -> None:
+        try:
+            self._cmd[i] = twist_to_array(msg)
+        except MessageError as exc:
+            self._cmd[i] = math.nan  # kinematics.step brakes a non-finite command
+            self.n_invalid_cmds += 1
+            now = time.monotonic()
+            if now - self._last_invalid_log > 1.0:
+                self._last_invalid_log = now
+                self.get_logger().warning(
+                    f"dropped a non-finite cmd_vel from {self.agents[i]} ({exc}); it brakes "
+                    f"[{self.n_invalid_cmds} dropped so far]")
+        self._cmd_t[i] = self.state.t_s
+        if self._dead[i]:
+            self._dead[i] = False
+            self._missed[i] = 0
+            self.get_logger().info(f"{self.agents[i]} answers again: waiting for it from the next step")
+            self._publish_diag("agv_sim: agent", "OK", f"{self.agents[i]} answers again",
+                               {"agent": self.agents[i]})
+        if self._answered[i]:
+            return
+        self._answered[i] = True
+        if self._waited[i]:
+            self._n_waiting -= 1
+            if self._n_waiting == 0 and self._running and self.mode == "lockstep" and not self._stepping:
+                self._advance()
+
+    def _on_timer(self) -> None:
+        now = time.monotonic()
+        if not self._running:
+            self._try_start(now)
+            return
+        if self.mode == "realtime":
+            self._advance()
+        elif now - self._published_wall > self.lockstep_timeout and not self._stepping:
+            missing = [self.agents[i] for i in np.flatnonzero(self._waited & ~self._answered)]
+            self.n_lockstep_timeouts += 1
+            self.get_logger().debug(f"t={self.state.t_s:.3f}: lock-step timeout, missing {missing}")
+            self._advance()
+
+    def _try_start(self, now: float) -> None:
+        missing = [a for a, s, p, k in zip(self.agents, self._cmd_subs, self._odom_pubs, self.min_odom_subs,
+                                           strict=True)
+                   if s.get_publisher_count() == 0 or p.get_subscription_count() < k]
+        waited = now - self._init_wall
+        if missing and waited < self.wait_for_agents:
+            return
+        if missing:
+            self.get_logger().warning(f"starting after {waited:.1f} s without {missing} (no cmd_vel publisher "
+                                      f"or odom subscriber)")
+        else:
+            self.get_logger().info(f"every AGV is connected after {waited:.2f} s; starting")
+        self._running = True
+        self._wall_start = time.monotonic()
+        self._publish_state()
+
+    # ------------------------------------------------------------ stepping
+    def _advance(self) -> None:
+        """Step the kinematics once with the buffered commands and publish."""
+        self._stepping = True
+        try:
+            if self.mode == "lockstep":
+                missed = self._waited & ~self._answered
+                self._missed[missed] += 1
+                self._missed[self._answered] = 0
+                newly_dead = missed & (self._missed >= self.dead_after) & ~self._dead
+                for i in np.flatnonzero(newly_dead):
+                    self._dead[i] = True
+                    self._cmd_t[i] = -math.inf  # brake it
+                    msg = (f"{self.agents[i]} did not answer {self._missed[i]} consecutive steps: "
+                           f"no longer waited for, braked (t={self.state.t_s:.2f} s)")
+                    self.get_logger().warning(msg)
+                    self._publish_diag("agv_sim: agent", "WARN", msg, {"agent": self.agents[i], "dead": True})
+            age = self.state.t_s - self._cmd_t
+            self.state, cols = kinematics.step(self.state, self._cmd, age, self.cmap, self.cfg)
+            self.n_steps += 1
+            for c in cols:
+                self._report_collision(c)
+            self._publish_state()
+        finally:
+            self._stepping = False
+
+    def _publish_state(self) -> None:
+        st = self.state
+        t = st.t_s
+        stamp = sec_to_time(t)
+        self._clock_msg.clock = stamp
+        self._clock_pub.publish(self._clock_msg)
+        pose = st.pose.tolist()
+        vel = st.vel.tolist()
+        for i in range(self.n):
+            x, y, yaw = pose[i]
+            h = 0.5 * yaw
+            msg = self._odom_msgs[i]
+            _fill_odometry(msg, stamp, x, y, math.sin(h), math.cos(h), vel[i][0], vel[i][1])
+            self._odom_pubs[i].publish(msg)
+        self._answered[:] = False
+        np.logical_not(self._dead, out=self._waited)
+        self._n_waiting = int(self._waited.sum())
+        self._published_wall = time.monotonic()
+        if t >= self._next_diag_t - 1e-9:
+            self._next_diag_t = t + (self.diag_period if self.diag_period > 0 else math.inf)
+            self._periodic_diag()
+
+    def _report_collision(self, c: kinematics.Collision) -> None:
+        self.n_collisions += 1
+        self.collisions.append(c)
+        who = self.agents[c.agv]
+        what = f"AGV {self.agents[c.other]}" if c.other is not None else c.kind.replace("_", " ")
+        msg = f"collision at t={c.t_s:.2f} s: {who} hit {what} at ({c.x_m:.2f}, {c.y_m:.2f}); it is stopped"
+        self.get_logger().warning(msg)
+        self._publish_diag("agv_sim: collision", "ERROR", msg, {
+            "agent": who, "kind": c.kind, "other": self.agents[c.other] if c.other is not None else "",
+            "x": f"{c.x_m:.3f}", "y": f"{c.y_m:.3f}", "t": f"{c.t_s:.3f}"})
+
+    def steps_per_second(self) -> float:
+        """Steps per wall second since the first publish."""
+        el = time.monotonic() - self._wall_start
+        return self.n_steps / el if self._running and el > 0 else 0.0
+
+    def _periodic_diag(self) -> None:
+        st = self.state
+        level = "ERROR" if self.n_collisions else ("WARN" if self._dead.any() else "OK")
+        dead = [self.agents[i] for i in np.flatnonzero(self._dead)]
+        stale = [self.agents[i] for i in np.flatnonzero(st.timed_out)]
+        self._publish_diag("agv_sim", level, f"t={st.t_s:.2f} s, {self.n_steps} steps, "
+                           f"{self.n_collisions} collisions", {
+                               "t": f"{st.t_s:.3f}", "steps": self.n_steps,
+                               "steps_per_s": f"{self.steps_per_second():.1f}",
+                               "collisions": self.n_collisions, "invalid_cmds": self.n_invalid_cmds,
+                               "lockstep_timeouts": self.n_lockstep_timeouts,
+                               "dead": ",".join(dead), "stale_cmd": ",".join(stale),
+                               "stopped": ",".join(self.agents[i] for i in np.flatnonzero(st.stopped))})
+
+    def _publish_diag(self, name: str, level: str, message: str, values: dict) -> None:
+        self._diag_pub.publish(diagnostic_array(name, level, message, values,
+                                                stamp=sec_to_time(self.state.t_s), hardware_id="agv_sim"))
+
+
+def make_executor(kind: str, context=None):
+    """An executor by name: ``"events"`` (rclpy.experimental.EventsExecutor)
+    or ``"single"`` (SingleThreadedExecutor)."""
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+
+        return EventsExecutor(context=context)
+    if kind == "single":
+        return SingleThreadedExecutor(context=context)
+    raise ValueError(f"unknown executor {kind!r}; choose 'events' or 'single'")
+
+
+def spin(executor, context=None) -> None:
+    """Spin until the context shuts down.
+
+    ``EventsExecutor.spin()`` in the Jazzy PyPI wheels never fires timers
+    (measured: a 50 Hz steady timer did not run once in 5 s), while its
+    ``spin_once`` does, so every executor is spun by ``spin_once`` calls.
+    """
+    while rclpy.ok(context=context):
+        executor.spin_once(timeout_sec=0.1)
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the simulator node; returns the exit code (1 for bad parameters).
+
+    Non-ROS options (before ``--ros-args``): ``--executor {events,single}``
+    (default events).
+    """
+    argv = list(sys.argv if args is None else args)
+    from rclpy.utilities import remove_ros_args
+
+    parser = argparse.ArgumentParser(prog="agv-sim-node")
+    parser.add_argument("--executor", choices=("events", "single"), default="events")
+    opts, _ = parser.parse_known_args(remove_ros_args(argv))
+    rclpy.init(args=argv)
+    node = None
+    executor = None
+    try:
+        try:
+            node = SimNode()
+        except SimNodeError:
+            return 1
+        except ParameterException as exc:  # a parameter of the wrong type
+            rclpy.logging.get_logger("SimNode").error(f"refusing to start: {exc}")
+            return 1
+        executor = make_executor(opts.executor)
+        executor.add_node(node)
+        spin(executor)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if executor is not None:
+            executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,107 @@
+"""The formation node in-process (private context), fed fake odometry and a
+fake latched path by a test node; one answer per lock-step odometry."""
+
+from __future__ import annotations
+
+import numpy as np
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry, Path
+from rclpy.parameter import Parameter
+
+from agv_fleet.conversions import array_to_path, odometry_msg, sec_to_time, twist_to_array
+from agv_fleet.qos import LATCHED, STATE
+from formation_control.formation_node import FormationNode
+
+from .helpers import spin_until
+
+
+def _node(ctx, ns, role, **extra):
+    params = {"role": role, "agents": ["agv1", "agv2"], "edges": ["agv2<-agv1"], "slots": [0.0, 0.0, -1.0, 0.0],
+              "leader": "agv1", "neighbour_wait_s": 0.05, **extra}
+    return FormationNode(namespace=ns, context=ctx,
+                         parameter_overrides=[Parameter(k, value=v) for k, v in params.items()])
+
+
+def _odom(x, y, yaw, t, v=0.0, agv="agv2"):
+    return odometry_msg(x, y, yaw, v, 0.0, sec_to_time(t), f"{agv}/base_link")
+
+
+def _setup(ros_context, ros_node, ns, role, **extra):
+    node, ex = ros_node
+    fn = _node(ros_context, ns, role, **extra)
+    ex.add_node(fn)
+    cmds: list[np.ndarray] = []
+    node.create_subscription(Twist, f"{ns}/cmd_vel", lambda m: cmds.append(twist_to_array(m)), STATE)
+    pubs = {a: node.create_publisher(Odometry, f"/{a}/odom", STATE) for a in ("agv1", "agv2")}
+    assert spin_until(ex, lambda: all(p.get_subscription_count() > 0 for p in pubs.values()) or role == "leader"
+                      and pubs["agv1"].get_subscription_count() > 0, 10.0)
+    assert spin_until(ex, lambda: fn._cmd_pub.get_subscription_count() > 0, 10.0)
+    return fn, ex, cmds, pubs
+
+
+def test_follower_commands_toward_its_slot_and_holds_on_nan(ros_context, ros_node):
+    fn, ex, cmds, pubs = _setup(ros_context, ros_node, "/agv2", "follower")
+    try:
+        # slot is 1 m behind the leader at (5, 5): (4, 5); the follower is at (2, 5) facing +x
+        pubs["agv1"].publish(_odom(5.0, 5.0, 0.0, 0.05, agv="agv1"))
+        pubs["agv2"].publish(_odom(2.0, 5.0, 0.0, 0.05))
+        assert spin_until(ex, lambda: len(cmds) >= 1, 5.0)
+        assert cmds[0][0] > 0.0 and abs(cmds[0][1]) < 1e-9
+        # slot to the left of a follower facing +x: it turns left (omega > 0)
+        pubs["agv1"].publish(_odom(5.0, 5.0, 0.0, 0.10, agv="agv1"))
+        pubs["agv2"].publish(_odom(4.0, 3.0, 0.0, 0.10))
+        assert spin_until(ex, lambda: len(cmds) >= 2, 5.0)
+        assert cmds[1][1] > 0.0
+        # a NaN neighbour odometry is dropped, counted, and the follower holds
+        bad = _odom(float("nan"), 5.0, 0.0, 0.15, agv="agv1")
+        pubs["agv1"].publish(bad)
+        pubs["agv2"].publish(_odom(2.0, 5.0, 0.0, 0.15))
+        assert spin_until(ex, lambda: len(cmds) >= 3, 5.0)
+        np.testing.assert_array_equal(cmds[2], [0.0, 0.0])
+        assert fn.n_bad_odom == 1 and "invalid odometry" in fn.hold_reason
+        # stale neighbour data (older than odom_timeout_s = 0.5 s of sim time) -> hold
+        pubs["agv1"].publish(_odom(5.0, 5.0, 0.0, 0.15, agv="agv1"))
+        assert spin_until(ex, lambda: not fn.nb_bad.any(), 5.0)
+        pubs["agv2"].publish(_odom(2.0, 5.0, 0.0, 1.0))
+        assert spin_until(ex, lambda: len(cmds) >= 4, 5.0)
+        np.testing.assert_array_equal(cmds[3], [0.0, 0.0])
+        assert "stale" in fn.hold_reason
+        # exactly one answer per own odometry
+        assert not spin_until(ex, lambda: len(cmds) > 4, 0.3)
+    finally:
+        ex.remove_node(fn)
+        fn.destroy_node()
+
+
+def test_leader_follows_latched_path_and_stops_at_goal(ros_context, ros_node):
+    node, _ = ros_node
+    path_pub = node.create_publisher(Path, "/leader_path", LATCHED)
+    bad = array_to_path([[0.0, 0.0], [float("nan"), 0.0]], sec_to_time(0.0))
+    path_pub.publish(bad)
+    fn, ex, cmds, pubs = _setup(ros_context, ros_node, "/agv1", "leader")
+    try:
+        assert spin_until(ex, lambda: fn.n_bad_path == 1, 5.0)
+        pubs["agv1"].publish(_odom(0.0, 0.0, 0.0, 0.05, agv="agv1"))
+        assert spin_until(ex, lambda: len(cmds) >= 1, 5.0)
+        np.testing.assert_array_equal(cmds[0], [0.0, 0.0])  # no valid path: holds
+        path_pub.publish(array_to_path([[0.0, 0.0], [5.0, 0.0], [10.0, 0.0]], sec_to_time(0.0)))
+        assert spin_until(ex, lambda: fn.path is not None, 5.0)
+        pubs["agv1"].publish(_odom(0.0, 0.0, 0.0, 0.10, agv="agv1"))
+        assert spin_until(ex, lambda: len(cmds) >= 2, 5.0)
+        assert cmds[1][0] > 0.0 and abs(cmds[1][1]) < 1e-9  # drives along +x
+        pubs["agv1"].publish(_odom(9.9, 0.0, 0.0, 0.15, agv="agv1"))
+        assert spin_until(ex, lambda: len(cmds) >= 3, 5.0)
+        np.testing.assert_array_equal(cmds[2], [0.0, 0.0])
+        assert fn.arrived
+    finally:
+        ex.remove_node(fn)
+        fn.destroy_node()
+
+
+def test_bad_graph_refuses_to_start(ros_context):
+    import pytest
+
+    from formation_control.formation_node import FormationNodeError
+
+    with pytest.raises(FormationNodeError, match="spanning tree|cut off"):
+        _node(ros_context, "/agv2", "follower", edges=["agv1<-agv2"])

@@ -1,0 +1,75 @@
+"""The simulator node in its own process, driven lock-step by a test node."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from geometry_msgs.msg import Twist
+from nav_msgs.msg import Odometry
+from rosgraph_msgs.msg import Clock
+
+from agv_fleet.conversions import odometry_to_arrays, time_to_sec, twist_msg
+from agv_fleet.qos import CLOCK, STATE
+from agv_sim import kinematics
+
+from .helpers import spin_until
+
+DT = 0.05
+
+
+def _sim_args(**extra):
+    params = {"map_yaml": "none", "agents": "[a0]", "start_poses": "[1.0, 2.0, 0.0]", "dt": str(DT),
+              "lockstep_timeout": "5.0", "wait_for_agents": "20.0", "use_sim_time": "true"}
+    params.update(extra)
+    args = ["--ros-args"]
+    for k, v in params.items():
+        args += ["-p", f"{k}:={v}"]
+    return args
+
+
+def test_lockstep_integrates_waits_and_brakes_on_nan(ros_node, node_processes):
+    node, ex = ros_node
+    odoms: list[tuple[np.ndarray, np.ndarray, float]] = []
+    clocks: list[float] = []
+    node.create_subscription(Odometry, "/a0/odom", lambda m: odoms.append(odometry_to_arrays(m)), STATE)
+    node.create_subscription(Clock, "/clock", lambda m: clocks.append(time_to_sec(m.clock)), CLOCK)
+    pub = node.create_publisher(Twist, "/a0/cmd_vel", STATE)
+    proc = node_processes("agv_sim.sim_node", *_sim_args())
+    assert spin_until(ex, lambda: len(odoms) >= 1, 30.0), proc.describe()
+
+    cfg = kinematics.SimConfig(dt_s=DT)
+    state = kinematics.make_state([[1.0, 2.0, 0.0]])
+    cmd = np.array([[0.5, 0.4]])
+    n_steps = 20
+    for k in range(n_steps):
+        assert len(odoms) == k + 1
+        pub.publish(twist_msg(*cmd[0]))
+        assert spin_until(ex, lambda k=k: len(odoms) >= k + 2, 5.0), proc.describe()
+        state, _ = kinematics.step(state, cmd, 0.0, None, cfg)
+        pose, vel, t = odoms[-1]
+        np.testing.assert_allclose(pose, state.pose[0], atol=1e-9)
+        np.testing.assert_allclose(vel, state.vel[0], atol=1e-12)
+        assert math.isclose(t, (k + 1) * DT, abs_tol=1e-9)
+    # /clock advanced by dt per step
+    assert spin_until(ex, lambda: len(clocks) >= n_steps + 1, 2.0)
+    np.testing.assert_allclose(np.diff(clocks[: n_steps + 1]), DT, atol=1e-9)
+
+    # lock-step: without an answer the simulator does not advance
+    before = len(odoms)
+    assert not spin_until(ex, lambda: len(odoms) > before, 0.5)
+
+    # a non-finite command is dropped and the AGV brakes at max_accel
+    v0 = odoms[-1][1][0]
+    for k in range(3):
+        pub.publish(twist_msg(float("nan"), 0.0))
+        assert spin_until(ex, lambda n=before + k + 1: len(odoms) >= n, 5.0), proc.describe()
+        np.testing.assert_allclose(odoms[-1][1][0], max(v0 - (k + 1) * 1.0 * DT, 0.0), atol=1e-9)
+    assert "non-finite cmd_vel" in proc.output()
+
+
+def test_bad_parameters_refuse_to_start(node_processes):
+    proc = node_processes("agv_sim.sim_node", *_sim_args(start_poses="[1.0, 2.0]"))
+    assert proc.wait(30.0) == 1
+    out = proc.output()
+    assert "start_poses" in out and "Traceback" not in out

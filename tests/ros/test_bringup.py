@@ -17,8 +17,9 @@ from agv_fleet.fleet import NodeSpec
 from .helpers import REPO_ROOT, spin_until
 
 EXAMPLE = REPO_ROOT / "agv_fleet" / "fleets" / "example.yaml"
-EXPECTED_NODES = {("/", "agv_sim"), ("/", "planner"), ("/agv1", "formation"), ("/agv2", "formation"),
-                  ("/agv3", "formation")}
+# (name, namespace), as rclpy's get_node_names_and_namespaces returns them
+EXPECTED_NODES = {("agv_sim", "/"), ("planner", "/"), ("formation", "/agv1"), ("formation", "/agv2"),
+                  ("formation", "/agv3")}
 
 
 def _alive(pid: int) -> bool:

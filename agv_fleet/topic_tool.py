@@ -1,6 +1,6 @@
 """``agv-fleet topic list|echo``: a small ``ros2 topic`` for the pip world (no ros2cli).
 
-* ``agv-fleet topic list [-t] [--wait S]``: topic names (and types with
+* ``agv-fleet topic list [-t] [--wait S] [--expect TOPIC]``: topic names (and types with
   ``-t``) seen in the graph after ``S`` seconds of discovery (default 1).
 * ``agv-fleet topic echo TOPIC [--once] [--timeout S] [--no-arr]``: waits
   for a publisher of TOPIC, takes the message type from the graph, subscribes
@@ -83,6 +83,8 @@ def _parser() -> argparse.ArgumentParser:
     ls = sub.add_parser("list", help="list the topics in the graph")
     ls.add_argument("-t", "--show-types", action="store_true", help="also print each topic's type(s)")
     ls.add_argument("--wait", type=float, default=1.0, help="seconds of discovery before listing (default 1)")
+    ls.add_argument("--expect", action="append", default=[], metavar="TOPIC",
+                    help="list as soon as TOPIC is seen (repeatable); --wait is then the most to wait")
     ec = sub.add_parser("echo", help="print the messages of a topic as YAML")
     ec.add_argument("topic", help="topic name, e.g. /map or /agv1/odom")
     ec.add_argument("--once", action="store_true", help="exit after the first message")
@@ -94,7 +96,10 @@ def _parser() -> argparse.ArgumentParser:
 
 def _list(node, executor, args) -> int:
     deadline = time.monotonic() + max(0.0, args.wait)
+    expect = {t if t.startswith("/") else "/" + t for t in args.expect}
     while time.monotonic() < deadline:
+        if expect and expect <= {name for name, _ in node.get_topic_names_and_types()}:
+            break
         executor.spin_once(timeout_sec=min(0.1, max(0.0, deadline - time.monotonic())))
     for name, types in sorted(node.get_topic_names_and_types()):
         sys.stdout.write(f"{name} [{', '.join(types)}]\n" if args.show_types else f"{name}\n")

@@ -42,7 +42,7 @@ def test_echo_clock_and_list(ros_node, node_processes):
     clock = FakeClock(node, dt=0.5, t0=100.0)
     node.create_timer(0.05, clock.tick)
     echo = node_processes(TOOL, "echo", "clock", "--once", "--timeout", "20")
-    ls = node_processes(TOOL, "list", "-t", "--wait", "2")
+    ls = node_processes(TOOL, "list", "-t", "--wait", "20", "--expect", "/clock")
     assert spin_until(ex, lambda: echo.proc.poll() is not None and ls.proc.poll() is not None, 30.0), \
         echo.describe() + ls.describe()
     assert echo.proc.returncode == 0, echo.describe()

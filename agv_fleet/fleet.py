@@ -100,6 +100,8 @@ CONTROL_PARAMS: dict[str, tuple[str, str]] = {
     "max_omega": ("double", ">=0"),
     "xy_goal_tolerance": ("double", ">0"),
     "odom_timeout_s": ("double", ">0"),
+    "turn_slowdown": ("double", ">=0"),
+    "turn_preview": ("double", ">0"),
 }
 
 #: Parameters of the simulator node that a fleet file may set (``sim:``).

@@ -360,6 +360,16 @@ class LeaderGains:
         How far past the current progress (arc length) the projection onto
         the path may jump in one call (default inf; a finite window keeps a
         path that passes near itself from being short-cut).
+    turn_slowdown : float, optional
+        Curvature regulation, beyond the paper (default 0.0: off, Eq. 28 as
+        written). The Eq. 28 speed is divided by ``1 + turn_slowdown *
+        |dtheta|``, dtheta (rad) the largest heading change of the path
+        between the leader's projection and ``turn_preview_m`` ahead, so the
+        leader slows into a corner and the followers, whose slots swing
+        around it, keep up (as Nav2's regulated pure pursuit slows on
+        curvature).
+    turn_preview_m : float, optional
+        How far ahead along the path a turn slows the leader (default 3.0 m).
     """
 
     desired_speed_mps: float = 1.5
@@ -368,6 +378,8 @@ class LeaderGains:
     lookahead_m: float = 10.0
     xy_goal_tolerance: float = 0.25
     search_window_m: float = np.inf
+    turn_slowdown: float = 0.0
+    turn_preview_m: float = 3.0
 
     def __post_init__(self) -> None:
         for name in ("desired_speed_mps", "speed_gain_per_m", "lookahead_m",
@@ -377,6 +389,11 @@ class LeaderGains:
         if not np.isfinite(m):
             raise ParameterError(f"speed_offset must be finite, got {self.speed_offset!r}")
         object.__setattr__(self, "speed_offset", m)
+        ts = float(self.turn_slowdown)
+        if not (np.isfinite(ts) and ts >= 0.0):
+            raise ParameterError(f"turn_slowdown must be finite and >= 0, got {self.turn_slowdown!r}")
+        object.__setattr__(self, "turn_slowdown", ts)
+        object.__setattr__(self, "turn_preview_m", _positive("turn_preview_m", self.turn_preview_m))
         object.__setattr__(self, "search_window_m",
                            _positive("search_window_m", self.search_window_m, allow_inf=True))
 
@@ -497,5 +514,13 @@ def leader_command(position, path, progress_index: int, gains: LeaderGains) -> L
         return LeaderCommand(np.zeros(2), 0.0, int(orig[k]), bool(done), distance,
                              np.array(target, dtype=float))
     speed = leader_speed(distance, gains)
+    if gains.turn_slowdown > 0.0 and n_seg > 1:
+        # largest heading change between the current segment and the path
+        # up to turn_preview_m ahead (curvature regulation, see LeaderGains)
+        last = int(np.searchsorted(cum, s_proj + gains.turn_preview_m, side="left"))
+        last = min(max(last, k + 1), n_seg)
+        heading = np.arctan2(seg[k:last, 1], seg[k:last, 0])
+        turn = float(np.max(np.abs(np.angle(np.exp(1j * (heading - heading[0]))))))
+        speed /= 1.0 + gains.turn_slowdown * turn
     return LeaderCommand(direction / dist_t * speed, speed, int(orig[k]), bool(done), distance,
                          np.array(target, dtype=float))

@@ -26,7 +26,10 @@ once per episode):
 * a neighbour's odometry is older than ``odom_timeout_s`` seconds of sim
   time, or never arrived;
 * the leader has no valid path (a NaN, empty or wrongly framed path is
-  dropped and counted; the last good path, if any, is kept).
+  dropped and counted; the last good path, if any, is kept);
+* no own odometry for ``own_odom_wall_timeout_s`` wall seconds after the
+  first one (the simulator died or stalls): one zero command is sent and the
+  hold is reported; the node answers normally again with the next odometry.
 
 Hosting many nodes in one process: :func:`run_many` (also ``main
 --spec-file FILE``) adds several nodes to one executor, with one shared
@@ -71,7 +74,8 @@ from formation_control.graph import CommGraph
 from formation_control.unicycle import UnicycleGains, unicycle_command
 from formation_planner.errors import ParameterError
 
-__all__ = ["FormationNode", "FormationNodeError", "parse_edges", "run_many", "main"]
+__all__ = ["FormationNode", "FormationNodeError", "OdomDispatch", "parse_edges", "read_odometry", "run_many",
+           "main"]
 
 ROLES = ("leader", "follower")
 
@@ -101,6 +105,55 @@ def _d(text: str, read_only: bool = True) -> ParameterDescriptor:
     return ParameterDescriptor(description=text, read_only=read_only)
 
 
+def read_odometry(msg: Odometry) -> tuple:
+    """``(pose, vel, t, None)`` of a valid Odometry (see
+    :func:`agv_fleet.conversions.odometry_to_arrays`), ``(None, None, nan,
+    exc)`` of an invalid one: the arguments of
+    :meth:`FormationNode.own_odometry` / :meth:`FormationNode.neighbour_odometry`."""
+    try:
+        pose, vel, t = odometry_to_arrays(msg)
+    except MessageError as exc:
+        return None, None, math.nan, exc
+    return pose, vel, t, None
+
+
+class OdomDispatch:
+    """One odometry subscription per topic for many formation nodes of one
+    process (:func:`run_many`).
+
+    Each message is taken and converted ONCE and handed to every registered
+    receiver (its own node, and every node listening to that AGV) in
+    registration order. With one subscription per node and topic, a 100-AGV
+    fleet costs the host about 2.5 odometry callbacks per AGV and step
+    instead of 1 (measured by ``agv-fleet bench fleet``).
+    """
+
+    def __init__(self) -> None:
+        self.receivers: dict[str, list[tuple[FormationNode, int]]] = {}
+
+    def register(self, topic: str, node: FormationNode, j: int) -> None:
+        """Hand ``topic``'s odometry to ``node``: its own (``j = -1``) or neighbour ``j``'s."""
+        self.receivers.setdefault(topic, []).append((node, j))
+
+    def subscribe(self, host: Node) -> int:
+        """Create the subscriptions on ``host``; returns how many."""
+        for topic, recv in self.receivers.items():
+            host.create_subscription(Odometry, topic, self._callback(recv), STATE)
+        return len(self.receivers)
+
+    @staticmethod
+    def _callback(recv: list[tuple[FormationNode, int]]):
+        def cb(msg: Odometry) -> None:
+            data = read_odometry(msg)
+            for node, j in recv:
+                if j < 0:
+                    node.own_odometry(*data)
+                else:
+                    node.neighbour_odometry(j, *data)
+
+        return cb
+
+
 class FormationNode(Node):
     """Leader or follower formation node (see the module docstring).
 
@@ -109,6 +162,10 @@ class FormationNode(Node):
     own_deadline_timer : bool
         Create the node's own steady timer for the neighbour deadline (True
         for a node alone in its process; :func:`run_many` shares one).
+    odom_dispatch : OdomDispatch, optional
+        When given, the node creates no odometry subscription of its own but
+        registers its topics with this dispatcher (:func:`run_many`: one
+        subscription per topic for every node of the process).
     **kwargs
         Passed to :class:`rclpy.node.Node` (``namespace``, ``context``,
         ``parameter_overrides``, ...).
@@ -119,8 +176,10 @@ class FormationNode(Node):
         When a parameter or the graph is invalid; the reason is logged first.
     """
 
-    def __init__(self, node_name: str = "formation", *, own_deadline_timer: bool = True, **kwargs) -> None:
+    def __init__(self, node_name: str = "formation", *, own_deadline_timer: bool = True,
+                 odom_dispatch: OdomDispatch | None = None, **kwargs) -> None:
         super().__init__(node_name, **kwargs)
+        self._odom_dispatch = odom_dispatch
         dp = self.declare_parameter
         dp("agent", "", _d("this AGV's name; '' = the last token of the node's namespace"))
         dp("role", "follower", _d("'leader' (tracks path_topic) or 'follower' (consensus law)"))
@@ -144,12 +203,17 @@ class FormationNode(Node):
         dp("max_omega", 1.5, _d("max yaw rate (rad/s)"))
         dp("max_accel", 1.0, _d("max linear acceleration (m/s^2)"))
         dp("max_alpha", 3.0, _d("max angular acceleration (rad/s^2)"))
+        dp("turn_slowdown", 0.0, _d("leader: divide the Eq. 28 speed by 1 + turn_slowdown * |heading change of "
+                                    "the path within turn_preview| (0 = off, the paper's law)"))
+        dp("turn_preview", 3.0, _d("leader: how far ahead along the path a turn slows it (m)"))
         dp("xy_goal_tolerance", 0.25, _d("the leader stops within this distance of the path's end (m)"))
         dp("settle_tolerance", 0.05, _d("a follower this close to its slot (m) while its reference neighbours "
                                         "stand still (< 0.02 m/s) stops instead of correcting (no spinning "
                                         "on the spot, so its yaw stays a usable heading reference)"))
         dp("odom_timeout_s", 0.5, _d("neighbour odometry older than this (sim s) -> hold and report"), )
         dp("neighbour_wait_s", 0.05, _d("wall seconds to wait for neighbours' odometry of a step", False))
+        dp("own_odom_wall_timeout_s", 2.0, _d("wall seconds without own odometry (after the first) after which "
+                                              "the simulator is reported gone and a zero command is sent", False))
         dp("marker_period", 0.5, _d("sim seconds between MarkerArray publications (0 = never)", False))
         dp("diagnostics_period", 1.0, _d("sim seconds between /diagnostics reports (0 = only on events)", False))
         try:
@@ -200,7 +264,8 @@ class FormationNode(Node):
         self.lgains = consensus.LeaderGains(
             desired_speed_mps=float(self._p("desired_speed")), speed_gain_per_m=float(self._p("k")),
             speed_offset=float(self._p("speed_offset")), lookahead_m=float(self._p("lookahead")),
-            xy_goal_tolerance=float(self._p("xy_goal_tolerance")))
+            xy_goal_tolerance=float(self._p("xy_goal_tolerance")),
+            turn_slowdown=float(self._p("turn_slowdown")), turn_preview_m=float(self._p("turn_preview")))
         self.ugains = UnicycleGains(mode=str(self._p("unicycle_mode")), lookahead_b_m=float(self._p("lookahead_b")))
         self.limits = AgvLimits(max_v_mps=float(self._p("max_v")), min_v_mps=float(self._p("min_v")),
                                 max_omega_radps=float(self._p("max_omega")),
@@ -215,7 +280,8 @@ class FormationNode(Node):
         self.neighbour_wait_s = float(self._p("neighbour_wait_s"))
         self.marker_period = float(self._p("marker_period"))
         self.diag_period = float(self._p("diagnostics_period"))
-        for name in ("neighbour_wait_s", "marker_period", "diagnostics_period"):
+        self.own_wall_timeout = float(self._p("own_odom_wall_timeout_s"))
+        for name in ("neighbour_wait_s", "marker_period", "diagnostics_period", "own_odom_wall_timeout_s"):
             v = float(self._p(name))
             if not (math.isfinite(v) and v >= 0):
                 raise FormationNodeError(f"parameter '{name}' must be finite and >= 0, got {v}")
@@ -238,6 +304,8 @@ class FormationNode(Node):
         self.nb_bad = np.zeros(m, dtype=bool)
         self.pending = False
         self._pending_wall = 0.0
+        self._own_wall = 0.0
+        self.sim_stale = False
         self.path = None
         self.progress = 0
         self.arrived = False
@@ -256,9 +324,16 @@ class FormationNode(Node):
         self._last_log = {}
 
         # subscriptions first, then the publisher the simulator waits for
-        self.create_subscription(Odometry, "odom", self._on_own_odom, STATE)
-        self._nb_subs = [self.create_subscription(Odometry, f"/{n}/odom", self._nb_callback(j), STATE)
-                         for j, n in enumerate(self.nbrs)]
+        if self._odom_dispatch is None:
+            self.create_subscription(Odometry, "odom", self._on_own_odom, STATE)
+            self._nb_subs = [self.create_subscription(Odometry, f"/{n}/odom", self._nb_callback(j), STATE)
+                             for j, n in enumerate(self.nbrs)]
+        else:  # run_many: the host subscribes once per topic and hands the arrays to every receiver
+            self._odom_dispatch.register(self.resolve_topic_name("odom"), self, -1)
+            for j, n in enumerate(self.nbrs):
+                self._odom_dispatch.register(f"/{n}/odom", self, j)
+            self._nb_subs = []
+        self._cmd_msg = twist_msg(0.0, 0.0)  # filled in place for every answer (no per-step allocation)
         if role == "leader":
             self.create_subscription(Path, str(self._p("path_topic")), self._on_path, LATCHED)
         self._markers_pub = self.create_publisher(MarkerArray, "formation_markers", 1)
@@ -270,7 +345,7 @@ class FormationNode(Node):
 
     def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
         for p in params:
-            if p.name in ("neighbour_wait_s", "marker_period", "diagnostics_period"):
+            if p.name in ("neighbour_wait_s", "marker_period", "diagnostics_period", "own_odom_wall_timeout_s"):
                 try:
                     v = float(p.value)
                 except (TypeError, ValueError):
@@ -284,6 +359,8 @@ class FormationNode(Node):
                 self.marker_period = float(p.value)
             elif p.name == "diagnostics_period":
                 self.diag_period = float(p.value)
+            elif p.name == "own_odom_wall_timeout_s":
+                self.own_wall_timeout = float(p.value)
         return SetParametersResult(successful=True)
 
     def _warn_once(self, key: str, text: str, period_s: float = 2.0) -> None:
@@ -294,9 +371,12 @@ class FormationNode(Node):
 
     # ------------------------------------------------------------ callbacks
     def _on_own_odom(self, msg: Odometry) -> None:
-        try:
-            pose, vel, t = odometry_to_arrays(msg)
-        except MessageError as exc:
+        self.own_odometry(*read_odometry(msg))
+
+    def own_odometry(self, pose, vel, t: float, exc: MessageError | None = None) -> None:
+        """Handle own odometry already converted by :func:`read_odometry`
+        (``exc`` set: it was invalid)."""
+        if exc is not None:
             self.n_bad_odom += 1
             self._warn_once("own", f"dropped own odometry: {exc} [{self.n_bad_odom} bad so far]; holding")
             self.pending = False
@@ -304,27 +384,31 @@ class FormationNode(Node):
             return
         self.own = (pose, vel, t)
         self.pending = True
-        self._pending_wall = time.monotonic()
+        self._pending_wall = self._own_wall = time.monotonic()
+        self.sim_stale = False
         self._try_answer()
 
     def _nb_callback(self, j: int):
         def cb(msg: Odometry) -> None:
-            try:
-                pose, vel, t = odometry_to_arrays(msg)
-            except MessageError as exc:
-                self.n_bad_odom += 1
-                self.nb_bad[j] = True
-                self._warn_once(f"nb{j}", f"dropped odometry of {self.nbrs[j]}: {exc} "
-                                f"[{self.n_bad_odom} bad so far]; holding")
-                return
-            self.nb_bad[j] = False
-            self.nb_odom[j, :3] = pose
-            self.nb_odom[j, 3:] = vel
-            self.nb_t[j] = t
-            if self.pending:
-                self._try_answer()
+            self.neighbour_odometry(j, *read_odometry(msg))
 
         return cb
+
+    def neighbour_odometry(self, j: int, pose, vel, t: float, exc: MessageError | None = None) -> None:
+        """Handle neighbour ``j``'s odometry already converted by
+        :func:`read_odometry` (``exc`` set: it was invalid)."""
+        if exc is not None:
+            self.n_bad_odom += 1
+            self.nb_bad[j] = True
+            self._warn_once(f"nb{j}", f"dropped odometry of {self.nbrs[j]}: {exc} "
+                            f"[{self.n_bad_odom} bad so far]; holding")
+            return
+        self.nb_bad[j] = False
+        self.nb_odom[j, :3] = pose
+        self.nb_odom[j, 3:] = vel
+        self.nb_t[j] = t
+        if self.pending:
+            self._try_answer()
 
     def _on_path(self, msg: Path) -> None:
         try:
@@ -342,8 +426,8 @@ class FormationNode(Node):
     def _try_answer(self) -> None:
         if self.own is None:
             return
-        t = self.own[2]
-        if np.all(self.nb_t >= t - 1e-6):
+        lo = self.own[2] - 1e-6
+        if all(tj >= lo for tj in self.nb_t.tolist()):  # plain Python: cheaper than np.all on 1-2 values
             self._answer()
 
     def check_deadline(self, now_wall: float) -> None:
@@ -351,6 +435,12 @@ class FormationNode(Node):
         ``neighbour_wait_s`` wall seconds (called by a steady timer)."""
         if self.pending and now_wall - self._pending_wall > self.neighbour_wait_s:
             self._answer()
+        elif (self.own is not None and not self.sim_stale and self.own_wall_timeout > 0
+              and now_wall - self._own_wall > self.own_wall_timeout):
+            # no own odometry for a while: the simulator died or stalls; stop commanding motion
+            self.sim_stale = True
+            self._publish_cmd(np.zeros(2), f"no own odometry for {now_wall - self._own_wall:.1f} s (wall): "
+                              "simulator gone or stalled")
 
     # ------------------------------------------------------------ the law
     def _answer(self) -> None:
@@ -410,17 +500,26 @@ class FormationNode(Node):
             self.get_logger().info(f"resuming at t={t:.2f} s")
         self.hold_reason = reason
         self.last_cmd = cmd
-        self._cmd_pub.publish(twist_msg(cmd[0], cmd[1]))
+        msg = self._cmd_msg
+        msg.linear.x = float(cmd[0])
+        msg.angular.z = float(cmd[1])
+        self._cmd_pub.publish(msg)
         self.n_answers += 1
 
     def _periodic(self, t: float, pose: np.ndarray) -> None:
         if self.marker_period > 0 and t >= self._next_marker_t:
             self._next_marker_t = t + self.marker_period
+            if self._markers_pub.get_subscription_count() == 0:
+                self._periodic_diag(t)  # nobody visualises: the markers are not built
+                return
             pos = np.vstack([pose[:2], self.nb_odom[:, :2]]) if len(self.nbrs) else pose[None, :2]
             pos = np.nan_to_num(pos)
             links = [(0, j + 1) for j in range(len(self.nbrs)) if np.isfinite(self.nb_t[j])]
             slots = self.desired_xy[None, :] if self.desired_xy is not None else np.zeros((0, 2))
             self._markers_pub.publish(formation_markers(pos, slots, links, sec_to_time(t), ns=self.agent))
+        self._periodic_diag(t)
+
+    def _periodic_diag(self, t: float) -> None:
         if self.diag_period > 0 and t >= self._next_diag_t:
             self._next_diag_t = t + self.diag_period
             level = "WARN" if self.hold_reason else "OK"
@@ -447,7 +546,7 @@ def _overrides(params: Mapping[str, object]) -> list[Parameter]:
 
 
 def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events",
-             shared_clock: bool = True, stop=None) -> int:
+             shared_clock: bool = True, shared_odom: bool = True, stop=None) -> int:
     """Host several formation nodes in one process and spin them.
 
     Parameters
@@ -464,6 +563,12 @@ def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events"
         When True, the nodes are created with ``use_sim_time`` false and their
         clocks are driven by ONE ``/clock`` subscription of a host node
         (instead of one per node); their clocks still follow sim time.
+    shared_odom : bool
+        When True (default), the host subscribes ONCE to each odometry topic
+        any hosted node needs and dispatches the converted message to every
+        node using it (:class:`OdomDispatch`); False: every node has its own
+        subscriptions (as when it runs alone). Same behaviour, fewer
+        callbacks: a simulator counting ``odom`` subscribers sees one per topic.
     stop : callable, optional
         Returns True to end spinning (for tests); default: until shutdown.
 
@@ -477,6 +582,7 @@ def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events"
     host = rclpy.create_node("formation_host", context=context,
                              parameter_overrides=[Parameter("use_sim_time", value=shared_clock)])
     nodes: list[FormationNode] = []
+    dispatch = OdomDispatch() if shared_odom else None
     ex = None
     try:
         for s in specs:
@@ -485,12 +591,14 @@ def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events"
                 params["use_sim_time"] = False
             try:
                 node = FormationNode(namespace=s["namespace"], context=context, own_deadline_timer=False,
-                                     parameter_overrides=_overrides(params))
+                                     odom_dispatch=dispatch, parameter_overrides=_overrides(params))
             except FormationNodeError:
                 return 1
             if shared_clock:
                 host._time_source.attach_clock(node.get_clock())
             nodes.append(node)
+        if dispatch is not None:
+            dispatch.subscribe(host)
 
         def deadlines() -> None:
             now = time.monotonic()
@@ -522,7 +630,10 @@ def main(args: list[str] | None = None) -> int:
     in this one process). Returns the exit code (1: refused to start).
 
     Non-ROS options (before ``--ros-args``): ``--executor {events,single}``
-    (default events), ``--spec-file FILE``.
+    (default events), ``--spec-file FILE``, ``--odom-dispatch
+    {shared,per-node}`` (with ``--spec-file``: one odometry subscription per
+    topic for all hosted nodes, the default, or one per node; see
+    :func:`run_many`).
     """
     from rclpy.utilities import remove_ros_args
 
@@ -532,6 +643,7 @@ def main(args: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="agv-formation-node")
     parser.add_argument("--executor", choices=("events", "single"), default="events")
     parser.add_argument("--spec-file", default=None)
+    parser.add_argument("--odom-dispatch", choices=("shared", "per-node"), default="shared")
     opts, _ = parser.parse_known_args(remove_ros_args(argv))
     rclpy.init(args=argv)
     node = None
@@ -542,7 +654,7 @@ def main(args: list[str] | None = None) -> int:
 
             with open(opts.spec_file, encoding="utf-8") as f:
                 specs = yaml.safe_load(f)
-            return run_many(specs, executor=opts.executor)
+            return run_many(specs, executor=opts.executor, shared_odom=opts.odom_dispatch == "shared")
         try:
             node = FormationNode()
         except FormationNodeError:

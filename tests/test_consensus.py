@@ -1,5 +1,7 @@
 """Tests of formation_control.consensus (paper section 4.2, Eqs. 26-28)."""
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -172,3 +174,20 @@ def test_leader_command_errors_and_single_point():
         FollowerGains(epsilon=0.0)
     with pytest.raises(ParameterError, match="lookahead_m"):
         LeaderGains(lookahead_m=-1.0)
+
+
+def test_leader_slows_into_a_turn_only_when_asked():
+    # an L-shaped path: 20 m east, then 20 m north
+    path = np.array([[0.0, 0.0], [20.0, 0.0], [20.0, 20.0]])
+    paper = LeaderGains(desired_speed_mps=1.0, lookahead_m=1.0)
+    regulated = replace(paper, turn_slowdown=2.0, turn_preview_m=3.0)
+    far = [5.0, 0.0, 0.0]       # 15 m before the corner: nothing ahead within 3 m
+    near = [18.5, 0.0, 0.0]     # 1.5 m before a 90 degree turn
+    for pos in (far, near):
+        assert leader_command(pos, path, 0, paper).speed_mps > 0.8
+    np.testing.assert_allclose(leader_command(far, path, 0, regulated).speed_mps,
+                               leader_command(far, path, 0, paper).speed_mps)
+    np.testing.assert_allclose(leader_command(near, path, 0, regulated).speed_mps,
+                               leader_command(near, path, 0, paper).speed_mps / (1 + 2.0 * np.pi / 2))
+    with pytest.raises(ParameterError):
+        LeaderGains(turn_slowdown=-1.0)

@@ -22,12 +22,19 @@
 # gave no collision with the closest disc-to-shelf approach 0.51 m and
 # 0.70 m; 1.2 m made agv3 hit a shelf corner.
 #
-# Graph: a chain agv1 -> agv2 -> agv3 (agv3 hears only agv2), so agv3 is not
-# a neighbour of the leader and estimates the formation heading from agv2's
-# yaw (see formation_control/consensus.py).
+# Graph: agv2 listens to the leader, agv3 to the leader and agv2 (a_31 =
+# a_32 = 1), so both take the formation heading from the leader's yaw. With
+# the chain agv1 -> agv2 -> agv3 instead (agv3 two hops from the leader,
+# heading from agv2's yaw) the formation is kept too, with larger errors at
+# turns: BENCHMARKS.md has both.
+#
+# turn_slowdown 4: the leader divides its Eq. 28 speed by 1 + 4 |dtheta| for
+# a turn dtheta within 3 m ahead (curvature regulation, beyond the paper), so
+# the slots that swing around it in a corner stay reachable.
 map: warehouse
 planner: {planner: apf-aco, seed: 0, ants: 30, iterations: 50, smooth: true, inflation_radius: 2.0}
 control: {rate_hz: 20.0, epsilon: 0.1, desired_speed: 0.8, k: 0.2, lookahead: 1.0,
+          turn_slowdown: 4.0, turn_preview: 3.0,
           max_v: 1.0, max_omega: 1.5, xy_goal_tolerance: 0.25, odom_timeout_s: 0.5}
 sim: {mode: lockstep, dt: 0.05, radius: 0.3, max_v: 1.0, min_v: -0.3, max_omega: 1.5,
       max_accel: 1.0, max_alpha: 3.0, cmd_timeout: 0.5, lockstep_timeout: 0.5, wait_for_agents: 20.0}
@@ -35,4 +42,4 @@ agvs:
   - {name: agv1, role: leader, start: [1.8, 48.5, -0.785], goal: [49.5, 0.5]}
   - {name: agv2, role: follower, start: [1.5, 49.5, -0.785], slot: [-0.9, 0.5]}
   - {name: agv3, role: follower, start: [0.5, 48.5, -0.785], slot: [-1.1, -0.7]}
-graph: {agv2: [agv1], agv3: [agv2]}
+graph: {agv2: [agv1], agv3: [agv1, agv2]}

@@ -19,8 +19,8 @@ def test_warehouse_demo_arrives_without_collision(tmp_path):
     assert summary["collisions"] == 0
     assert summary["planner"] == "apf-aco"
     assert summary["path_length_m"] > 67.0  # longer than the straight line (67.7 m minus cell offsets)
-    assert summary["formation_rms_error_m"] < 0.8
-    assert summary["formation_max_error_m"] < 3.5
+    assert summary["formation_rms_error_m"] < 0.3
+    assert summary["formation_max_error_m"] < 1.5
     assert max(summary["formation_final_error_m"].values()) <= 0.25
     assert summary["min_wall_clearance_m"] > 0.0
     assert all(v is not None for v in summary["arrival_s"].values())

@@ -50,6 +50,8 @@ SUMMARY_KEYS = {
     "formation_rms_error_after_10s_m": "the same RMS, steps after t = 10 s (start transient excluded)",
     "formation_final_error_m": "each follower's error at the last step",
     "sim_time_s": "sim time at the end",
+    "path_received_sim_s": "sim time when the path reached the monitor (the leader holds until then)",
+    "time_to_goal_after_path_s": "the leader's arrival time minus path_received_sim_s",
     "wall_time_s": "wall time of the whole demo, process start-up included",
     "wall_run_s": "wall time from the first odometry to the end",
     "steps": "simulator steps observed (leader odometry messages)",
@@ -104,6 +106,7 @@ class _Monitor:
         self.t_rows: list[float] = []
         self.rows: list[np.ndarray] = []  # (n, 5) per complete step
         self.path = None
+        self.path_t = None  # sim time of the last complete step when the path arrived
         self.planner = None
         self.path_length = None
         self.planning_time = None
@@ -149,6 +152,8 @@ class _Monitor:
             self.path = path_to_array(msg)
         except MessageError:
             return
+        if self.path_t is None:
+            self.path_t = self.t_rows[-1] if self.t_rows else 0.0
 
     def _on_diag(self, msg) -> None:
         for st in msg.status:
@@ -403,6 +408,11 @@ def run_demo(fleet_path, out, *, timeout_s: float = 300.0, wall_timeout_s: float
         "formation_rms_error_after_10s_m": r6(float(np.sqrt(np.mean(late ** 2)))) if late.size else None,
         "formation_final_error_m": {mon.names[i]: r6(float(err[-1, i])) for i in foll} if len(err) else {},
         "sim_time_s": r6(t_end),
+        # lock-step runs faster than real time, so the leader's wait for its
+        # path (planning_time_s of wall time) shows as this much sim time
+        "path_received_sim_s": r6(mon.path_t) if mon.path_t is not None else None,
+        "time_to_goal_after_path_s": r6(mon.arrival[fleet.leader.name] - mon.path_t)
+        if mon.path_t is not None and mon.arrival.get(fleet.leader.name) is not None else None,
         "wall_time_s": r6(wall_total),
         "wall_run_s": r6(run_s),
         "steps": n_steps,

@@ -84,6 +84,27 @@ def _table3(seeds: int, out: pathlib.Path) -> dict:
     return runs
 
 
+def _speed(seeds: int) -> None:
+    """Median APF-ACO time (Table 2 parameters) on the 10 x 10 maps and the
+    shipped 50 x 50 warehouse, with A*'s time on the same query beside it."""
+    print()
+    print(f"Speed: apf-aco with Table 2 parameters, median over {seeds} seeds, A* (exact) in the same run")
+    print(f"{'map':22s} {'cells':>6s} {'apf-aco med s':>14s} {'p90 s':>7s} {'A* med s':>9s} {'ratio':>7s} "
+          f"{'len/opt med':>11s}")
+    cases = [(label, rel, s, g) for label, rel, s, g, *_ in MAPS[:2]]
+    cases.append(("warehouse-50x50", "warehouse", (1.8, 48.5), (49.5, 0.5)))
+    for label, rel, s, g in cases:
+        _progress(f"speed: {label}")
+        grid = load_map(package_map(rel)).grid()
+        ref = [plan(grid, s, g, "astar") for _ in range(max(seeds, 5))]
+        res = [plan(grid, s, g, "apf-aco", seed=k) for k in range(seeds)]
+        t = np.array([r.time_s for r in res])
+        t_ref = float(np.median([r.time_s for r in ref]))
+        ratio = np.median([r.length_m / ref[0].length_m for r in res if r.ok])
+        print(f"{label:22s} {grid.n_cells:6d} {np.median(t):14.4f} {np.percentile(t, 90):7.4f} {t_ref:9.5f} "
+              f"{np.median(t) / t_ref:7.0f} {ratio:11.4f}")
+
+
 def _table1(runs_per: int) -> None:
     print()
     print(f"Table 1 sweeps on simple-10x10, {runs_per} runs each, one parameter varied from "
@@ -158,6 +179,7 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     runs = _table3(seeds, out)
+    _speed(seeds)
     _table1(3 if args.quick else 10)
     for p in _figures(runs, out):
         print(f"wrote {p}")

@@ -70,7 +70,7 @@ def _parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(prog="agv-fleet demo", description=__doc__.split("\n\n")[0])
     p.add_argument("--fleet", default=str(DEFAULT_FLEET), help="fleet YAML (default: the shipped warehouse case)")
     p.add_argument("--out", default="out/demo", help="output directory (default out/demo)")
-    p.add_argument("--timeout", type=float, default=300.0, metavar="SIM_SECONDS",
+    p.add_argument("--timeout", type=float, default=600.0, metavar="SIM_SECONDS",
                    help="give up after this much sim time (default 300)")
     p.add_argument("--wall-timeout", type=float, default=600.0, metavar="SECONDS",
                    help="give up after this much wall time (default 600)")
@@ -297,7 +297,7 @@ def _planner_from_log(path: pathlib.Path) -> tuple[str | None, float | None]:
     return (m.group(1), float(m.group(2)) / 1000.0) if m else (None, None)
 
 
-def run_demo(fleet_path, out, *, timeout_s: float = 300.0, wall_timeout_s: float = 600.0,
+def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float = 600.0,
              domain_id: int | None = None, progress_s: float = 10.0, verbose: bool = False,
              stream=sys.stdout) -> dict:
     """Run the demo and write its outputs; returns the summary dict.

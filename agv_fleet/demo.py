@@ -71,7 +71,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--fleet", default=str(DEFAULT_FLEET), help="fleet YAML (default: the shipped warehouse case)")
     p.add_argument("--out", default="out/demo", help="output directory (default out/demo)")
     p.add_argument("--timeout", type=float, default=600.0, metavar="SIM_SECONDS",
-                   help="give up after this much sim time (default 300)")
+                   help="give up after this much sim time (default 600)")
     p.add_argument("--wall-timeout", type=float, default=600.0, metavar="SECONDS",
                    help="give up after this much wall time (default 600)")
     p.add_argument("--domain-id", type=int, default=None,

@@ -449,9 +449,19 @@ def spin(executor, context=None) -> None:
     ``EventsExecutor.spin()`` in the Jazzy PyPI wheels never fires timers
     (measured: a 50 Hz steady timer did not run once in 5 s), while its
     ``spin_once`` does, so every executor is spun by ``spin_once`` calls.
+    A publish that fails because a signal shut the context down mid-callback
+    ends the loop quietly (found by tests/ros/test_bringup_loop.py).
     """
+    from rclpy.impl.implementation_singleton import rclpy_implementation as _impl
+
     while rclpy.ok(context=context):
-        executor.spin_once(timeout_sec=0.1)
+        try:
+            executor.spin_once(timeout_sec=0.1)
+        except _impl.RCLError:
+            # SIGINT/SIGTERM shut the context down while a callback was publishing
+            # ("publisher's context is invalid"): that is a normal shutdown, not a crash
+            if rclpy.ok(context=context):
+                raise
 
 
 def main(args: list[str] | None = None) -> int:

@@ -40,6 +40,7 @@ steady-clock timer for the neighbour deadlines and, optionally, one shared
 from __future__ import annotations
 
 import argparse
+import gc
 import math
 import sys
 import time
@@ -465,8 +466,9 @@ class FormationNode(Node):
             self.desired_xy = pose[:2]
             self.error_m = 0.0
         else:
-            stale = [self.nbrs[j] for j in np.flatnonzero(~(t - self.nb_t <= self.odom_timeout))]
-            bad = [self.nbrs[j] for j in np.flatnonzero(self.nb_bad)]
+            # plain Python over the 1-3 neighbours (numpy reductions cost more than they save here)
+            stale = [n for n, tj in zip(self.nbrs, self.nb_t.tolist(), strict=True) if not t - tj <= self.odom_timeout]
+            bad = [n for n, b in zip(self.nbrs, self.nb_bad.tolist(), strict=True) if b]
             if bad:
                 reason = f"invalid odometry from {bad}"
             elif stale:
@@ -599,6 +601,9 @@ def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events"
             nodes.append(node)
         if dispatch is not None:
             dispatch.subscribe(host)
+        # the many nodes' long-lived objects leave the collector's generations: full collections stay cheap
+        gc.collect()
+        gc.freeze()
 
         def deadlines() -> None:
             now = time.monotonic()
@@ -616,6 +621,7 @@ def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events"
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        gc.unfreeze()
         if ex is not None:
             ex.shutdown()
         for n in nodes:

@@ -37,6 +37,7 @@ from rcl_interfaces.msg import (
 )
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy_impl
 from rclpy.node import Node
 
 from agv_fleet.conversions import (
@@ -322,6 +323,11 @@ def main(args=None) -> int:
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except _rclpy_impl.RCLError:
+        # a signal shut the context down between two waits ("the given context is not
+        # valid"): a normal shutdown, not a crash (found by tests/ros/test_bringup_loop.py)
+        if rclpy.ok():
+            raise
     except (MapError, ParameterError, ParameterException, PlanningError) as exc:
         kind = "bad map" if isinstance(exc, MapError) else "bad parameter"
         rclpy.logging.get_logger("planner").fatal(f"refusing to start: {kind}: {exc}")

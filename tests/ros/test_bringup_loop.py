@@ -1,0 +1,163 @@
+"""Case 12: bring-up and shutdown in a loop (default 50 rounds; set
+``AGV_BRINGUP_LOOPS`` to change it).
+
+Each round starts a tiny fleet (simulator, planner, one leader formation
+node; every node its own process group, as ``agv-fleet up`` does with
+:class:`agv_fleet.bringup.FleetProcessGroup`), waits until the simulator has
+seen every AGV and the planner has published its path, then stops the group
+(SIGTERM, SIGKILL only after the grace period) and checks, by scanning
+``/proc`` (no psutil):
+
+* no hang: every round finishes within its deadline and every node exits by
+  SIGTERM (exit code 0, so SIGKILL was never needed);
+* no orphan: no process of the nodes' process groups, and no child of
+  theirs, is left;
+* no leaked shared memory: every ``/dev/shm`` file the nodes had mapped
+  (Fast DDS ``fastrtps_*`` segments) is gone, apart from the per-port
+  segments ``fastrtps_port*`` that Fast DDS shares between all participants
+  of a domain on the host (checked separately: they are not left behind by
+  us if no other participant of the test's domain uses them).
+
+Marked ``slow`` (runs by default; ``-m "not slow"`` skips it).
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import pathlib
+import threading
+import time
+
+import pytest
+import yaml
+
+from agv_fleet.bringup import FleetProcessGroup
+from agv_fleet.fleet import load_fleet, node_commands
+from formation_planner.grid import GridMap
+from formation_planner.maps import write_nav2_map
+
+LOOPS = int(os.environ.get("AGV_BRINGUP_LOOPS", "50"))
+ROUND_DEADLINE_S = 30.0
+#: /dev/shm names of Fast DDS (shared-memory transport and data-sharing); others (e.g. LTTng's
+#: per-user ``lttng-ust-wait-*``, kept by design) are not ours to judge
+DDS_SHM_PREFIXES = ("fastrtps_", "fast_datasharing", "sem.fastrtps_")
+
+pytestmark = pytest.mark.slow
+
+
+class _Stream(io.TextIOBase):
+    """Thread-safe sink for the group's prefixed output, with a change event."""
+
+    def __init__(self) -> None:
+        self.lines: list[str] = []
+        self.changed = threading.Event()
+
+    def write(self, s: str) -> int:
+        self.lines.append(s)
+        self.changed.set()
+        return len(s)
+
+    def text(self) -> str:
+        return "".join(self.lines)
+
+
+def _stat(pid: int) -> tuple[int, int, str] | None:
+    """(ppid, pgrp, state) of a process, None when gone."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            rest = f.read().rsplit(") ", 1)[1].split()
+    except (FileNotFoundError, ProcessLookupError, IndexError):
+        return None
+    return int(rest[1]), int(rest[2]), rest[0]
+
+
+def _processes() -> dict[int, tuple[int, int, str]]:
+    out = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            s = _stat(int(d))
+            if s is not None and s[2] != "Z":
+                out[int(d)] = s
+    return out
+
+
+def _family(roots: set[int]) -> set[int]:
+    """``roots``, every process in their process groups, and all descendants."""
+    procs = _processes()
+    fam = {p for p, (_pp, pg, _s) in procs.items() if p in roots or pg in roots}
+    grew = True
+    while grew:
+        kids = {p for p, (pp, _pg, _s) in procs.items() if pp in fam} - fam
+        fam |= kids
+        grew = bool(kids)
+    return fam
+
+
+def _shm_files(pids: set[int]) -> set[str]:
+    files = set()
+    for pid in pids:
+        try:
+            with open(f"/proc/{pid}/maps") as f:
+                for line in f:
+                    i = line.find("/dev/shm/")
+                    if i >= 0 and line[i + 9:].startswith(DDS_SHM_PREFIXES):
+                        files.add(line[i:].strip().removesuffix(" (deleted)"))
+        except (FileNotFoundError, PermissionError):
+            pass
+    return files
+
+
+def _tiny_fleet(tmp_path: pathlib.Path) -> pathlib.Path:
+    write_nav2_map(GridMap.from_rows(["." * 8] * 8), tmp_path / "tiny.yaml")
+    doc = {"map": "tiny.yaml", "planner": {"planner": "astar"},
+           "sim": {"wait_for_agents": 20.0, "lockstep_timeout": 0.5},
+           "agvs": [{"name": "agv1", "role": "leader", "start": [1.5, 1.5, 0.0], "goal": [6.5, 6.5]}]}
+    p = tmp_path / "tiny_fleet.yaml"
+    p.write_text(yaml.safe_dump(doc))
+    return p
+
+
+def test_bringup_shutdown_loop_leaves_nothing_behind(tmp_path):
+    fleet = load_fleet(_tiny_fleet(tmp_path))
+    specs = node_commands(fleet, tmp_path / "params")
+    shm_before = set(os.listdir("/dev/shm"))
+    t0 = time.monotonic()
+    all_shm: set[str] = set()
+    worst = 0.0
+    for k in range(LOOPS):
+        stream = _Stream()
+        r0 = time.monotonic()
+        group = FleetProcessGroup(specs, stream=stream, grace_s=5.0).start()
+        try:
+            deadline = r0 + ROUND_DEADLINE_S
+
+            def up(text: str) -> bool:
+                return "every AGV is connected" in text and "astar: path of" in text
+
+            while not up(stream.text()) and time.monotonic() < deadline and group.running():
+                stream.changed.wait(0.2)
+                stream.changed.clear()
+            assert up(stream.text()), f"round {k}: fleet not up\n{stream.text()[-3000:]}"
+            roots = set(group.pids.values())
+            fam = _family(roots)
+            shm = _shm_files(fam)
+            assert shm, f"round {k}: no shared-memory segment seen (Fast DDS SHM transport off?)"
+            all_shm |= shm
+        finally:
+            codes = group.stop()
+        worst = max(worst, time.monotonic() - r0)
+        assert all(c == 0 for c in codes.values()), f"round {k}: exit codes {codes}\n{stream.text()[-3000:]}"
+        left = [p for p in fam if _stat(p) is not None and _stat(p)[2] != "Z"]
+        assert not left, f"round {k}: orphans {left}"
+        assert not _family(roots), f"round {k}: processes left in the nodes' groups"
+        leaked = [f for f in shm if os.path.exists(f) and not os.path.basename(f).startswith("fastrtps_port")]
+        assert not leaked, f"round {k}: leaked shared memory {leaked}"
+    elapsed = time.monotonic() - t0
+    # every participant segment of every round is gone; no new port segment is left either
+    # (a port segment that existed before, or is shared with another run, is not ours to judge)
+    new_files = set(os.listdir("/dev/shm")) - shm_before
+    ours = {os.path.basename(f) for f in all_shm}
+    assert not (new_files & ours), sorted(new_files & ours)
+    assert worst < ROUND_DEADLINE_S
+    assert elapsed < max(150.0, 4.0 * LOOPS), f"{LOOPS} rounds took {elapsed:.1f} s"

@@ -120,6 +120,8 @@ SIM_PARAMS: dict[str, tuple[str, str]] = {
     "dead_after_steps": ("int", ">0"),
     "wait_for_agents": ("double", ">=0"),
     "diagnostics_period": ("double", ">=0"),
+    "hold_until_path": ("string", ""),
+    "hold_republish": ("double", ">0"),
 }
 
 #: AGV radius (m) assumed for the start-overlap check when ``sim.radius`` is not given.

@@ -32,7 +32,12 @@ counts as the AGV's answer for the step but the AGV brakes
 
 Start-up waits up to ``wait_for_agents`` wall seconds for every AGV's
 ``cmd_vel`` publisher and ``odom`` subscriber to be matched before the first
-publish, so that no node misses step 0.
+publish, so that no node misses step 0. With ``hold_until_path`` set to a
+latched nav_msgs/Path topic (the demo uses ``/leader_path``), time then stands
+still at t = 0 (step 0 re-published every ``hold_republish`` wall seconds, so
+the planner can read the leader's start) until a path arrives: a lock-step
+run is much faster than real time, and the planner's wall time would
+otherwise pass as tens of seconds of sim time with the leader waiting.
 """
 
 from __future__ import annotations
@@ -48,7 +53,7 @@ import rclpy
 import rclpy.logging
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Twist
-from nav_msgs.msg import Odometry
+from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
@@ -58,7 +63,7 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from agv_fleet.conversions import MessageError, diagnostic_array, odometry_msg, sec_to_time, twist_to_array
-from agv_fleet.qos import CLOCK, STATE, STATUS
+from agv_fleet.qos import CLOCK, LATCHED, STATE, STATUS
 from agv_sim import kinematics
 from formation_planner.errors import MapError, ParameterError
 
@@ -142,6 +147,10 @@ class SimNode(Node):
                                           "publisher and odom subscriber", read_only=True, lo=0.0, hi=3600.0))
         dp("odom_subscribers", Parameter.Type.INTEGER_ARRAY, ParameterDescriptor(
             description="per AGV, how many odom subscribers to wait for at start (empty: 1 each)", read_only=True))
+        dp("hold_until_path", "", _desc("latched nav_msgs/Path topic; if set, time stands still at t = 0 "
+                                        "until a path arrives on it ('' = off)", read_only=True))
+        dp("hold_republish", 0.5, _desc("wall seconds between re-publications of step 0 while holding",
+                                        read_only=True, lo=0.01, hi=60.0))
         dp("diagnostics_period", 1.0, _desc("sim seconds between periodic /diagnostics reports",
                                             lo=0.0, hi=3600.0))
         try:
@@ -257,6 +266,11 @@ class SimNode(Node):
             period = min(0.02, self.lockstep_timeout / 4.0)
         self._timer = self.create_timer(period, self._on_timer, clock=steady)
         self._init_wall = time.monotonic()
+        hold_topic = str(self._p("hold_until_path") or "")
+        self._holding = bool(hold_topic)
+        self._hold_republish = float(self._p("hold_republish"))
+        if hold_topic:
+            self._path_sub = self.create_subscription(Path, hold_topic, self._on_hold_path, LATCHED)
         self.get_logger().info(
             f"{n} AGVs, dt {self.cfg.dt_s} s, mode {mode}, map {map_yaml or '(none)'}; waiting up to "
             f"{self.wait_for_agents} s for every AGV's cmd_vel publisher and odom subscriber")
@@ -316,13 +330,27 @@ class SimNode(Node):
         self._answered[i] = True
         if self._waited[i]:
             self._n_waiting -= 1
-            if self._n_waiting == 0 and self._running and self.mode == "lockstep" and not self._stepping:
+            if (self._n_waiting == 0 and self._running and self.mode == "lockstep" and not self._stepping
+                    and not self._holding):
                 self._advance()
+
+    def _on_hold_path(self, msg: Path) -> None:
+        if not self._holding:
+            return
+        self._holding = False
+        self.get_logger().info(f"path received ({len(msg.poses)} poses) after "
+                               f"{time.monotonic() - self._init_wall:.2f} s wall: time runs from t = 0")
+        if self._running and self.mode == "lockstep" and self._n_waiting == 0 and not self._stepping:
+            self._advance()
 
     def _on_timer(self) -> None:
         now = time.monotonic()
         if not self._running:
             self._try_start(now)
+            return
+        if self._holding:
+            if now - self._published_wall > self._hold_republish:
+                self._publish_state()  # step 0 again, for late subscribers (the planner)
             return
         if self.mode == "realtime":
             self._advance()

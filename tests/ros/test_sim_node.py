@@ -73,3 +73,28 @@ def test_bad_parameters_refuse_to_start(node_processes):
     assert proc.wait(30.0) == 1
     out = proc.output()
     assert "start_poses" in out and "Traceback" not in out
+
+
+def test_time_stands_still_until_the_path_arrives(ros_node, node_processes):
+    from nav_msgs.msg import Path
+
+    from agv_fleet.conversions import array_to_path, sec_to_time
+    from agv_fleet.qos import LATCHED
+
+    node, ex = ros_node
+    odoms: list[float] = []
+    pub = node.create_publisher(Twist, "/a0/cmd_vel", STATE)
+
+    def answer(msg):
+        odoms.append(time_to_sec(msg.header.stamp))
+        pub.publish(twist_msg(0.2, 0.0))  # answer every step, as a formation node does
+
+    node.create_subscription(Odometry, "/a0/odom", answer, STATE)
+    proc = node_processes("agv_sim.sim_node", *_sim_args(hold_until_path="/test_path", hold_republish="0.05"))
+    # step 0 is re-published while the simulator holds; time does not move
+    assert spin_until(ex, lambda: len(odoms) >= 4, 30.0), proc.describe()
+    assert max(odoms) == 0.0
+    path_pub = node.create_publisher(Path, "/test_path", LATCHED)
+    path_pub.publish(array_to_path([[1.0, 2.0], [5.0, 2.0]], sec_to_time(0.0)))
+    assert spin_until(ex, lambda: max(odoms) >= 10 * DT - 1e-9, 30.0), proc.describe()
+    assert "path received" in proc.output()

@@ -202,8 +202,8 @@ def _pong(executor: str) -> int:
     from nav_msgs.msg import Odometry
     from rclpy.executors import ExternalShutdownException
 
+    from agv_fleet.node_runtime import make_executor
     from agv_fleet.qos import STATE
-    from agv_sim.sim_node import make_executor
 
     rclpy.init()
     node = rclpy.create_node("bench_pong")
@@ -238,8 +238,8 @@ def measure_floor(procs: _Procs, executor: str, rounds: int) -> dict:
     from rclpy.context import Context
 
     from agv_fleet.conversions import odometry_msg, sec_to_time
+    from agv_fleet.node_runtime import make_executor
     from agv_fleet.qos import STATE
-    from agv_sim.sim_node import make_executor
 
     procs.start([sys.executable, "-m", "agv_fleet.bench_fleet", "--pong", "--executor", executor], "pong")
     ctx = Context()
@@ -340,8 +340,8 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
     from rclpy.parameter import Parameter
 
     from agv_fleet.conversions import array_to_path, sec_to_time
+    from agv_fleet.node_runtime import make_executor
     from agv_fleet.qos import LATCHED
-    from agv_sim.sim_node import make_executor
 
     fleet = make_fleet(n)
     run_dir = workdir / f"{layout}-{n}"

@@ -49,25 +49,23 @@ import sys
 import time
 
 import numpy as np
-import rclpy
-import rclpy.logging
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterException, ParameterUninitializedException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from agv_fleet.conversions import MessageError, diagnostic_array, odometry_msg, sec_to_time, twist_to_array
+from agv_fleet.node_runtime import EXECUTORS, run_node
 from agv_fleet.qos import CLOCK, LATCHED, STATE, STATUS
 from agv_sim import kinematics
 from formation_planner.errors import MapError, ParameterError
 
-__all__ = ["SimNode", "SimNodeError", "make_executor", "spin", "main"]
+__all__ = ["SimNode", "SimNodeError", "main"]
 
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
 MODES = ("lockstep", "realtime")
@@ -459,74 +457,19 @@ class SimNode(Node):
                                                 stamp=sec_to_time(self.state.t_s), hardware_id="agv_sim"))
 
 
-def make_executor(kind: str, context=None):
-    """An executor by name: ``"events"`` (rclpy.experimental.EventsExecutor)
-    or ``"single"`` (SingleThreadedExecutor)."""
-    if kind == "events":
-        from rclpy.experimental import EventsExecutor
-
-        return EventsExecutor(context=context)
-    if kind == "single":
-        return SingleThreadedExecutor(context=context)
-    raise ValueError(f"unknown executor {kind!r}; choose 'events' or 'single'")
-
-
-def spin(executor, context=None) -> None:
-    """Spin until the context shuts down.
-
-    ``EventsExecutor.spin()`` in the Jazzy PyPI wheels never fires timers
-    (measured: a 50 Hz steady timer did not run once in 5 s), while its
-    ``spin_once`` does, so every executor is spun by ``spin_once`` calls.
-    A publish that fails because a signal shut the context down mid-callback
-    ends the loop quietly (found by tests/ros/test_bringup_loop.py).
-    """
-    from rclpy.impl.implementation_singleton import rclpy_implementation as _impl
-
-    while rclpy.ok(context=context):
-        try:
-            executor.spin_once(timeout_sec=0.1)
-        except _impl.RCLError:
-            # SIGINT/SIGTERM shut the context down while a callback was publishing
-            # ("publisher's context is invalid"): that is a normal shutdown, not a crash
-            if rclpy.ok(context=context):
-                raise
-
-
 def main(args: list[str] | None = None) -> int:
     """Run the simulator node; returns the exit code (1 for bad parameters).
 
     Non-ROS options (before ``--ros-args``): ``--executor {events,single}``
     (default events).
     """
-    argv = list(sys.argv if args is None else args)
     from rclpy.utilities import remove_ros_args
 
+    argv = list(sys.argv if args is None else args)
     parser = argparse.ArgumentParser(prog="agv-sim-node")
-    parser.add_argument("--executor", choices=("events", "single"), default="events")
+    parser.add_argument("--executor", choices=EXECUTORS, default="events")
     opts, _ = parser.parse_known_args(remove_ros_args(argv))
-    rclpy.init(args=argv)
-    node = None
-    executor = None
-    try:
-        try:
-            node = SimNode()
-        except SimNodeError:
-            return 1
-        except ParameterException as exc:  # a parameter of the wrong type
-            rclpy.logging.get_logger("SimNode").error(f"refusing to start: {exc}")
-            return 1
-        executor = make_executor(opts.executor)
-        executor.add_node(node)
-        spin(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(argv, SimNode, logger_name="agv_sim", logged=(SimNodeError,), executor=opts.executor)
 
 
 if __name__ == "__main__":

@@ -53,7 +53,7 @@ from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterException, ParameterUninitializedException
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -68,6 +68,7 @@ from agv_fleet.conversions import (
     sec_to_time,
     twist_msg,
 )
+from agv_fleet.node_runtime import EXECUTORS, make_executor, run_node
 from agv_fleet.qos import LATCHED, STATE, STATUS
 from agv_sim.kinematics import AgvLimits
 from formation_control import consensus
@@ -560,7 +561,7 @@ def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events"
         An initialised context (default: the global one, which must be
         initialised).
     executor : {"events", "single"}
-        Executor kind (see :func:`agv_sim.sim_node.make_executor`).
+        Executor kind (see :func:`agv_fleet.node_runtime.make_executor`).
     shared_clock : bool
         When True, the nodes are created with ``use_sim_time`` false and their
         clocks are driven by ONE ``/clock`` subscription of a host node
@@ -579,7 +580,6 @@ def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events"
     int
         0, or 1 if a node refused to start.
     """
-    from agv_sim.sim_node import make_executor
 
     host = rclpy.create_node("formation_host", context=context,
                              parameter_overrides=[Parameter("use_sim_time", value=shared_clock)])
@@ -643,43 +643,24 @@ def main(args: list[str] | None = None) -> int:
     """
     from rclpy.utilities import remove_ros_args
 
-    from agv_sim.sim_node import make_executor, spin
-
     argv = list(sys.argv if args is None else args)
     parser = argparse.ArgumentParser(prog="agv-formation-node")
-    parser.add_argument("--executor", choices=("events", "single"), default="events")
+    parser.add_argument("--executor", choices=EXECUTORS, default="events")
     parser.add_argument("--spec-file", default=None)
     parser.add_argument("--odom-dispatch", choices=("shared", "per-node"), default="shared")
     opts, _ = parser.parse_known_args(remove_ros_args(argv))
-    rclpy.init(args=argv)
-    node = None
-    executor = None
-    try:
-        if opts.spec_file:
-            import yaml
+    if not opts.spec_file:
+        return run_node(argv, FormationNode, logger_name="formation", logged=(FormationNodeError,),
+                        executor=opts.executor)
+    import yaml
 
-            with open(opts.spec_file, encoding="utf-8") as f:
-                specs = yaml.safe_load(f)
-            return run_many(specs, executor=opts.executor, shared_odom=opts.odom_dispatch == "shared")
-        try:
-            node = FormationNode()
-        except FormationNodeError:
-            return 1
-        except ParameterException as exc:  # a parameter of the wrong type
-            rclpy.logging.get_logger("FormationNode").error(f"refusing to start: {exc}")
-            return 1
-        executor = make_executor(opts.executor)
-        executor.add_node(node)
-        spin(executor)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
+    with open(opts.spec_file, encoding="utf-8") as f:
+        specs = yaml.safe_load(f)
+    rclpy.init(args=argv)
+    try:
+        return run_many(specs, executor=opts.executor, shared_odom=opts.odom_dispatch == "shared")
     finally:
-        if executor is not None:
-            executor.shutdown()
-        if node is not None:
-            node.destroy_node()
         rclpy.try_shutdown()
-    return 0
 
 
 if __name__ == "__main__":

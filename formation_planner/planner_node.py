@@ -35,9 +35,7 @@ from rcl_interfaces.msg import (
     ParameterType,
     SetParametersResult,
 )
-from rclpy.exceptions import ParameterException, ParameterUninitializedException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy_impl
+from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 
 from agv_fleet.conversions import (
@@ -49,6 +47,7 @@ from agv_fleet.conversions import (
     pose_stamped_to_xy_yaw,
     yaw_to_quaternion,
 )
+from agv_fleet.node_runtime import run_node
 from agv_fleet.qos import LATCHED, STATE, STATUS
 from formation_planner.errors import ErrorCode, MapError, ParameterError, PlanningError
 from formation_planner.maps import load_map
@@ -310,34 +309,16 @@ def _fmt(values) -> str:
     return "[" + ", ".join(f"{float(v):.6g}" for v in values) + "]"
 
 
+def _refusal(exc: BaseException) -> str:
+    return f"{'bad map' if isinstance(exc, MapError) else 'bad parameter'}: {exc}"
+
+
 def main(args=None) -> int:
     """Run the planner node until Ctrl-C / SIGTERM; returns the exit code
     (1 when the map or a parameter is invalid at start-up)."""
-    rclpy.init(args=args)
-    node = None
-    rc = 0
-    try:
-        node = PlannerNode()
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except _rclpy_impl.RCLError:
-        # a signal shut the context down between two waits ("the given context is not
-        # valid"): a normal shutdown, not a crash (found by tests/ros/test_bringup_loop.py)
-        if rclpy.ok():
-            raise
-    except (MapError, ParameterError, ParameterException, PlanningError) as exc:
-        kind = "bad map" if isinstance(exc, MapError) else "bad parameter"
-        rclpy.logging.get_logger("planner").fatal(f"refusing to start: {kind}: {exc}")
-        rc = 1
-    finally:
-        if node is not None:
-            node.close()
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return rc
+    argv = list(sys.argv if args is None else args)
+    return run_node(argv, PlannerNode, logger_name="planner", refuse=(MapError, ParameterError, PlanningError),
+                    executor="single", describe=_refusal)
 
 
 if __name__ == "__main__":

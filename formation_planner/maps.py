@@ -144,13 +144,17 @@ def _number(doc: dict, key: str, where: str) -> float:
     return float(val)
 
 
-def _read_yaml(path: pathlib.Path) -> dict:
+def _read_text(path: pathlib.Path) -> str:
     try:
-        text = path.read_text(encoding="utf-8")
+        return path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise MapError(f"map file {str(path)!r} does not exist") from None
     except (OSError, UnicodeDecodeError) as exc:
         raise MapError(f"cannot read map file {str(path)!r}: {exc}") from None
+
+
+def _read_yaml(path: pathlib.Path) -> dict:
+    text = _read_text(path)
     try:
         doc = yaml.safe_load(text)
     except yaml.YAMLError as exc:
@@ -315,12 +319,7 @@ def load_nav2_map(yaml_path) -> LoadedMap:
 
 # ----------------------------------------------------------------- Moving AI
 def _read_lines(path: pathlib.Path) -> list[str]:
-    try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise MapError(f"map file {str(path)!r} does not exist") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MapError(f"cannot read map file {str(path)!r}: {exc}") from None
+    text = _read_text(path)
     return [ln.rstrip("\r\n").rstrip("\r") for ln in text.split("\n")]
 
 

@@ -139,3 +139,12 @@ class FakeClock:
         """Advance by ``dt`` and publish; returns the new time."""
         self.publish(self.t + self.dt)
         return self.t
+
+
+def pid_alive(pid: int) -> bool:
+    """Whether process ``pid`` exists and is not a zombie (from /proc)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            return f.read().rsplit(") ", 1)[1][0] != "Z"
+    except (FileNotFoundError, ProcessLookupError, IndexError):
+        return False

@@ -14,20 +14,12 @@ import yaml
 from agv_fleet.bringup import FleetProcessGroup
 from agv_fleet.fleet import NodeSpec
 
-from .helpers import REPO_ROOT, spin_until
+from .helpers import REPO_ROOT, pid_alive, spin_until
 
 EXAMPLE = REPO_ROOT / "agv_fleet" / "fleets" / "example.yaml"
 # (name, namespace), as rclpy's get_node_names_and_namespaces returns them
 EXPECTED_NODES = {("agv_sim", "/"), ("planner", "/"), ("formation", "/agv1"), ("formation", "/agv2"),
                   ("formation", "/agv3")}
-
-
-def _alive(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().split(") ", 1)[1][0] != "Z"
-    except FileNotFoundError:
-        return False
 
 
 def test_up_refuses_invalid_fleet_before_starting(node_processes, tmp_path):
@@ -59,13 +51,13 @@ def test_up_starts_example_and_stops_all_on_sigint(ros_node, node_processes, tmp
     assert m, up.describe()
     pids = {label: int(pid) for label, pid in re.findall(r"(\S+) pid (\d+)", m.group(1))}
     assert set(pids) == {"agv_sim", "planner", "agv1/formation", "agv2/formation", "agv3/formation"}
-    assert all(_alive(p) for p in pids.values())
+    assert all(pid_alive(p) for p in pids.values())
 
     os.kill(up.pid, signal.SIGINT)  # what Ctrl-C does to the bring-up process
     assert up.wait(30.0) == 0, up.describe()
     out = up.output()
     assert "SIGINT received" in out, out
-    assert not [label for label, p in pids.items() if _alive(p)], out
+    assert not [label for label, p in pids.items() if pid_alive(p)], out
     assert re.search(r"^\[planner\] ", out, re.M), out  # node output is prefixed
     assert (logs / "planner.log").is_file() and (logs / "agv2_formation.params.yaml").is_file()
 
@@ -87,6 +79,6 @@ def test_process_group_prefixes_output_and_reports_a_dead_node():
         assert not group.running()
     codes = group.procs["agv1/sleeper"].returncode, group.procs["quitter"].returncode
     assert codes == (-signal.SIGTERM, 3)
-    assert not any(_alive(p) for p in pids.values())
+    assert not any(pid_alive(p) for p in pids.values())
     lines = stream.getvalue().splitlines()
     assert "[quitter] bye" in lines and "[agv1/sleeper] up" in lines, lines

@@ -40,7 +40,7 @@ from formation_control.consensus import formation_error
 from formation_planner.grid import GridMap
 from formation_planner.maps import write_nav2_map
 
-from .helpers import spin_until
+from .helpers import pid_alive, spin_until
 
 DT = 0.05
 MAX_ACCEL = 2.0
@@ -225,14 +225,6 @@ def _kv(status: DiagnosticStatus, key: str) -> str | None:
     return next((kv.value for kv in status.values if kv.key == key), None)
 
 
-def _alive(pid: int) -> bool:
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().split(") ", 1)[1][0] != "Z"
-    except FileNotFoundError:
-        return False
-
-
 def test_up_reports_the_dead_simulator_and_stops_the_rest(node_processes, tmp_path):
     """Case 10, bring-up side: ``agv-fleet up`` names the process that died,
     stops every other node and returns 1."""
@@ -259,5 +251,5 @@ def test_up_reports_the_dead_simulator_and_stops_the_rest(node_processes, tmp_pa
     out = up.output()
     assert "node agv_sim exited unexpectedly with code -9" in out, out
     assert "stopped (" in out
-    assert not [lab for lab, p in pids.items() if _alive(p)], out
+    assert not [lab for lab, p in pids.items() if pid_alive(p)], out
     assert "Traceback" not in out

@@ -108,6 +108,12 @@ def _shm_files(pids: set[int]) -> set[str]:
     return files
 
 
+def _mapped_by_anyone(path: str) -> bool:
+    """Whether any live process has ``path`` mapped."""
+    pids = [int(d) for d in os.listdir("/proc") if d.isdigit()]
+    return bool(_shm_files(set(pids)) & {path})
+
+
 def _tiny_fleet(tmp_path: pathlib.Path) -> pathlib.Path:
     write_nav2_map(GridMap.from_rows(["." * 8] * 8), tmp_path / "tiny.yaml")
     doc = {"map": "tiny.yaml", "planner": {"planner": "astar"},
@@ -151,13 +157,17 @@ def test_bringup_shutdown_loop_leaves_nothing_behind(tmp_path):
         left = [p for p in fam if _stat(p) is not None and _stat(p)[2] != "Z"]
         assert not left, f"round {k}: orphans {left}"
         assert not _family(roots), f"round {k}: processes left in the nodes' groups"
+        # leaked = still on disk although no live process maps it (a segment that
+        # another DDS participant on this machine still uses is not ours to judge)
         leaked = [f for f in shm if os.path.exists(f) and not os.path.basename(f).startswith("fastrtps_port")]
+        leaked = [f for f in leaked if not _mapped_by_anyone(f)]
         assert not leaked, f"round {k}: leaked shared memory {leaked}"
     elapsed = time.monotonic() - t0
     # every participant segment of every round is gone; no new port segment is left either
     # (a port segment that existed before, or is shared with another run, is not ours to judge)
     new_files = set(os.listdir("/dev/shm")) - shm_before
     ours = {os.path.basename(f) for f in all_shm}
-    assert not (new_files & ours), sorted(new_files & ours)
+    left_over = [f for f in sorted(new_files & ours) if not _mapped_by_anyone(f"/dev/shm/{f}")]
+    assert not left_over, left_over
     assert worst < ROUND_DEADLINE_S
     assert elapsed < max(150.0, 4.0 * LOOPS), f"{LOOPS} rounds took {elapsed:.1f} s"

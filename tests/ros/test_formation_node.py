@@ -105,3 +105,37 @@ def test_bad_graph_refuses_to_start(ros_context):
 
     with pytest.raises(FormationNodeError, match="spanning tree|cut off"):
         _node(ros_context, "/agv2", "follower", edges=["agv1<-agv2"])
+
+
+def test_many_nodes_in_one_process_answer_each_step(ros_node, node_processes, tmp_path):
+    """`formation_node --spec-file`: several AGVs' nodes hosted by one process
+    (one executor, shared odometry subscriptions) each answer once per step."""
+    import yaml
+    from rosgraph_msgs.msg import Clock
+
+    from agv_fleet.qos import CLOCK
+
+    node, ex = ros_node
+    common = {"agents": ["agv1", "agv2", "agv3"], "edges": ["agv2<-agv1", "agv3<-agv1"],
+              "slots": [0.0, 0.0, -1.0, 1.0, -1.0, -1.0], "leader": "agv1", "role": "follower"}
+    specs = [{"namespace": f"/{a}", "parameters": dict(common)} for a in ("agv2", "agv3")]
+    spec_file = tmp_path / "specs.yaml"
+    spec_file.write_text(yaml.safe_dump(specs))
+    cmds: dict[str, list[np.ndarray]] = {"agv2": [], "agv3": []}
+    for a in cmds:
+        node.create_subscription(Twist, f"/{a}/cmd_vel", lambda m, a=a: cmds[a].append(twist_to_array(m)), STATE)
+    pubs = {a: node.create_publisher(Odometry, f"/{a}/odom", STATE) for a in ("agv1", "agv2", "agv3")}
+    clock = node.create_publisher(Clock, "/clock", CLOCK)
+    proc = node_processes("formation_control.formation_node", "--spec-file", str(spec_file))
+    assert spin_until(ex, lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 30.0), \
+        proc.describe()
+    # leader at (5, 5) facing +x: slots (4, 6) for agv2 and (4, 4) for agv3; both start at x = 2
+    for k in range(1, 4):
+        t = 0.05 * k
+        clock.publish(Clock(clock=sec_to_time(t)))
+        pubs["agv1"].publish(_odom(5.0, 5.0, 0.0, t, agv="agv1"))
+        pubs["agv2"].publish(_odom(2.0, 6.0, 0.0, t, agv="agv2"))
+        pubs["agv3"].publish(_odom(2.0, 4.0, 0.0, t, agv="agv3"))
+        assert spin_until(ex, lambda k=k: all(len(c) >= k for c in cmds.values()), 10.0), proc.describe()
+    assert all(len(c) == 3 for c in cmds.values())  # exactly one answer per step each
+    assert all(c[-1][0] > 0.0 for c in cmds.values())  # both drive forward toward their slots

@@ -98,3 +98,23 @@ def test_time_stands_still_until_the_path_arrives(ros_node, node_processes):
     path_pub.publish(array_to_path([[1.0, 2.0], [5.0, 2.0]], sec_to_time(0.0)))
     assert spin_until(ex, lambda: max(odoms) >= 10 * DT - 1e-9, 30.0), proc.describe()
     assert "path received" in proc.output()
+
+
+def test_realtime_mode_advances_without_waiting_for_commands(ros_node, node_processes):
+    node, ex = ros_node
+    clocks: list[float] = []
+    odoms: list[tuple[np.ndarray, np.ndarray, float]] = []
+    node.create_subscription(Clock, "/clock", lambda m: clocks.append(time_to_sec(m.clock)), CLOCK)
+    node.create_subscription(Odometry, "/a0/odom", lambda m: odoms.append(odometry_to_arrays(m)), STATE)
+    pub = node.create_publisher(Twist, "/a0/cmd_vel", STATE)
+    proc = node_processes("agv_sim.sim_node", *_sim_args(mode="realtime", real_time_factor="20.0",
+                                                         wait_for_agents="0.0"))
+    # no command is ever answered, yet time runs (lock-step would stand still)
+    assert spin_until(ex, lambda: len(clocks) >= 20, 30.0), proc.describe()
+    np.testing.assert_allclose(np.diff(clocks[-10:]), DT, atol=1e-9)
+    assert odoms[-1][0][0] == 1.0  # no command: the AGV stays put
+    # a command moves it, and the command ages out after cmd_timeout (0.5 s of sim time)
+    pub.publish(twist_msg(0.5, 0.0))
+    assert spin_until(ex, lambda: odoms[-1][0][0] > 1.0 + 1e-6, 10.0), proc.describe()
+    t_cmd = odoms[-1][2]
+    assert spin_until(ex, lambda: odoms[-1][2] > t_cmd + 2.0 and odoms[-1][1][0] == 0.0, 20.0), proc.describe()

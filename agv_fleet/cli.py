@@ -42,6 +42,22 @@ def _point(text: str) -> tuple[float, float]:
     return parts[0], parts[1]
 
 
+def _join_point_values(argv: list[str]) -> list[str]:
+    """``--start -1.5,2`` -> ``--start=-1.5,2``: argparse would read a value
+    starting with '-' (that is not a plain number) as an option."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        flag, value = argv[i], argv[i + 1] if i + 1 < len(argv) else ""
+        if flag in ("--start", "--goal") and value.startswith("-") and "," in value:
+            out.append(f"{flag}={value}")
+            i += 2
+        else:
+            out.append(flag)
+            i += 1
+    return out
+
+
 def _positive_int(text: str) -> int:
     try:
         v = int(text)
@@ -59,8 +75,7 @@ def _plan_parser(sub) -> None:
                        description="Plan a global path between two world points on a map.")
     p.add_argument("--map", default="warehouse",
                    help="Nav2 map YAML, Moving AI .map, or a shipped map name (default: warehouse)")
-    p.add_argument("--start", type=_point, required=True, metavar="X,Y",
-                   help="start in metres, map frame (write --start=-1,2 for a negative x)")
+    p.add_argument("--start", type=_point, required=True, metavar="X,Y", help="start in metres, map frame")
     p.add_argument("--goal", type=_point, required=True, metavar="X,Y")
     p.add_argument("--planner", choices=PLANNERS, default="apf-aco")
     p.add_argument("--seed", type=int, default=0, help="random seed of stochastic planners (default 0)")
@@ -158,7 +173,7 @@ def main(argv: list[str] | None = None) -> int:
                   file=sys.stderr)
             return 2
         return _delegate(_BENCHES[argv[1]][0], argv[2:])
-    args = parser.parse_args(argv)
+    args = parser.parse_args(_join_point_values(argv))
     if args.command == "plan":
         return _run_plan(args)
     parser.print_help()

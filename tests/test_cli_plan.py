@@ -58,8 +58,8 @@ def test_plan_smooth_is_not_longer(capsys):
     ],
 )
 def test_plan_error_codes(capsys, start, goal, code, name):
-    # "--start=X,Y" so that a negative coordinate is not read as an option
-    rc, out = run_json(capsys, "--map", SIMPLE, f"--start={start}", f"--goal={goal}")
+    # a negative coordinate is a value, not an option
+    rc, out = run_json(capsys, "--map", SIMPLE, "--start", start, "--goal", goal)
     assert rc == 1
     assert out["ok"] is False and out["error_code"] == code and out["error"] == name
     assert out["path"] == [] and out["message"]

@@ -13,13 +13,39 @@ from collections.abc import Callable
 
 import rclpy
 import rclpy.logging
-from rclpy.exceptions import ParameterException
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _impl
 
-__all__ = ["EXECUTORS", "make_executor", "spin", "run_node"]
+__all__ = ["EXECUTORS", "make_executor", "spin", "run_node", "param_descriptor", "param_value"]
 
 EXECUTORS = ("events", "single")
+
+
+def param_descriptor(text: str, *, read_only: bool = False, fmin: float | None = None,
+                     fmax: float | None = None, imin: int | None = None, imax: int | None = None,
+                     ptype: int | None = None) -> ParameterDescriptor:
+    """A ParameterDescriptor with a description and, optionally, a float or
+    integer range (inclusive) and a type; ``read_only`` parameters can only
+    be set at start-up (``--params-file``, ``-p``)."""
+    d = ParameterDescriptor(description=text, read_only=read_only)
+    if ptype is not None:
+        d.type = ptype
+    if fmin is not None:
+        d.floating_point_range = [FloatingPointRange(from_value=float(fmin), to_value=float(fmax), step=0.0)]
+    if imin is not None:
+        d.integer_range = [IntegerRange(from_value=int(imin), to_value=int(imax), step=0)]
+    return d
+
+
+def param_value(node, name: str):
+    """A declared parameter's value, or None when it has no value yet (a
+    required array parameter that was not given)."""
+    try:
+        return node.get_parameter(name).value
+    except ParameterUninitializedException:
+        return None
 
 
 def make_executor(kind: str, context=None):

@@ -52,15 +52,15 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry, Path
-from rcl_interfaces.msg import FloatingPointRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from agv_fleet.conversions import MessageError, diagnostic_array, odometry_msg, sec_to_time, twist_to_array
-from agv_fleet.node_runtime import EXECUTORS, run_node
+from agv_fleet.node_runtime import EXECUTORS, param_value, run_node
+from agv_fleet.node_runtime import param_descriptor as _desc
 from agv_fleet.qos import CLOCK, LATCHED, STATE, STATUS
 from agv_sim import kinematics
 from formation_planner.errors import MapError, ParameterError
@@ -93,14 +93,6 @@ def _fill_odometry(msg: Odometry, stamp: Time, x: float, y: float, qz: float, qw
     msg.twist.twist.angular.z = omega
 
 
-def _desc(text: str, *, read_only: bool = False, lo: float | None = None, hi: float | None = None,
-          ) -> ParameterDescriptor:
-    d = ParameterDescriptor(description=text, read_only=read_only)
-    if lo is not None:
-        d.floating_point_range = [FloatingPointRange(from_value=lo, to_value=hi, step=0.0)]
-    return d
-
-
 class SimNode(Node):
     """The simulator node (see the module docstring).
 
@@ -125,32 +117,32 @@ class SimNode(Node):
            _desc("AGV names; AGV i lives in namespace /<agents[i]>", read_only=True))
         dp("start_poses", Parameter.Type.DOUBLE_ARRAY,
            _desc("flat [x, y, yaw, ...] start pose of every AGV (m, m, rad)", read_only=True))
-        dp("dt", 0.05, _desc("step length (s of sim time)", read_only=True, lo=1e-4, hi=1.0))
-        dp("radius", 0.3, _desc("AGV collision disc radius (m)", read_only=True, lo=0.01, hi=10.0))
-        dp("max_v", 1.0, _desc("max forward speed (m/s)", read_only=True, lo=0.0, hi=100.0))
-        dp("min_v", -0.3, _desc("min (reverse) speed, <= 0 (m/s)", read_only=True, lo=-100.0, hi=0.0))
-        dp("max_omega", 1.5, _desc("max yaw rate (rad/s)", read_only=True, lo=0.0, hi=100.0))
-        dp("max_accel", 1.0, _desc("max linear acceleration (m/s^2)", read_only=True, lo=0.0, hi=1000.0))
-        dp("max_alpha", 3.0, _desc("max angular acceleration (rad/s^2)", read_only=True, lo=0.0, hi=1000.0))
+        dp("dt", 0.05, _desc("step length (s of sim time)", read_only=True, fmin=1e-4, fmax=1.0))
+        dp("radius", 0.3, _desc("AGV collision disc radius (m)", read_only=True, fmin=0.01, fmax=10.0))
+        dp("max_v", 1.0, _desc("max forward speed (m/s)", read_only=True, fmin=0.0, fmax=100.0))
+        dp("min_v", -0.3, _desc("min (reverse) speed, <= 0 (m/s)", read_only=True, fmin=-100.0, fmax=0.0))
+        dp("max_omega", 1.5, _desc("max yaw rate (rad/s)", read_only=True, fmin=0.0, fmax=100.0))
+        dp("max_accel", 1.0, _desc("max linear acceleration (m/s^2)", read_only=True, fmin=0.0, fmax=1000.0))
+        dp("max_alpha", 3.0, _desc("max angular acceleration (rad/s^2)", read_only=True, fmin=0.0, fmax=1000.0))
         dp("cmd_timeout", 0.5, _desc("sim seconds after which an AGV without a new command brakes",
-                                     read_only=True, lo=0.0, hi=1e9))
+                                     read_only=True, fmin=0.0, fmax=1e9))
         dp("mode", "lockstep", _desc("'lockstep' (advance when every live AGV answered) or 'realtime'",
                                      read_only=True))
-        dp("real_time_factor", 1.0, _desc("sim seconds per wall second in realtime mode", lo=0.0, hi=1000.0))
-        dp("lockstep_timeout", 0.5, _desc("wall seconds to wait for missing commands of a step", lo=0.0,
-                                          hi=60.0))
+        dp("real_time_factor", 1.0, _desc("sim seconds per wall second in realtime mode", fmin=0.0, fmax=1000.0))
+        dp("lockstep_timeout", 0.5, _desc("wall seconds to wait for missing commands of a step", fmin=0.0,
+                                          fmax=60.0))
         dp("dead_after_steps", 5, ParameterDescriptor(
             description="consecutive unanswered steps after which an AGV is no longer waited for"))
         dp("wait_for_agents", 10.0, _desc("wall seconds to wait at start for every AGV's cmd_vel "
-                                          "publisher and odom subscriber", read_only=True, lo=0.0, hi=3600.0))
+                                          "publisher and odom subscriber", read_only=True, fmin=0.0, fmax=3600.0))
         dp("odom_subscribers", Parameter.Type.INTEGER_ARRAY, ParameterDescriptor(
             description="per AGV, how many odom subscribers to wait for at start (empty: 1 each)", read_only=True))
         dp("hold_until_path", "", _desc("latched nav_msgs/Path topic; if set, time stands still at t = 0 "
                                         "until a path arrives on it ('' = off)", read_only=True))
         dp("hold_republish", 0.5, _desc("wall seconds between re-publications of step 0 while holding",
-                                        read_only=True, lo=0.01, hi=60.0))
+                                        read_only=True, fmin=0.01, fmax=60.0))
         dp("diagnostics_period", 1.0, _desc("sim seconds between periodic /diagnostics reports",
-                                            lo=0.0, hi=3600.0))
+                                            fmin=0.0, fmax=3600.0))
         try:
             self._configure()
         except (ParameterError, MapError, ValueError) as exc:
@@ -160,10 +152,7 @@ class SimNode(Node):
 
     # ------------------------------------------------------------ set-up
     def _p(self, name: str):
-        try:
-            return self.get_parameter(name).value
-        except ParameterUninitializedException:
-            return None
+        return param_value(self, name)
 
     def _configure(self) -> None:
         agents = list(self._p("agents") or [])

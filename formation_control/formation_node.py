@@ -53,7 +53,6 @@ from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry, Path
 from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -68,7 +67,7 @@ from agv_fleet.conversions import (
     sec_to_time,
     twist_msg,
 )
-from agv_fleet.node_runtime import EXECUTORS, make_executor, run_node
+from agv_fleet.node_runtime import EXECUTORS, make_executor, param_descriptor, param_value, run_node
 from agv_fleet.qos import LATCHED, STATE, STATUS
 from agv_sim.kinematics import AgvLimits
 from formation_control import consensus
@@ -104,7 +103,7 @@ def parse_edges(edges: Sequence[str]) -> list[tuple[str, str]]:
 
 
 def _d(text: str, read_only: bool = True) -> ParameterDescriptor:
-    return ParameterDescriptor(description=text, read_only=read_only)
+    return param_descriptor(text, read_only=read_only)
 
 
 def read_odometry(msg: Odometry) -> tuple:
@@ -232,10 +231,7 @@ class FormationNode(Node):
 
     # ------------------------------------------------------------ set-up
     def _p(self, name: str):
-        try:
-            return self.get_parameter(name).value
-        except ParameterUninitializedException:
-            return None
+        return param_value(self, name)
 
     def _configure(self) -> None:
         me = str(self._p("agent")) or self.get_namespace().strip("/").split("/")[-1]

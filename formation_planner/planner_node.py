@@ -29,9 +29,6 @@ from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
     ParameterType,
     SetParametersResult,
 )
@@ -47,6 +44,7 @@ from agv_fleet.conversions import (
     pose_stamped_to_xy_yaw,
     yaw_to_quaternion,
 )
+from agv_fleet.node_runtime import param_descriptor as _desc
 from agv_fleet.node_runtime import run_node
 from agv_fleet.qos import LATCHED, STATE, STATUS
 from formation_planner.errors import ErrorCode, MapError, ParameterError, PlanningError
@@ -57,18 +55,6 @@ __all__ = ["PlannerNode", "main"]
 
 _ACO = ("aco", "aco-goal", "apf-aco", "geodesic-aco")
 _INT_MAX = 2**31 - 1
-
-
-def _desc(text: str, *, read_only: bool = False, fmin=None, fmax=None, imin=None, imax=None,
-          ptype: int | None = None) -> ParameterDescriptor:
-    d = ParameterDescriptor(description=text, read_only=read_only)
-    if ptype is not None:
-        d.type = ptype
-    if fmin is not None:
-        d.floating_point_range = [FloatingPointRange(from_value=float(fmin), to_value=float(fmax), step=0.0)]
-    if imin is not None:
-        d.integer_range = [IntegerRange(from_value=int(imin), to_value=int(imax), step=0)]
-    return d
 
 
 #: name -> (default, descriptor)

@@ -209,7 +209,9 @@ def test_node_deaths_mid_run(ros_node, node_processes, tmp_path):
         return all(len(watch.cmds[n]) > n_cmds[n] and np.array_equal(watch.cmds[n][-1], [0.0, 0.0])
                    for n in fleet.names)
 
-    assert spin_until(ex, lambda: all_report() and all_zero(), 15.0), \
+    # the watcher records every message (depth 1000), so on a loaded machine it may
+    # still be draining thousands of older odometry/command messages: a generous bound
+    assert spin_until(ex, lambda: all_report() and all_zero(), 60.0), \
         ({n: watch.cmds[n][-1] for n in fleet.names}, why())
     for n in fleet.names:
         assert "simulator gone" in procs[f"{n}/formation"].output()

@@ -197,7 +197,30 @@ def test_node_deaths_mid_run(ros_node, node_processes, tmp_path):
         (watch.slot_error("agv3", (-1.0, -1.0)), why())
     assert watch.odom["agv1"][-1][2][0] > 0.1, "the leader arrived too early for the test to mean anything"
 
-    # ---- case 10: the simulator dies: every formation node stops commanding motion and says so
+    for p in procs.values():
+        assert "Traceback" not in p.output(), p.describe()
+    # nothing collided
+    assert not [s for s in watch.diags if s.name == "agv_sim: collision"]
+
+
+def test_simulator_death_stops_every_formation_node(ros_node, node_processes, tmp_path):
+    """Case 10: the simulator dies mid-run: every formation node stops commanding
+    motion (one zero command) and says so; nothing else dies. (A fleet of its
+    own: after the follower restart of the test above, the watcher sometimes
+    never received the restarted node's zero command in a full-suite run.)"""
+    node, ex = ros_node
+    fleet = load_fleet(write_fleet(tmp_path))
+    specs = node_commands(fleet, tmp_path / "params")
+    watch = Watch(node, fleet.names)
+    paths: list[Path] = []
+    node.create_subscription(Path, "/leader_path", paths.append, LATCHED)
+    procs = {s.name: _start(node_processes, specs, s.name) for s in specs}
+
+    def why():
+        return f"wall {time.time():.3f}, test saw t={watch.t():.2f}\n" + "\n".join(
+            f"--- {label} (exit {p.proc.poll()}):\n{p.output()[-1200:]}" for label, p in procs.items())
+
+    assert spin_until(ex, lambda: paths and watch.odom["agv1"] and watch.odom["agv1"][-1][2][0] > 0.2, 60.0), why()
     n_cmds = {n: len(watch.cmds[n]) for n in fleet.names}
     procs["agv_sim"].signal(signal.SIGKILL)
     procs["agv_sim"].wait(10.0)

@@ -127,7 +127,9 @@ def _start(node_processes, specs, label):
     return node_processes(spec.argv[2], *spec.argv[3:])
 
 
-def test_node_deaths_mid_run(ros_node, node_processes, tmp_path):
+def _fleet_running(ros_node, node_processes, tmp_path):
+    """Start the test fleet (every node its own process) and wait until the
+    leader drives; returns what the fault tests need."""
     node, ex = ros_node
     fleet = load_fleet(write_fleet(tmp_path))
     specs = node_commands(fleet, tmp_path / "params")
@@ -140,8 +142,12 @@ def test_node_deaths_mid_run(ros_node, node_processes, tmp_path):
         return f"wall {time.time():.3f}, test saw t={watch.t():.2f}\n" + "\n".join(
             f"--- {label} (exit {p.proc.poll()}):\n{p.output()[-1200:]}" for label, p in procs.items())
 
-    # ---- running: the leader drives
     assert spin_until(ex, lambda: paths and watch.odom["agv1"] and watch.odom["agv1"][-1][2][0] > 0.2, 60.0), why()
+    return node, ex, fleet, specs, watch, paths, procs, why
+
+
+def test_node_deaths_mid_run(ros_node, node_processes, tmp_path):
+    node, ex, fleet, specs, watch, paths, procs, why = _fleet_running(ros_node, node_processes, tmp_path)
 
     # ---- case 9: planner killed, the formation keeps its last path; restarted, it republishes
     procs["planner"].signal(signal.SIGKILL)
@@ -208,19 +214,7 @@ def test_simulator_death_stops_every_formation_node(ros_node, node_processes, tm
     motion (one zero command) and says so; nothing else dies. (A fleet of its
     own: after the follower restart of the test above, the watcher sometimes
     never received the restarted node's zero command in a full-suite run.)"""
-    node, ex = ros_node
-    fleet = load_fleet(write_fleet(tmp_path))
-    specs = node_commands(fleet, tmp_path / "params")
-    watch = Watch(node, fleet.names)
-    paths: list[Path] = []
-    node.create_subscription(Path, "/leader_path", paths.append, LATCHED)
-    procs = {s.name: _start(node_processes, specs, s.name) for s in specs}
-
-    def why():
-        return f"wall {time.time():.3f}, test saw t={watch.t():.2f}\n" + "\n".join(
-            f"--- {label} (exit {p.proc.poll()}):\n{p.output()[-1200:]}" for label, p in procs.items())
-
-    assert spin_until(ex, lambda: paths and watch.odom["agv1"] and watch.odom["agv1"][-1][2][0] > 0.2, 60.0), why()
+    node, ex, fleet, specs, watch, paths, procs, why = _fleet_running(ros_node, node_processes, tmp_path)
     n_cmds = {n: len(watch.cmds[n]) for n in fleet.names}
     procs["agv_sim"].signal(signal.SIGKILL)
     procs["agv_sim"].wait(10.0)

@@ -128,7 +128,10 @@ def run_node(argv: list[str], factory: Callable[[], object], *, logger_name: str
             raise
     finally:
         if ex is not None:
-            ex.shutdown()
+            # bounded: an unbounded wait for in-flight callbacks could keep a
+            # node from exiting after SIGTERM (one planner needed SIGKILL in a
+            # 50-round bring-up loop)
+            ex.shutdown(timeout_sec=1.0)
         if node is not None:
             close = getattr(node, "close", None)
             if callable(close):

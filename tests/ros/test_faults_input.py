@@ -124,7 +124,10 @@ def pathlib_write(tmp_path):
 
 
 def _assert_refused(proc, words: str) -> None:
-    rc = proc.wait(60.0)
+    # about 30 processes start at once on 2 cores, and in a fresh clone each
+    # also compiles the project's modules on first import: the first wait
+    # covers all their start-ups (it took over 60 s once in a fresh clone)
+    rc = proc.wait(150.0)
     out = proc.output()
     assert rc == 1, proc.describe()
     assert "refusing to start" in out and words in out, proc.describe()

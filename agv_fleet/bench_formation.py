@@ -54,7 +54,8 @@ from pathlib import Path
 
 import numpy as np
 
-from agv_sim.kinematics import AgvLimits, SimConfig, make_state, step
+from agv_common.limits import AgvLimits
+from agv_sim.kinematics import SimConfig, make_state, step
 from formation_control.consensus import (
     FollowerGains,
     LeaderGains,

@@ -18,7 +18,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from formation_planner.grid import GridMap
+from agv_common.grid import GridMap
 from formation_planner.maps import load_map, load_scenarios, package_map
 from formation_planner.planning import plan
 

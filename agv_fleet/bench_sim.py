@@ -19,17 +19,10 @@ import time
 
 import numpy as np
 
-from agv_sim.kinematics import (
-    Collision,
-    CollisionMap,
-    FleetState,
-    SimConfig,
-    collision_map_for,
-    make_state,
-    step,
-    wrap_angle,
-)
-from formation_planner.grid import GridMap
+from agv_common.angles import wrap_angle
+from agv_common.grid import GridMap
+from agv_sim.collisions import Collision, CollisionMap, collision_map_for
+from agv_sim.kinematics import FleetState, SimConfig, make_state, step
 
 __all__ = ["main", "naive_step", "bench_grid", "start_poses"]
 

@@ -88,7 +88,7 @@ def _plan_parser(sub) -> None:
 
 
 def _run_plan(args) -> int:
-    from formation_planner.errors import MapError, ParameterError
+    from agv_common.errors import MapError, ParameterError
     from formation_planner.maps import load_map
     from formation_planner.planning import plan
 

@@ -90,7 +90,7 @@ class _Monitor:
         from nav_msgs.msg import Odometry, Path
         from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-        from agv_fleet.qos import LATCHED, STATUS
+        from agv_ros.qos import LATCHED, STATUS
 
         # deep queue: the monitor must not drop a step while it computes
         deep = QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE)
@@ -119,7 +119,7 @@ class _Monitor:
         node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, STATUS)
 
     def _odom_cb(self, i: int):
-        from agv_fleet.conversions import MessageError, odometry_to_arrays
+        from agv_ros.conversions import MessageError, odometry_to_arrays
 
         def cb(msg) -> None:
             try:
@@ -146,7 +146,7 @@ class _Monitor:
         return cb
 
     def _on_path(self, msg) -> None:
-        from agv_fleet.conversions import MessageError, path_to_array
+        from agv_ros.conversions import MessageError, path_to_array
 
         try:
             self.path = path_to_array(msg)

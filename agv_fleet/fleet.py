@@ -52,7 +52,7 @@ from dataclasses import dataclass, field
 
 import yaml
 
-from formation_planner.errors import MapError
+from agv_common.errors import MapError
 from formation_planner.maps import load_map, resolve_map
 from formation_planner.planning import PLANNERS
 
@@ -586,9 +586,9 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
     base.setdefault("PYTHONUNBUFFERED", "1")
     sim_time = "true" if use_sim_time else "false"
 
-    jobs = [("agv_sim", "agv_sim.sim_node", "agv_sim", "/", sim_parameters(fleet)),
-            ("planner", "formation_planner.planner_node", "planner", "/", planner_parameters(fleet))]
-    jobs += [(f"{a.name}/formation", "formation_control.formation_node", "formation", f"/{a.name}",
+    jobs = [("agv_sim", "agv_ros.sim_node", "agv_sim", "/", sim_parameters(fleet)),
+            ("planner", "agv_ros.planner_node", "planner", "/", planner_parameters(fleet))]
+    jobs += [(f"{a.name}/formation", "agv_ros.formation_node", "formation", f"/{a.name}",
               formation_parameters(fleet, a.name)) for a in fleet.agvs]
     specs = []
     for label, module, node, ns, params in jobs:

@@ -44,96 +44,26 @@ randomness, bit-identical results for identical inputs).
 
 from __future__ import annotations
 
-import weakref
 from dataclasses import dataclass, field
-from typing import Literal, NamedTuple
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
-from scipy.spatial import cKDTree
 
-from formation_planner.errors import ParameterError
-from formation_planner.grid import GridMap
+from agv_common.angles import wrap_angle, yaw_to_quaternion
+from agv_common.grid import GridMap
+from agv_common.limits import AgvLimits, apply_limits
+from agv_sim.collisions import Collision, CollisionMap, agv_overlaps, as_collision_map, resolve_agv_contacts
+from agv_sim.errors import SimParameterError, finite
 
 __all__ = [
-    "AgvLimits",
-    "Collision",
-    "CollisionKind",
-    "CollisionMap",
     "FleetState",
     "OdometryArrays",
     "SimConfig",
-    "SimParameterError",
-    "collision_map_for",
     "make_state",
     "odometry_arrays",
     "step",
-    "wrap_angle",
-    "yaw_to_quaternion",
 ]
-
-_TWO_PI = 2.0 * np.pi
-
-
-class SimParameterError(ParameterError):
-    """A simulator parameter or input array is invalid (a ``ValueError``)."""
-
-
-def _finite(name: str, value: float) -> float:
-    v = float(value)
-    if not np.isfinite(v):
-        raise SimParameterError(f"{name} must be finite, got {value!r}")
-    return v
-
-
-@dataclass(frozen=True)
-class AgvLimits:
-    """Velocity and acceleration limits shared by every AGV.
-
-    Parameters
-    ----------
-    max_v_mps : float, optional
-        Highest forward speed in m/s (default 1.0); must be > 0.
-    min_v_mps : float, optional
-        Lowest (most negative) speed in m/s (default -0.3: reverse is allowed
-        but slower); must be <= 0. Use 0 to forbid reversing.
-    max_omega_radps : float, optional
-        Highest yaw rate magnitude in rad/s (default 1.5); must be > 0.
-    max_accel_mps2 : float, optional
-        Highest linear acceleration magnitude in m/s^2 (default 1.0), used for
-        speeding up and braking alike; must be > 0.
-    max_alpha_radps2 : float, optional
-        Highest angular acceleration magnitude in rad/s^2 (default 3.0);
-        must be > 0.
-
-    Raises
-    ------
-    SimParameterError
-        If a value is not finite or has the wrong sign.
-    """
-
-    max_v_mps: float = 1.0
-    min_v_mps: float = -0.3
-    max_omega_radps: float = 1.5
-    max_accel_mps2: float = 1.0
-    max_alpha_radps2: float = 3.0
-
-    def __post_init__(self) -> None:
-        for name in ("max_v_mps", "max_omega_radps", "max_accel_mps2", "max_alpha_radps2"):
-            v = _finite(name, getattr(self, name))
-            if v <= 0.0:
-                raise SimParameterError(f"{name} must be > 0, got {v!r}")
-            object.__setattr__(self, name, v)
-        vmin = _finite("min_v_mps", self.min_v_mps)
-        if vmin > 0.0:
-            raise SimParameterError(f"min_v_mps must be <= 0 (it is the reverse limit), "
-                                    f"got {vmin!r}")
-        object.__setattr__(self, "min_v_mps", vmin)
-
-    @property
-    def max_speed_mps(self) -> float:
-        """Largest speed magnitude, ``max(max_v, -min_v)`` in m/s."""
-        return max(self.max_v_mps, -self.min_v_mps)
 
 
 @dataclass(frozen=True)
@@ -168,7 +98,7 @@ class SimConfig:
 
     def __post_init__(self) -> None:
         for name in ("dt_s", "radius_m"):
-            v = _finite(name, getattr(self, name))
+            v = finite(name, getattr(self, name))
             if v <= 0.0:
                 raise SimParameterError(f"{name} must be > 0, got {v!r}")
             object.__setattr__(self, name, v)
@@ -185,35 +115,6 @@ class SimConfig:
                 f"no-tunnelling rule broken: max speed {self.limits.max_speed_mps} m/s * dt "
                 f"{self.dt_s} s = {step_m:.4g} m per step exceeds radius_m / 2 = "
                 f"{0.5 * self.radius_m:.4g} m; lower dt_s or the speed limits")
-
-
-CollisionKind = Literal["wall", "map_edge", "agv"]
-
-
-@dataclass(frozen=True)
-class Collision:
-    """One AGV stopped by a collision during a step.
-
-    Attributes
-    ----------
-    t_s : float
-        Sim time in seconds at the end of the step that detected it.
-    agv : int
-        Index of the AGV that stopped.
-    other : int or None
-        Index of the other AGV for ``kind == "agv"``, else None.
-    kind : {"wall", "map_edge", "agv"}
-        What it hit. A pose touching both a wall and the edge is ``"wall"``.
-    x_m, y_m : float
-        Centre of the AGV where it stopped (its kept, previous pose), metres.
-    """
-
-    t_s: float
-    agv: int
-    other: int | None
-    kind: CollisionKind
-    x_m: float
-    y_m: float
 
 
 def _readonly(a: np.ndarray) -> np.ndarray:
@@ -260,216 +161,6 @@ class FleetState:
     def n_agvs(self) -> int:
         """Number of AGVs."""
         return int(self.pose.shape[0])
-
-
-class CollisionMap:
-    """Wall and map-edge collision test for discs of one radius on one grid.
-
-    Built once per (grid, radius) and reused every step: it holds the
-    occupancy padded by a free border and the stencil of cell offsets that a
-    disc centred anywhere in a cell can reach. :func:`collision_map_for`
-    caches one per grid.
-
-    Parameters
-    ----------
-    grid : GridMap
-        The map; occupied cells are walls, the map rectangle is the world.
-    radius_m : float
-        Disc radius in metres (> 0).
-    """
-
-    def __init__(self, grid: GridMap, radius_m: float) -> None:
-        r = _finite("radius_m", radius_m)
-        if r <= 0.0:
-            raise SimParameterError(f"radius_m must be > 0, got {radius_m!r}")
-        self.grid = grid
-        self.radius_m = r
-        res = grid.resolution
-        k = int(np.ceil(r / res))
-        off = np.arange(-k, k + 1)
-        dx, dy = np.meshgrid(off, off, indexing="xy")
-        dx, dy = dx.ravel(), dy.ravel()
-        # a cell (dx, dy) away is at least res*max(|d|-1, 0) away per axis
-        gx = np.maximum(np.abs(dx) - 1, 0) * res
-        gy = np.maximum(np.abs(dy) - 1, 0) * res
-        keep = gx * gx + gy * gy < r * r
-        self.k = k
-        self.offsets = np.column_stack([dx[keep], dy[keep]]).astype(np.int64)  # (S, 2)
-        self.padded = np.pad(grid.occupied, k, constant_values=False)
-        self._flat = self.padded.ravel()
-        self._flat_off = self.offsets[:, 1] * self.padded.shape[1] + self.offsets[:, 0]
-        self.x0, self.y0 = grid.origin
-        self.x1 = self.x0 + grid.width * res
-        self.y1 = self.y0 + grid.height * res
-        # the disc is inside the map iff its centre is in this box
-        self._box = (self.x0 + r, self.x1 - r, self.y0 + r, self.y1 - r)
-        self.resolution = res
-
-    def check(self, xy: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
-        """Wall and edge hits of discs centred at ``xy``.
-
-        Parameters
-        ----------
-        xy : ndarray, shape (M, 2)
-            Disc centres in metres.
-
-        Returns
-        -------
-        wall, edge : ndarray of bool, shape (M,)
-            ``wall``: the centre is on the map and some occupied cell's square
-            is closer to it than the radius (nearest point of the square).
-            ``edge``: the disc is not inside the map rectangle, i.e. the
-            centre is not in ``[x0 + r, x1 - r] x [y0 + r, y1 - r]`` (or is
-            not finite). Both may be True.
-        """
-        xy = np.asarray(xy, dtype=float).reshape(-1, 2)
-        if not np.isfinite(xy).all():
-            xy = np.where(np.isfinite(xy), xy, np.inf)  # inf fails the box test below
-        r, res = self.radius_m, self.resolution
-        x, y = xy[:, 0], xy[:, 1]
-        bx0, bx1, by0, by1 = self._box
-        edge = ~((x >= bx0) & (x <= bx1) & (y >= by0) & (y <= by1))
-        on_map = (x >= self.x0) & (x < self.x1) & (y >= self.y0) & (y < self.y1)
-        w, h = self.grid.width, self.grid.height
-        # centre cell; off-map centres are clamped and their result masked out
-        ix = np.minimum(np.maximum(np.floor((np.where(on_map, x, self.x0) - self.x0) / res),
-                                   0), w - 1).astype(np.int64)
-        iy = np.minimum(np.maximum(np.floor((np.where(on_map, y, self.y0) - self.y0) / res),
-                                   0), h - 1).astype(np.int64)
-        base = (iy + self.k) * self.padded.shape[1] + (ix + self.k)
-        occ = self._flat[base[:, None] + self._flat_off[None, :]]  # (M, S)
-        if not occ.any():
-            return np.zeros(xy.shape[0], dtype=bool), edge
-        # nearest point of each stencil cell's square [lo, lo + res] to the centre
-        lo_x = self.x0 + (ix[:, None] + self.offsets[None, :, 0]) * res
-        lo_y = self.y0 + (iy[:, None] + self.offsets[None, :, 1]) * res
-        ddx = np.maximum(np.maximum(lo_x - x[:, None], x[:, None] - (lo_x + res)), 0.0)
-        ddy = np.maximum(np.maximum(lo_y - y[:, None], y[:, None] - (lo_y + res)), 0.0)
-        wall = (occ & (ddx * ddx + ddy * ddy < r * r)).any(axis=1) & on_map
-        return wall, edge
-
-
-_CMAP_CACHE: weakref.WeakKeyDictionary[GridMap, dict[float, CollisionMap]] = (
-    weakref.WeakKeyDictionary())
-
-
-def collision_map_for(grid: GridMap, radius_m: float) -> CollisionMap:
-    """The :class:`CollisionMap` of ``grid`` and ``radius_m``, built once and
-    cached (weakly, per grid object; a GridMap is immutable)."""
-    per_grid = _CMAP_CACHE.setdefault(grid, {})
-    key = float(radius_m)
-    cmap = per_grid.get(key)
-    if cmap is None:
-        cmap = CollisionMap(grid, key)
-        per_grid[key] = cmap
-    return cmap
-
-
-def _as_cmap(grid: GridMap | CollisionMap | None, radius_m: float) -> CollisionMap | None:
-    if grid is None:
-        return None
-    if isinstance(grid, CollisionMap):
-        if grid.radius_m != radius_m:
-            raise SimParameterError(f"CollisionMap built for radius {grid.radius_m} m, "
-                                    f"config radius is {radius_m} m")
-        return grid
-    if isinstance(grid, GridMap):
-        return collision_map_for(grid, radius_m)
-    raise SimParameterError(f"grid must be a GridMap, CollisionMap or None, got {type(grid)!r}")
-
-
-def wrap_angle(angle_rad: ArrayLike) -> float | np.ndarray:
-    """Wrap angle(s) in radians to the interval (-pi, pi].
-
-    Parameters
-    ----------
-    angle_rad : float or array_like
-        Angle(s) in radians.
-
-    Returns
-    -------
-    float or ndarray
-        Same shape; a float for a scalar input.
-    """
-    a = np.asarray(angle_rad, dtype=float)
-    w = np.pi - np.mod(np.pi - a, _TWO_PI)
-    w = np.where(w <= -np.pi, w + _TWO_PI, w)
-    a = np.where((a > -np.pi) & (a <= np.pi), a, w)  # in range: returned unchanged
-    return float(a) if a.ndim == 0 else a
-
-
-def yaw_to_quaternion(yaw_rad: ArrayLike) -> np.ndarray:
-    """Quaternion(s) ``[x, y, z, w]`` of a rotation by ``yaw_rad`` about z,
-    shape ``(..., 4)``."""
-    h = 0.5 * np.asarray(yaw_rad, dtype=float)
-    z = np.zeros_like(h)
-    return np.stack([z, z, np.sin(h), np.cos(h)], axis=-1)
-
-
-def _agv_overlaps(xy: np.ndarray, radius_m: float, rows: np.ndarray | None = None) -> np.ndarray:
-    """Bool matrix: centre distance ``< 2 radius`` between AGVs ``rows``
-    (default all) and every AGV, shape (len(rows), N); self-pairs False."""
-    if rows is None:
-        rows = np.arange(xy.shape[0])
-    dx = xy[rows, 0, None] - xy[None, :, 0]
-    dy = xy[rows, 1, None] - xy[None, :, 1]
-    ov = dx * dx + dy * dy < (2.0 * radius_m) ** 2
-    ov[np.arange(rows.shape[0]), rows] = False
-    return ov
-
-
-#: Fleet size up to which AGV pairs come from a dense matrix, above from a KD-tree.
-_SMALL_FLEET = 32
-
-
-def _resolve_agv_contacts(old_xy: np.ndarray, new_xy: np.ndarray, at_old: np.ndarray,
-                          moving: np.ndarray, radius_m: float, kind: list, other: list) -> None:
-    """Revert AGVs in contact to a fixed point; fills ``kind``/``other`` in place.
-
-    Each AGV sits at its old or its new centre. One KD-tree (a dense matrix
-    for up to ``_SMALL_FLEET`` AGVs) over all 2N candidate centres gives every
-    pair of centres closer than ``2 radius`` (pairs of the same AGV dropped);
-    an iteration keeps the pairs whose two centres are both current. An AGV
-    still at its new centre that is in such a pair moves back to its old
-    centre and stops. Both AGVs of a contact stop: the partner is either also
-    at its new centre (so also flagged) or already stopped or reverted. Old
-    centres never overlap each other (the invariant), so the loop ends after
-    at most N rounds.
-    """
-    n = old_xy.shape[0]
-    pts = np.concatenate([new_xy, old_xy])  # point k < n: new centre of AGV k
-    reach = 2.0 * radius_m
-    if n <= _SMALL_FLEET:  # a dense matrix is cheaper than a tree for a few AGVs
-        dx = pts[:, 0, None] - pts[None, :, 0]
-        dy = pts[:, 1, None] - pts[None, :, 1]
-        pa, pb = np.nonzero(np.triu(dx * dx + dy * dy < reach * reach, 1))
-    else:
-        pairs = cKDTree(pts).query_pairs(reach * (1.0 + 1e-9), output_type="ndarray")
-        pa, pb = pairs[:, 0], pairs[:, 1]
-    if pa.shape[0] == 0:
-        return
-    d = pts[pa] - pts[pb]
-    keep = ((pa % n) != (pb % n)) & (d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] < reach * reach)
-    pa, pb = pa[keep], pb[keep]
-    if pa.shape[0] == 0:
-        return
-    # both directions, sorted by (agv, partner) so the first partner is the lowest index
-    pa, pb = np.concatenate([pa, pb]), np.concatenate([pb, pa])
-    order = np.lexsort((pb % n, pa % n))
-    pa, pb = pa[order], pb[order]
-    ia, ib = pa % n, pb % n
-    at_old = at_old.copy()
-    while True:
-        current = np.concatenate([~at_old, at_old])  # is point k where its AGV is now?
-        act = current[pa] & current[pb] & ~at_old[ia] & moving[ia]
-        if not act.any():
-            return
-        ai, aj = ia[act], ib[act]
-        first = np.ones(ai.shape[0], dtype=bool)
-        first[1:] = ai[1:] != ai[:-1]
-        for i, j in zip(ai[first].tolist(), aj[first].tolist(), strict=True):
-            kind[i], other[i] = "agv", j
-        at_old[ai] = True
 
 
 def make_state(poses: ArrayLike, *, t_s: float = 0.0, vel: ArrayLike | None = None,
@@ -519,14 +210,14 @@ def make_state(poses: ArrayLike, *, t_s: float = 0.0, vel: ArrayLike | None = No
             raise SimParameterError(f"vel must be finite with shape ({n}, 2), got {v.shape}")
     if check is not None:
         cfg = SimConfig() if cfg is None else cfg
-        cmap = _as_cmap(check, cfg.radius_m)
+        cmap = as_collision_map(check, cfg.radius_m)
         wall, edge = cmap.check(p[:, :2])
         for name, mask in (("touches a wall", wall), ("is not inside the map", edge)):
             if mask.any():
                 i = int(np.flatnonzero(mask)[0])
                 raise SimParameterError(f"AGV {i} at ({p[i, 0]:.3f}, {p[i, 1]:.3f}) {name} "
                                         f"(radius {cfg.radius_m} m)")
-        ov = _agv_overlaps(p[:, :2], cfg.radius_m)
+        ov = agv_overlaps(p[:, :2], cfg.radius_m)
         if ov.any():
             i, j = (int(a) for a in np.argwhere(ov)[0])
             raise SimParameterError(f"AGVs {i} and {j} overlap: centre distance "
@@ -589,12 +280,8 @@ def step(state: FleetState, cmd: ArrayLike, cmd_age_s: ArrayLike,
     brake = invalid | timed_out | state.stopped
     target = np.where(brake[:, None], 0.0, c)  # (N, 2)
 
-    # 2. velocity box, then acceleration limits (columns [v, omega] together)
-    lo = np.array([lim.min_v_mps, -lim.max_omega_radps])
-    hi = np.array([lim.max_v_mps, lim.max_omega_radps])
-    dmax = np.array([lim.max_accel_mps2, lim.max_alpha_radps2]) * dt
-    tgt = np.minimum(np.maximum(target, lo), hi)
-    vw = state.vel + np.minimum(np.maximum(tgt - state.vel, -dmax), dmax)
+    # 2. velocity box, then acceleration limits (the one apply_limits the controllers use too)
+    vw = apply_limits(target, state.vel, dt, lim)
     vw[state.stopped] = 0.0
     v, w = vw[:, 0], vw[:, 1]
 
@@ -614,7 +301,7 @@ def step(state: FleetState, cmd: ArrayLike, cmd_age_s: ArrayLike,
     newly = np.zeros(n, dtype=bool)
     kind: list[str | None] = [None] * n
     other: list[int | None] = [None] * n
-    cmap = _as_cmap(grid, cfg.radius_m)
+    cmap = as_collision_map(grid, cfg.radius_m)
     if cmap is not None and n:
         wall, edge = cmap.check(new_pose[:, :2])
         hit = moving & (wall | edge)
@@ -623,7 +310,7 @@ def step(state: FleetState, cmd: ArrayLike, cmd_age_s: ArrayLike,
         newly |= hit
     revert = newly.copy()
     if n > 1:
-        _resolve_agv_contacts(state.pose[:, :2], new_pose[:, :2], revert | state.stopped,
+        resolve_agv_contacts(state.pose[:, :2], new_pose[:, :2], revert | state.stopped,
                               moving, cfg.radius_m, kind, other)
         revert = np.array([k is not None for k in kind]) & moving
         newly = revert.copy()

@@ -38,7 +38,7 @@ the 90 degree rotation): the velocity of slot ``i`` if the formation moved
 as a rigid body with that neighbour. Without it a moving formation lags its
 leader by ``v dt / eps`` per hop.
 
-Every error raises :class:`formation_planner.errors.ParameterError` (a
+Every error raises :class:`agv_common.errors.ParameterError` (a
 ``ValueError``).
 """
 
@@ -48,9 +48,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agv_sim.kinematics import wrap_angle
+from agv_common.angles import wrap_angle
+from agv_common.errors import ParameterError
 from formation_control.graph import CommGraph
-from formation_planner.errors import ParameterError
 
 __all__ = [
     "FollowerCommand",

@@ -36,7 +36,7 @@ The gain check asks both ``eps * max in-degree < 1`` (``I - eps L`` is then a
 non-negative, row-(sub)stochastic matrix) and contraction factor ``< 1``.
 
 Errors: every structural problem raises :class:`GraphError`, a subclass of
-:class:`formation_planner.errors.ParameterError` (so of ``ValueError``); all of
+:class:`agv_common.errors.ParameterError` (so of ``ValueError``); all of
 ``formation_control`` raises ``ParameterError`` or this subclass.
 """
 
@@ -49,7 +49,7 @@ from functools import cached_property
 
 import numpy as np
 
-from formation_planner.errors import ParameterError
+from agv_common.errors import ParameterError
 
 __all__ = ["CommGraph", "GraphError", "bidirectional"]
 

@@ -17,8 +17,8 @@ of the speed along the yaw: ``e = wrap(atan2(vy, vx) - yaw)``, ``v = |u|
 cos(e)``, ``omega = k_heading e``; both zero below ``heading_min_speed_mps``
 (no spinning on the spot for a vanishing request).
 
-Then :func:`limit_command` applies the :class:`agv_sim.kinematics.AgvLimits`
-exactly as the simulator does: the velocity box ``[min_v, max_v] x [-max_omega,
+Then :func:`limit_command` applies the :class:`agv_common.limits.AgvLimits`
+with the simulator's own :func:`agv_common.limits.apply_limits`: the velocity box ``[min_v, max_v] x [-max_omega,
 max_omega]`` first, then the change from the previous velocity clipped to
 ``+-max_accel dt`` and ``+-max_alpha dt`` (``v`` and ``omega`` independently).
 Pass the odometry twist as ``previous`` (what the robot really does; equal to
@@ -26,7 +26,7 @@ the last command while the robot obeys), or the last command sent.
 
 All functions take one robot (``desired`` shape (2,)) or N at once
 (shape (N, 2), yaw (N,)). Errors raise
-:class:`formation_planner.errors.ParameterError`.
+:class:`agv_common.errors.ParameterError`.
 """
 
 from __future__ import annotations
@@ -35,8 +35,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from agv_sim.kinematics import AgvLimits, wrap_angle
-from formation_planner.errors import ParameterError
+from agv_common.angles import wrap_angle
+from agv_common.errors import ParameterError
+from agv_common.limits import AgvLimits, apply_limits
 
 __all__ = ["UnicycleGains", "limit_command", "planar_to_unicycle", "unicycle_command"]
 
@@ -151,13 +152,7 @@ def limit_command(cmd, previous_cmd, dt_s: float, limits: AgvLimits) -> np.ndarr
     p, _ = _rows("previous_cmd", previous_cmd, 2)
     if p.shape != c.shape:
         raise ParameterError(f"previous_cmd shape {p.shape} differs from cmd shape {c.shape}")
-    v = np.clip(c[:, 0], limits.min_v_mps, limits.max_v_mps)
-    w = np.clip(c[:, 1], -limits.max_omega_radps, limits.max_omega_radps)
-    dv = limits.max_accel_mps2 * dt
-    dw = limits.max_alpha_radps2 * dt
-    v = p[:, 0] + np.clip(v - p[:, 0], -dv, dv)
-    w = p[:, 1] + np.clip(w - p[:, 1], -dw, dw)
-    out = np.column_stack([v, w])
+    out = apply_limits(c, p, dt, limits)
     return out[0] if single else out
 
 

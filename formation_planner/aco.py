@@ -58,9 +58,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import ndimage
 
+from agv_common.errors import ErrorCode, ParameterError, PlanningError
+from agv_common.grid import MOVE_COST, MOVES, GridMap
 from formation_planner.apf import ApfParams, apf_plan, force_field
-from formation_planner.errors import ErrorCode, ParameterError, PlanningError
-from formation_planner.grid import MOVE_COST, MOVES, GridMap
 from formation_planner.planning import CellPlan
 
 __all__ = [

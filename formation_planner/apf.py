@@ -46,8 +46,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from formation_planner.errors import ErrorCode, ParameterError, PlanningError
-from formation_planner.grid import MOVES, GridMap
+from agv_common.errors import ErrorCode, ParameterError, PlanningError
+from agv_common.grid import MOVES, GridMap
 from formation_planner.planning import CellPlan
 
 __all__ = [

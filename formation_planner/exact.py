@@ -15,8 +15,8 @@ import numpy as np
 from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from formation_planner.errors import ErrorCode, PlanningError
-from formation_planner.grid import MOVE_COST, SQRT2, GridMap
+from agv_common.errors import ErrorCode, PlanningError
+from agv_common.grid import MOVE_COST, SQRT2, GridMap
 from formation_planner.planning import CellPlan
 
 __all__ = ["astar", "distance_field", "dijkstra_path", "grid_graph"]

@@ -3,10 +3,10 @@
 Every loader returns a :class:`LoadedMap` whose ``values`` follow the
 ``nav_msgs/OccupancyGrid`` convention (0 free, 100 occupied, -1 unknown, and
 1..99 in Nav2's *scale* / *raw* modes) with row 0 the **bottom** row, the
-:class:`~formation_planner.grid.GridMap` convention. Image files and Moving
+:class:`~agv_common.grid.GridMap` convention. Image files and Moving
 AI files are written top row first, so both loaders flip the rows.
 
-Every malformed input raises :class:`~formation_planner.errors.MapError`
+Every malformed input raises :class:`~agv_common.errors.MapError`
 with a message naming the file and the key or line at fault; no other
 exception type escapes a loader.
 """
@@ -22,8 +22,8 @@ import numpy as np
 import yaml
 from PIL import Image
 
-from formation_planner.errors import MapError
-from formation_planner.grid import GridMap
+from agv_common.errors import MapError
+from agv_common.grid import GridMap
 
 __all__ = [
     "LoadedMap",

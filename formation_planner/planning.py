@@ -6,7 +6,7 @@ Each planner module provides a cell-level function with the signature::
     fn(grid: GridMap, start: int, goal: int, *, params, rng) -> CellPlan
 
 that takes flat cell indices of a free start and goal and raises
-:class:`~formation_planner.errors.PlanningError` with ``NO_VALID_PATH``
+:class:`~agv_common.errors.PlanningError` with ``NO_VALID_PATH``
 when it finds no path. :func:`plan` does everything around it: checks the
 query (codes 203-206), times the call, optionally shortcuts the path and
 verifies that the result is collision-free before it is returned.
@@ -19,8 +19,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from formation_planner.errors import ErrorCode, PlanningError
-from formation_planner.grid import GridMap
+from agv_common.errors import ErrorCode, PlanningError
+from agv_common.grid import GridMap
 
 __all__ = ["CellPlan", "PlanResult", "PLANNERS", "check_query", "plan", "validate_cell_path"]
 

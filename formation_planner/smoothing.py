@@ -11,8 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from formation_planner.errors import ParameterError
-from formation_planner.grid import GridMap
+from agv_common.errors import ParameterError
+from agv_common.grid import GridMap
 
 __all__ = ["segment_cells", "segment_free", "shortcut"]
 

@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
+from agv_common.errors import ErrorCode, ParameterError, PlanningError
+from agv_common.grid import SQRT2, GridMap
 from formation_planner import aco
-from formation_planner.errors import ErrorCode, ParameterError, PlanningError
 from formation_planner.exact import astar
-from formation_planner.grid import SQRT2, GridMap
 from formation_planner.maps import load_map, package_map
 from formation_planner.planning import plan, validate_cell_path
 

@@ -3,9 +3,9 @@
 import numpy as np
 import pytest
 
+from agv_common.errors import ErrorCode, ParameterError, PlanningError
+from agv_common.grid import GridMap
 from formation_planner import apf
-from formation_planner.errors import ErrorCode, ParameterError, PlanningError
-from formation_planner.grid import GridMap
 from formation_planner.planning import validate_cell_path
 
 # A cup whose mouth faces away from the goal: plain APF stalls under its roof.

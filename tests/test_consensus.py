@@ -5,6 +5,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
+from agv_common.errors import ParameterError
 from formation_control.consensus import (
     FollowerGains,
     LeaderGains,
@@ -17,7 +18,6 @@ from formation_control.consensus import (
     slot_offsets,
 )
 from formation_control.graph import CommGraph
-from formation_planner.errors import ParameterError
 
 DT = 0.05
 NAMES = ("L", "F1", "F2", "F3")

@@ -6,9 +6,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from formation_planner.errors import ErrorCode, PlanningError
+from agv_common.errors import ErrorCode, PlanningError
+from agv_common.grid import SQRT2, GridMap
 from formation_planner.exact import astar, dijkstra_path, distance_field, grid_graph
-from formation_planner.grid import SQRT2, GridMap
 from formation_planner.maps import load_map, load_scenarios, package_map
 from formation_planner.planning import CellPlan, validate_cell_path
 

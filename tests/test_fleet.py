@@ -34,7 +34,7 @@ def test_node_commands_write_params_files(tmp_path):
     assert [s.name for s in specs] == ["agv_sim", "planner", "agv1/formation", "agv2/formation", "agv3/formation"]
     by = {s.name: s for s in specs}
     f2 = by["agv2/formation"]
-    assert f2.argv[1:3] == ["-m", "formation_control.formation_node"]
+    assert f2.argv[1:3] == ["-m", "agv_ros.formation_node"]
     assert f2.argv[f2.argv.index("--params-file") + 1] == f2.params_file
     assert "__ns:=/agv2" in f2.argv and "use_sim_time:=true" in f2.argv
     doc = yaml.safe_load(pathlib.Path(f2.params_file).read_text())

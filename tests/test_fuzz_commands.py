@@ -1,7 +1,7 @@
 """Fuzzing the command path of the simulator without ROS: random and extreme
 ``geometry_msgs/Twist`` messages (every field drawn from all floats incl.
 NaN, +-Inf, +-1e300, subnormals) go through
-:func:`agv_fleet.conversions.twist_to_array` exactly as ``agv_sim`` does
+:func:`agv_ros.conversions.twist_to_array` exactly as ``agv_sim`` does
 (a refused Twist becomes a NaN row, i.e. "no command: brake") and then
 through :func:`agv_sim.kinematics.step`.
 
@@ -25,9 +25,11 @@ from geometry_msgs.msg import Twist
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from agv_fleet.conversions import MessageError, twist_to_array
-from agv_sim.kinematics import AgvLimits, SimConfig, collision_map_for, make_state, step
-from formation_planner.grid import GridMap
+from agv_common.grid import GridMap
+from agv_common.limits import AgvLimits
+from agv_ros.conversions import MessageError, twist_to_array
+from agv_sim.collisions import collision_map_for
+from agv_sim.kinematics import SimConfig, make_state, step
 
 LIM = AgvLimits(max_v_mps=1.0, min_v_mps=-0.3, max_omega_radps=1.5, max_accel_mps2=1.0, max_alpha_radps2=3.0)
 CFG = SimConfig(dt_s=0.05, radius_m=0.3, cmd_timeout_s=0.5, limits=LIM)

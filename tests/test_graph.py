@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
+from agv_common.errors import ParameterError
 from formation_control.graph import CommGraph, GraphError, bidirectional
-from formation_planner.errors import ParameterError
 
 
 def test_laplacian_of_directed_triangle_by_hand():

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from formation_planner.errors import MapError
-from formation_planner.grid import MOVES, SQRT2, GridMap
+from agv_common.errors import MapError
+from agv_common.grid import MOVES, SQRT2, GridMap
 
 
 def test_world_cell_round_trip_non_unit_resolution_and_origin():

@@ -10,19 +10,18 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from agv_common.angles import wrap_angle
+from agv_common.grid import GridMap
+from agv_common.limits import AgvLimits, LimitError
 from agv_fleet.bench_sim import bench_grid, naive_step, start_poses
+from agv_sim.collisions import CollisionMap, collision_map_for
 from agv_sim.kinematics import (
-    AgvLimits,
-    CollisionMap,
     SimConfig,
     SimParameterError,
-    collision_map_for,
     make_state,
     odometry_arrays,
     step,
-    wrap_angle,
 )
-from formation_planner.grid import GridMap
 
 CFG = SimConfig()
 DT = CFG.dt_s
@@ -254,9 +253,9 @@ def test_collision_map_cached_and_radius_checked():
 def test_parameter_validation():
     with pytest.raises(SimParameterError, match="no-tunnelling"):
         SimConfig(dt_s=0.5)
-    with pytest.raises(SimParameterError, match="min_v_mps"):
+    with pytest.raises(LimitError, match="min_v_mps"):
         AgvLimits(min_v_mps=0.1)
-    with pytest.raises(SimParameterError, match="max_accel_mps2"):
+    with pytest.raises(LimitError, match="max_accel_mps2"):
         AgvLimits(max_accel_mps2=0.0)
     with pytest.raises(SimParameterError, match="cmd_timeout_s"):
         SimConfig(cmd_timeout_s=float("nan"))

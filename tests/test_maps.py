@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from formation_planner.errors import MapError
-from formation_planner.grid import GridMap
+from agv_common.errors import MapError
+from agv_common.grid import GridMap
 from formation_planner.maps import (
     LoadedMap,
     load_map,

@@ -9,9 +9,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import ndimage
 
-from formation_planner.errors import ParameterError, PlanningError
+from agv_common.errors import ParameterError, PlanningError
+from agv_common.grid import MOVES, GridMap
 from formation_planner.exact import astar
-from formation_planner.grid import MOVES, GridMap
 from formation_planner.maps import load_map, package_map
 from formation_planner.smoothing import segment_cells, segment_free, shortcut
 

@@ -3,14 +3,14 @@
 import numpy as np
 import pytest
 
-from agv_sim.kinematics import AgvLimits
+from agv_common.errors import ParameterError
+from agv_common.limits import AgvLimits
 from formation_control.unicycle import (
     UnicycleGains,
     limit_command,
     planar_to_unicycle,
     unicycle_command,
 )
-from formation_planner.errors import ParameterError
 
 LIM = AgvLimits(max_v_mps=1.0, min_v_mps=-0.3, max_omega_radps=1.5, max_accel_mps2=1.0,
                 max_alpha_radps2=3.0)

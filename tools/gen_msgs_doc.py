@@ -102,9 +102,9 @@ def _make_nodes(ctx):
 
     Node.declare_parameter = declare
     try:
-        from agv_sim.sim_node import SimNode
-        from formation_control.formation_node import FormationNode
-        from formation_planner.planner_node import PlannerNode
+        from agv_ros.formation_node import FormationNode
+        from agv_ros.planner_node import PlannerNode
+        from agv_ros.sim_node import SimNode
 
         sim = SimNode(context=ctx, parameter_overrides=COMMON + [
             Parameter("start_poses", Parameter.Type.DOUBLE_ARRAY,

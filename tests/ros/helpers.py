@@ -21,8 +21,8 @@ from rclpy.executors import Executor
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 
-from agv_fleet.conversions import clock_msg
-from agv_fleet.qos import CLOCK
+from agv_ros.conversions import clock_msg
+from agv_ros.qos import CLOCK
 
 #: Repository root (holds the packages); subprocesses get it on PYTHONPATH.
 REPO_ROOT = pathlib.Path(__file__).resolve().parents[2]

@@ -32,9 +32,9 @@ import time
 import pytest
 import yaml
 
+from agv_common.grid import GridMap
 from agv_fleet.bringup import FleetProcessGroup
 from agv_fleet.fleet import load_fleet, node_commands
-from formation_planner.grid import GridMap
 from formation_planner.maps import write_nav2_map
 
 LOOPS = int(os.environ.get("AGV_BRINGUP_LOOPS", "50"))

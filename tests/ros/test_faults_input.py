@@ -21,7 +21,9 @@ from hypothesis import strategies as st
 from nav_msgs.msg import Odometry, Path
 from rclpy.parameter import Parameter
 
-from agv_fleet.conversions import (
+from agv_common.grid import GridMap
+from agv_common.limits import AgvLimits
+from agv_ros.conversions import (
     array_to_path,
     odometry_msg,
     odometry_to_arrays,
@@ -31,13 +33,12 @@ from agv_fleet.conversions import (
     twist_to_array,
     yaw_to_quaternion,
 )
-from agv_fleet.qos import LATCHED, STATE, STATUS
-from agv_sim import kinematics
-from agv_sim.sim_node import SimNode
-from formation_control.formation_node import FormationNode, FormationNodeError
-from formation_planner.grid import GridMap
+from agv_ros.formation_node import FormationNode, FormationNodeError
+from agv_ros.planner_node import PlannerNode
+from agv_ros.qos import LATCHED, STATE, STATUS
+from agv_ros.sim_node import SimNode
+from agv_sim.collisions import collision_map_for
 from formation_planner.maps import write_nav2_map
-from formation_planner.planner_node import PlannerNode
 
 from .helpers import spin_until
 
@@ -140,28 +141,28 @@ def test_bad_map_files_and_parameters_refuse_start(node_processes, tmp_path):
     jobs = []
     sim_labels = {"no_image", "origin_nan", "image_unreadable", "free_ge_occ", "res_zero", "movingai_dims"}
     for label, path, words in _map_cases(tmp_path):
-        jobs.append((node_processes("formation_planner.planner_node", *_ros_args({"map_yaml": path})), words))
+        jobs.append((node_processes("agv_ros.planner_node", *_ros_args({"map_yaml": path})), words))
         if label in sim_labels:
-            jobs.append((node_processes("agv_sim.sim_node", *_ros_args(
+            jobs.append((node_processes("agv_ros.sim_node", *_ros_args(
                 {"map_yaml": path, "agents": "[a0]", "start_poses": "[0.5, 0.5, 0.0]"})), words))
     # case 6: invalid parameters
     fparams = {"role": "follower", "agents": "[agv1, agv2]", "leader": "agv1", "slots": "[0.0, 0.0, -1.0, 0.0]"}
     bad_params = [
-        ("formation_planner.planner_node", {"ants": -3}, "ants"),
-        ("formation_planner.planner_node", {"rho": 1.5}, "rho"),
-        ("formation_planner.planner_node", {"rho": 0.0}, "rho"),
-        ("formation_planner.planner_node", {"planner": "bogus"}, "bogus"),
-        ("formation_control.formation_node",
+        ("agv_ros.planner_node", {"ants": -3}, "ants"),
+        ("agv_ros.planner_node", {"rho": 1.5}, "rho"),
+        ("agv_ros.planner_node", {"rho": 0.0}, "rho"),
+        ("agv_ros.planner_node", {"planner": "bogus"}, "bogus"),
+        ("agv_ros.formation_node",
          {**fparams, "edges": "['agv2<-agv1']", "epsilon": 1.5}, "epsilon"),  # unstable on in-degree 1
-        ("formation_control.formation_node", {**fparams, "edges": "['agv2<-agv9']"}, "agv9"),
-        ("formation_control.formation_node", {**fparams, "edges": "['agv1<-agv2']"}, "spanning tree"),
-        ("agv_sim.sim_node", {"agents": "[a0]", "start_poses": "[0.5, 0.5, 0.0]", "map_yaml": "none",
+        ("agv_ros.formation_node", {**fparams, "edges": "['agv2<-agv9']"}, "agv9"),
+        ("agv_ros.formation_node", {**fparams, "edges": "['agv1<-agv2']"}, "spanning tree"),
+        ("agv_ros.sim_node", {"agents": "[a0]", "start_poses": "[0.5, 0.5, 0.0]", "map_yaml": "none",
                               "dead_after_steps": 0}, "dead_after_steps"),
-        ("agv_sim.sim_node", {"agents": "[a0, a0]", "start_poses": "[0.5, 0.5, 0.0, 3.5, 0.5, 0.0]",
+        ("agv_ros.sim_node", {"agents": "[a0, a0]", "start_poses": "[0.5, 0.5, 0.0, 3.5, 0.5, 0.0]",
                               "map_yaml": "none"}, "duplicate"),
     ]
     for module, params, words in bad_params:
-        ns = ["-r", "__ns:=/agv2"] if module.startswith("formation_control") else []
+        ns = ["-r", "__ns:=/agv2"] if module.endswith("formation_node") else []
         jobs.append((node_processes(module, *_ros_args(params), *ns), words))
     for proc, words in jobs:
         _assert_refused(proc, words)
@@ -308,7 +309,7 @@ def _raw_twist(f) -> Twist:
     return m
 
 
-LIM = kinematics.AgvLimits()  # the simulator's default limits
+LIM = AgvLimits()  # the simulator's default limits
 DT = 0.05
 
 
@@ -338,7 +339,7 @@ def test_fuzzed_twists_through_the_sim_node(ros_context, ros_node, small_map):
     node, _ = ros_node
     diags = _Diags(node, "agv_sim")
     sim, ex, odoms, pub = _lockstep_sim(ros_context, ros_node, small_map, (2.0, 5.0, 0.0))
-    cmap = kinematics.collision_map_for(GridMap.from_rows(ROWS), 0.3)
+    cmap = collision_map_for(GridMap.from_rows(ROWS), 0.3)
     fed = {"n": 0, "refused": 0}
 
     @settings(max_examples=40, deadline=None, derandomize=True,

@@ -33,11 +33,11 @@ from geometry_msgs.msg import Twist
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
-from agv_fleet.conversions import odometry_to_arrays, path_to_array, twist_to_array
+from agv_common.grid import GridMap
 from agv_fleet.fleet import load_fleet, node_commands
-from agv_fleet.qos import LATCHED, STATUS
+from agv_ros.conversions import odometry_to_arrays, path_to_array, twist_to_array
+from agv_ros.qos import LATCHED, STATUS
 from formation_control.consensus import formation_error
-from formation_planner.grid import GridMap
 from formation_planner.maps import write_nav2_map
 
 from .helpers import pid_alive, spin_until

@@ -8,9 +8,9 @@ from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry, Path
 from rclpy.parameter import Parameter
 
-from agv_fleet.conversions import array_to_path, odometry_msg, sec_to_time, twist_to_array
-from agv_fleet.qos import LATCHED, STATE
-from formation_control.formation_node import FormationNode
+from agv_ros.conversions import array_to_path, odometry_msg, sec_to_time, twist_to_array
+from agv_ros.formation_node import FormationNode
+from agv_ros.qos import LATCHED, STATE
 
 from .helpers import spin_until
 
@@ -101,7 +101,7 @@ def test_leader_follows_latched_path_and_stops_at_goal(ros_context, ros_node):
 def test_bad_graph_refuses_to_start(ros_context):
     import pytest
 
-    from formation_control.formation_node import FormationNodeError
+    from agv_ros.formation_node import FormationNodeError
 
     with pytest.raises(FormationNodeError, match="spanning tree|cut off"):
         _node(ros_context, "/agv2", "follower", edges=["agv1<-agv2"])
@@ -113,7 +113,7 @@ def test_many_nodes_in_one_process_answer_each_step(ros_node, node_processes, tm
     import yaml
     from rosgraph_msgs.msg import Clock
 
-    from agv_fleet.qos import CLOCK
+    from agv_ros.qos import CLOCK
 
     node, ex = ros_node
     common = {"agents": ["agv1", "agv2", "agv3"], "edges": ["agv2<-agv1", "agv3<-agv1"],
@@ -126,7 +126,7 @@ def test_many_nodes_in_one_process_answer_each_step(ros_node, node_processes, tm
         node.create_subscription(Twist, f"/{a}/cmd_vel", lambda m, a=a: cmds[a].append(twist_to_array(m)), STATE)
     pubs = {a: node.create_publisher(Odometry, f"/{a}/odom", STATE) for a in ("agv1", "agv2", "agv3")}
     clock = node.create_publisher(Clock, "/clock", CLOCK)
-    proc = node_processes("formation_control.formation_node", "--spec-file", str(spec_file))
+    proc = node_processes("agv_ros.formation_node", "--spec-file", str(spec_file))
     assert spin_until(ex, lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 30.0), \
         proc.describe()
     # leader at (5, 5) facing +x: slots (4, 6) for agv2 and (4, 4) for agv3; both start at x = 2

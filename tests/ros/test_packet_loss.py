@@ -50,7 +50,7 @@ import sys
 import pytest
 import yaml
 
-from formation_planner.grid import GridMap
+from agv_common.grid import GridMap
 from formation_planner.maps import write_nav2_map
 
 from .helpers import REPO_ROOT, subprocess_env

@@ -13,14 +13,14 @@ from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 
-from agv_fleet.conversions import odometry_msg, path_to_array, sec_to_time, yaw_to_quaternion
-from agv_fleet.qos import LATCHED, STATE, STATUS
-from formation_planner.grid import GridMap
+from agv_common.grid import GridMap
+from agv_ros.conversions import odometry_msg, path_to_array, sec_to_time, yaw_to_quaternion
+from agv_ros.qos import LATCHED, STATE, STATUS
 from formation_planner.maps import load_map, write_nav2_map
 
 from .helpers import spin_until
 
-MODULE = "formation_planner.planner_node"
+MODULE = "agv_ros.planner_node"
 INFLATION = 0.5
 # 20 x 20 m, drawn top row first. A wall with a gap splits the map; the box
 # at the top right encloses free cells that no path can reach.

@@ -9,8 +9,8 @@ from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
 
-from agv_fleet.conversions import odometry_to_arrays, time_to_sec, twist_msg
-from agv_fleet.qos import CLOCK, STATE
+from agv_ros.conversions import odometry_to_arrays, time_to_sec, twist_msg
+from agv_ros.qos import CLOCK, STATE
 from agv_sim import kinematics
 
 from .helpers import spin_until
@@ -35,7 +35,7 @@ def test_lockstep_integrates_waits_and_brakes_on_nan(ros_node, node_processes):
     node.create_subscription(Odometry, "/a0/odom", lambda m: odoms.append(odometry_to_arrays(m)), STATE)
     node.create_subscription(Clock, "/clock", lambda m: clocks.append(time_to_sec(m.clock)), CLOCK)
     pub = node.create_publisher(Twist, "/a0/cmd_vel", STATE)
-    proc = node_processes("agv_sim.sim_node", *_sim_args())
+    proc = node_processes("agv_ros.sim_node", *_sim_args())
     assert spin_until(ex, lambda: len(odoms) >= 1, 30.0), proc.describe()
 
     cfg = kinematics.SimConfig(dt_s=DT)
@@ -69,7 +69,7 @@ def test_lockstep_integrates_waits_and_brakes_on_nan(ros_node, node_processes):
 
 
 def test_bad_parameters_refuse_to_start(node_processes):
-    proc = node_processes("agv_sim.sim_node", *_sim_args(start_poses="[1.0, 2.0]"))
+    proc = node_processes("agv_ros.sim_node", *_sim_args(start_poses="[1.0, 2.0]"))
     assert proc.wait(30.0) == 1
     out = proc.output()
     assert "start_poses" in out and "Traceback" not in out
@@ -78,8 +78,8 @@ def test_bad_parameters_refuse_to_start(node_processes):
 def test_time_stands_still_until_the_path_arrives(ros_node, node_processes):
     from nav_msgs.msg import Path
 
-    from agv_fleet.conversions import array_to_path, sec_to_time
-    from agv_fleet.qos import LATCHED
+    from agv_ros.conversions import array_to_path, sec_to_time
+    from agv_ros.qos import LATCHED
 
     node, ex = ros_node
     odoms: list[float] = []
@@ -90,7 +90,7 @@ def test_time_stands_still_until_the_path_arrives(ros_node, node_processes):
         pub.publish(twist_msg(0.2, 0.0))  # answer every step, as a formation node does
 
     node.create_subscription(Odometry, "/a0/odom", answer, STATE)
-    proc = node_processes("agv_sim.sim_node", *_sim_args(hold_until_path="/test_path", hold_republish="0.05"))
+    proc = node_processes("agv_ros.sim_node", *_sim_args(hold_until_path="/test_path", hold_republish="0.05"))
     # step 0 is re-published while the simulator holds; time does not move
     assert spin_until(ex, lambda: len(odoms) >= 4, 30.0), proc.describe()
     assert max(odoms) == 0.0
@@ -107,7 +107,7 @@ def test_realtime_mode_advances_without_waiting_for_commands(ros_node, node_proc
     node.create_subscription(Clock, "/clock", lambda m: clocks.append(time_to_sec(m.clock)), CLOCK)
     node.create_subscription(Odometry, "/a0/odom", lambda m: odoms.append(odometry_to_arrays(m)), STATE)
     pub = node.create_publisher(Twist, "/a0/cmd_vel", STATE)
-    proc = node_processes("agv_sim.sim_node", *_sim_args(mode="realtime", real_time_factor="20.0",
+    proc = node_processes("agv_ros.sim_node", *_sim_args(mode="realtime", real_time_factor="20.0",
                                                          wait_for_agents="0.0"))
     # no command is ever answered, yet time runs (lock-step would stand still)
     assert spin_until(ex, lambda: len(clocks) >= 20, 30.0), proc.describe()

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import yaml
 
-from formation_planner.grid import GridMap
+from agv_common.grid import GridMap
 from formation_planner.maps import write_nav2_map
 
 from .helpers import FakeClock, spin_until
@@ -19,7 +19,7 @@ def _docs(text: str) -> list[dict]:
 def test_echo_once_latched_map_from_late_joiner(ros_node, node_processes, tmp_path):
     node, ex = ros_node
     map_yaml = write_nav2_map(GridMap.from_rows(["....", ".##.", "...."]), tmp_path / "m.yaml")
-    planner = node_processes("formation_planner.planner_node", "--ros-args", "-p", f"map_yaml:={map_yaml}",
+    planner = node_processes("agv_ros.planner_node", "--ros-args", "-p", f"map_yaml:={map_yaml}",
                              "-p", "planner:=astar")
     # the planner published its map before the echo process even exists
     assert spin_until(ex, lambda: node.count_publishers("/map") > 0, 20.0), planner.describe()

@@ -21,7 +21,7 @@ from functools import cached_property
 import numpy as np
 from scipy import ndimage
 
-from formation_planner.errors import MapError
+from agv_common.errors import MapError
 
 __all__ = ["GridMap", "MOVES", "MOVE_COST", "SQRT2"]
 

@@ -35,7 +35,8 @@ from rcl_interfaces.msg import (
 from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 
-from agv_fleet.conversions import (
+from agv_common.errors import ErrorCode, MapError, ParameterError, PlanningError
+from agv_ros.conversions import (
     MessageError,
     array_to_path,
     diagnostic_array,
@@ -44,10 +45,9 @@ from agv_fleet.conversions import (
     pose_stamped_to_xy_yaw,
     yaw_to_quaternion,
 )
-from agv_fleet.node_runtime import param_descriptor as _desc
-from agv_fleet.node_runtime import run_node
-from agv_fleet.qos import LATCHED, STATE, STATUS
-from formation_planner.errors import ErrorCode, MapError, ParameterError, PlanningError
+from agv_ros.qos import LATCHED, STATE, STATUS
+from agv_ros.runtime import param_descriptor as _desc
+from agv_ros.runtime import run_node
 from formation_planner.maps import load_map
 from formation_planner.planning import PLANNERS, PlanResult, plan
 

@@ -58,12 +58,14 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 
-from agv_fleet.conversions import MessageError, diagnostic_array, odometry_msg, sec_to_time, twist_to_array
-from agv_fleet.node_runtime import EXECUTORS, param_value, run_node
-from agv_fleet.node_runtime import param_descriptor as _desc
-from agv_fleet.qos import CLOCK, LATCHED, STATE, STATUS
+from agv_common.errors import MapError, ParameterError
+from agv_common.limits import AgvLimits
+from agv_ros.conversions import MessageError, diagnostic_array, odometry_msg, sec_to_time, twist_to_array
+from agv_ros.qos import CLOCK, LATCHED, STATE, STATUS
+from agv_ros.runtime import EXECUTORS, param_value, run_node
+from agv_ros.runtime import param_descriptor as _desc
 from agv_sim import kinematics
-from formation_planner.errors import MapError, ParameterError
+from agv_sim.collisions import Collision, collision_map_for
 
 __all__ = ["SimNode", "SimNodeError", "main"]
 
@@ -79,7 +81,7 @@ def _fill_odometry(msg: Odometry, stamp: Time, x: float, y: float, qz: float, qw
                    v: float, omega: float) -> None:
     """Update a pre-built Odometry in place (pose in ``map``, body twist).
 
-    This is the in-place twin of :func:`agv_fleet.conversions.odometry_msg`
+    This is the in-place twin of :func:`agv_ros.conversions.odometry_msg`
     (which builds the message once at start-up); it exists so that a step
     allocates no messages.
     """
@@ -176,7 +178,7 @@ class SimNode(Node):
                 raise SimNodeError(f"parameter '{name}' must be a finite number > 0, got {v!r}")
         if int(self._p("dead_after_steps")) < 1:
             raise SimNodeError(f"parameter 'dead_after_steps' must be >= 1, got {self._p('dead_after_steps')}")
-        limits = kinematics.AgvLimits(
+        limits = AgvLimits(
             max_v_mps=self._p("max_v"), min_v_mps=self._p("min_v"), max_omega_radps=self._p("max_omega"),
             max_accel_mps2=self._p("max_accel"), max_alpha_radps2=self._p("max_alpha"))
         cmd_timeout = float(self._p("cmd_timeout"))
@@ -191,7 +193,7 @@ class SimNode(Node):
             path = map_yaml if (map_yaml.endswith((".yaml", ".yml", ".map")) or "/" in map_yaml) \
                 else package_map(map_yaml)
             self.grid = load_map(path).grid()
-        self.cmap = kinematics.collision_map_for(self.grid, self.cfg.radius_m) if self.grid is not None else None
+        self.cmap = collision_map_for(self.grid, self.cfg.radius_m) if self.grid is not None else None
         try:
             self.state = kinematics.make_state(poses.reshape(-1, 3), check=self.cmap, cfg=self.cfg)
         except kinematics.SimParameterError as exc:
@@ -230,7 +232,7 @@ class SimNode(Node):
         self.n_invalid_cmds = 0
         self.n_lockstep_timeouts = 0
         self.n_steps = 0
-        self.collisions: list[kinematics.Collision] = []
+        self.collisions: list[Collision] = []
         self._last_invalid_log = -math.inf
         self._wall_start = 0.0
         self._next_diag_t = 0.0
@@ -411,7 +413,7 @@ class SimNode(Node):
             self._next_diag_t = t + (self.diag_period if self.diag_period > 0 else math.inf)
             self._periodic_diag()
 
-    def _report_collision(self, c: kinematics.Collision) -> None:
+    def _report_collision(self, c: Collision) -> None:
         self.n_collisions += 1
         self.collisions.append(c)
         who = self.agents[c.agv]

@@ -58,7 +58,9 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from visualization_msgs.msg import MarkerArray
 
-from agv_fleet.conversions import (
+from agv_common.errors import ParameterError
+from agv_common.limits import AgvLimits
+from agv_ros.conversions import (
     MessageError,
     diagnostic_array,
     formation_markers,
@@ -67,13 +69,11 @@ from agv_fleet.conversions import (
     sec_to_time,
     twist_msg,
 )
-from agv_fleet.node_runtime import EXECUTORS, make_executor, param_descriptor, param_value, run_node
-from agv_fleet.qos import LATCHED, STATE, STATUS
-from agv_sim.kinematics import AgvLimits
+from agv_ros.qos import LATCHED, STATE, STATUS
+from agv_ros.runtime import EXECUTORS, make_executor, param_descriptor, param_value, run_node
 from formation_control import consensus
 from formation_control.graph import CommGraph
 from formation_control.unicycle import UnicycleGains, unicycle_command
-from formation_planner.errors import ParameterError
 
 __all__ = ["FormationNode", "FormationNodeError", "OdomDispatch", "parse_edges", "read_odometry", "run_many",
            "main"]
@@ -108,7 +108,7 @@ def _d(text: str, read_only: bool = True) -> ParameterDescriptor:
 
 def read_odometry(msg: Odometry) -> tuple:
     """``(pose, vel, t, None)`` of a valid Odometry (see
-    :func:`agv_fleet.conversions.odometry_to_arrays`), ``(None, None, nan,
+    :func:`agv_ros.conversions.odometry_to_arrays`), ``(None, None, nan,
     exc)`` of an invalid one: the arguments of
     :meth:`FormationNode.own_odometry` / :meth:`FormationNode.neighbour_odometry`."""
     try:
@@ -557,7 +557,7 @@ def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events"
         An initialised context (default: the global one, which must be
         initialised).
     executor : {"events", "single"}
-        Executor kind (see :func:`agv_fleet.node_runtime.make_executor`).
+        Executor kind (see :func:`agv_ros.runtime.make_executor`).
     shared_clock : bool
         When True, the nodes are created with ``use_sim_time`` false and their
         clocks are driven by ONE ``/clock`` subscription of a host node

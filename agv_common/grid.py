@@ -93,6 +93,20 @@ class GridMap:
         return int(self.occupied.size)
 
     @property
+    def extent(self) -> tuple[float, float, float, float]:
+        """The map rectangle in world metres as ``(x0, x1, y0, y1)``.
+
+        ``(x0, y0)`` is :attr:`origin` (the lower-left corner of cell (0, 0))
+        and ``x1 = x0 + width * resolution``, ``y1 = y0 + height * resolution``
+        the far edges; a world point is on the map when ``x0 <= x < x1`` and
+        ``y0 <= y < y1`` (see :meth:`contains_world`). The order is the one
+        matplotlib's ``imshow(..., origin="lower", extent=grid.extent)``
+        expects (left, right, bottom, top).
+        """
+        x0, y0 = self.origin
+        return x0, x0 + self.width * self.resolution, y0, y0 + self.height * self.resolution
+
+    @property
     def free_flat(self) -> np.ndarray:
         """Boolean free mask over flat indices, shape (n_cells,)."""
         return ~self.occupied.ravel()

@@ -53,8 +53,13 @@ from dataclasses import dataclass, field
 import yaml
 
 from agv_common.errors import MapError
+from agv_common.schema import Param, ParamError
+from agv_ros.schemas import FORMATION, PLANNER, SIM, agv_name_problem
+from agv_sim.collisions import collision_map_for
+from agv_sim.errors import SimParameterError
+from agv_sim.kinematics import SimConfig, make_state
+from formation_control.graph import CommGraph, GraphError
 from formation_planner.maps import load_map, resolve_map
-from formation_planner.planning import PLANNERS
 
 __all__ = [
     "AgvSpec",
@@ -73,64 +78,15 @@ __all__ = [
     "resolve_map",
 ]
 
-#: Parameters of the planner node that a fleet file may set (``planner:``):
-#: name -> (ROS type, range check: ">0", ">=0", "<=0" or "" for none).
-PLANNER_PARAMS: dict[str, tuple[str, str]] = {
-    "planner": ("string", ""),
-    "seed": ("int", ">=0"),
-    "ants": ("int", ">0"),
-    "iterations": ("int", ">0"),
-    "alpha": ("double", ">=0"),
-    "beta": ("double", ">=0"),
-    "rho": ("double", ">0"),
-    "q": ("double", ">0"),
-    "smooth": ("bool", ""),
-    "inflation_radius": ("double", ">=0"),
-    "allow_unknown": ("bool", ""),
-}
-
-#: Parameters of every formation node that a fleet file may set (``control:``).
-CONTROL_PARAMS: dict[str, tuple[str, str]] = {
-    "rate_hz": ("double", ">0"),
-    "epsilon": ("double", ">0"),
-    "k": ("double", ">0"),
-    "desired_speed": ("double", ">0"),
-    "lookahead": ("double", ">0"),
-    "max_v": ("double", ">=0"),
-    "max_omega": ("double", ">=0"),
-    "xy_goal_tolerance": ("double", ">0"),
-    "odom_timeout_s": ("double", ">0"),
-    "turn_slowdown": ("double", ">=0"),
-    "turn_preview": ("double", ">0"),
-}
-
-#: Parameters of the simulator node that a fleet file may set (``sim:``).
-SIM_PARAMS: dict[str, tuple[str, str]] = {
-    "mode": ("string", ""),
-    "dt": ("double", ">0"),
-    "radius": ("double", ">0"),
-    "max_v": ("double", ">=0"),
-    "min_v": ("double", "<=0"),
-    "max_omega": ("double", ">=0"),
-    "max_accel": ("double", ">=0"),
-    "max_alpha": ("double", ">=0"),
-    "cmd_timeout": ("double", ">=0"),
-    "real_time_factor": ("double", ">0"),
-    "lockstep_timeout": ("double", ">0"),
-    "dead_after_steps": ("int", ">0"),
-    "wait_for_agents": ("double", ">=0"),
-    "diagnostics_period": ("double", ">=0"),
-    "hold_until_path": ("string", ""),
-    "hold_republish": ("double", ">0"),
-}
-
-#: AGV radius (m) assumed for the start-overlap check when ``sim.radius`` is not given.
-DEFAULT_RADIUS = 0.3
+#: The node parameters a fleet file may set, by section (``planner:``,
+#: ``control:``, ``sim:``): name -> row of the node's schema
+#: (:mod:`agv_ros.schemas`, the one definition of type, default and range).
+PLANNER_PARAMS: dict[str, Param] = {r.name: r for r in PLANNER.fleet_rows("planner")}
+CONTROL_PARAMS: dict[str, Param] = {r.name: r for r in FORMATION.fleet_rows("control")}
+SIM_PARAMS: dict[str, Param] = {r.name: r for r in SIM.fleet_rows("sim")}
 
 _TOP_KEYS = ("map", "planner", "control", "sim", "agvs", "graph")
 _AGV_KEYS = ("name", "role", "start", "goal", "slot")
-_NAME_RE = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-_RESERVED = {"planner", "agv_sim", "map", "clock", "diagnostics"}
 
 
 class FleetError(ValueError):
@@ -268,40 +224,18 @@ def _numbers(v, key: str, lengths: tuple[int, ...]) -> tuple[float, ...]:
     return out
 
 
-def _typed(value, ros_type: str, key: str):
-    """Check one parameter value against its ROS type; converts ints to doubles."""
-    if ros_type == "bool":
-        if isinstance(value, bool):
-            return value
-    elif ros_type == "int":
-        if isinstance(value, int) and not isinstance(value, bool):
-            return int(value)
-    elif ros_type == "double":
-        if _is_number(value):
-            out = float(value)
-            if math.isfinite(out):
-                return out
-            raise _err(key, f"must be a finite number, got {value!r}")
-    elif ros_type == "string":
-        if isinstance(value, str):
-            return value
-    else:  # pragma: no cover - tables are fixed
-        raise AssertionError(ros_type)
-    raise _err(key, f"must be of type {ros_type}, got {type(value).__name__} {value!r}")
-
-
-_RANGES = {">0": (lambda v: v > 0, "> 0"), ">=0": (lambda v: v >= 0, ">= 0"), "<=0": (lambda v: v <= 0, "<= 0")}
-
-
-def _section(doc: Mapping, name: str, table: Mapping[str, tuple[str, str]]) -> dict:
+def _section(doc: Mapping, name: str, table: Mapping[str, Param]) -> dict:
+    """The ``name`` section's values, each checked against its schema row
+    (integers become doubles, so the ``--params-file`` types always match
+    the nodes' declarations)."""
     d = _mapping(doc.get(name), name)
     _check_keys(d, tuple(table), f"{name}.")
     out = {}
     for k, v in d.items():
-        ros_type, rng = table[k]
-        out[k] = _typed(v, ros_type, f"{name}.{k}")
-        if rng and not _RANGES[rng][0](out[k]):
-            raise _err(f"{name}.{k}", f"must be {_RANGES[rng][1]}, got {v!r}")
+        try:
+            out[k] = table[k].check(v)
+        except ParamError as exc:
+            raise _err(f"{name}.{k}", exc.reason) from None
     return out
 
 
@@ -316,8 +250,177 @@ def _check_point(grid, xy, key: str, what: str) -> None:
         raise _err(key, f"{what} ({x:g}, {y:g}) lies inside a wall (cell ({ix}, {iy}) is occupied)")
 
 
+def _top_level(doc) -> None:
+    if not isinstance(doc, Mapping):
+        raise FleetError(f"(top level): a fleet file must be a mapping, got {type(doc).__name__}")
+    _check_keys(doc, _TOP_KEYS, "")
+    for req in ("map", "agvs"):
+        if req not in doc:
+            raise _err(req, "required key is missing")
+
+
+def _load_map(value, base: pathlib.Path | None):
+    if not isinstance(value, str) or not value.strip():
+        raise _err("map", f"must be a shipped map name or a file path, got {value!r}")
+    try:
+        map_path = resolve_map(value, base)
+        return map_path, load_map(map_path)
+    except MapError as exc:
+        raise _err("map", str(exc)) from None
+
+
+def _agv(entry, i: int, grid, seen: dict[str, int]) -> AgvSpec:
+    """One ``agvs[i]`` entry, checked on its own."""
+    key = f"agvs[{i}]"
+    if not isinstance(entry, Mapping):
+        raise _err(key, f"must be a mapping, got {entry!r}")
+    _check_keys(entry, _AGV_KEYS, f"{key}.")
+    for req in ("name", "role", "start"):
+        if req not in entry:
+            raise _err(f"{key}.{req}", "required key is missing")
+    name = entry["name"]
+    problem = agv_name_problem(name)
+    if problem:
+        raise _err(f"{key}.name", problem)
+    if name in seen:
+        raise _err(f"{key}.name", f"duplicate AGV name {name!r} (also agvs[{seen[name]}])")
+    seen[name] = i
+    role = entry["role"]
+    if role not in ("leader", "follower"):
+        raise _err(f"{key}.role", f"must be 'leader' or 'follower', got {role!r}")
+    start = _numbers(entry["start"], f"{key}.start", (3,))
+    _check_point(grid, start, f"{key}.start", "start")
+    goal = None
+    if role == "leader":
+        if "goal" not in entry:
+            raise _err(f"{key}.goal", "the leader needs a goal [x, y] or [x, y, yaw]")
+        goal = _numbers(entry["goal"], f"{key}.goal", (2, 3))
+        _check_point(grid, goal, f"{key}.goal", "goal")
+        slot = (0.0, 0.0)
+        if "slot" in entry:
+            s = _numbers(entry["slot"], f"{key}.slot", (2,))
+            if s != (0.0, 0.0):
+                raise _err(f"{key}.slot", f"the leader's slot is the origin of the formation: "
+                           f"[0, 0] or omitted, got {entry['slot']!r}")
+    else:
+        if "goal" in entry:
+            raise _err(f"{key}.goal", "only the leader has a goal (followers keep their slot)")
+        if "slot" not in entry:
+            raise _err(f"{key}.slot", "a follower needs its slot [x, y] in the leader's body frame")
+        slot = _numbers(entry["slot"], f"{key}.slot", (2,))
+    return AgvSpec(name=name, role=role, start=start, slot=slot, goal=goal)
+
+
+def _agvs(raw, grid) -> tuple[list[AgvSpec], dict[str, int], int]:
+    """Every AGV, the index of each name, and the leader's index."""
+    if not isinstance(raw, list) or not raw:
+        raise _err("agvs", f"must be a non-empty list of AGVs, got {raw!r}")
+    seen: dict[str, int] = {}
+    agvs = [_agv(entry, i, grid, seen) for i, entry in enumerate(raw)]
+    leaders = [i for i, a in enumerate(agvs) if a.role == "leader"]
+    if len(leaders) != 1:
+        raise _err("agvs", f"exactly one AGV must have role 'leader', found {len(leaders)}"
+                   + (f" (agvs{leaders})" if leaders else ""))
+    return agvs, seen, leaders[0]
+
+
+def _check_starts_and_slots(agvs: list[AgvSpec], radius: float, sim_grid) -> None:
+    for i, a in enumerate(agvs):
+        for j in range(i):
+            b = agvs[j]
+            d = math.hypot(a.start[0] - b.start[0], a.start[1] - b.start[1])
+            if d < 2.0 * radius:
+                raise _err(f"agvs[{i}].start", f"{a.name} starts {d:.3g} m from {b.name}, "
+                           f"closer than two AGV radii ({2 * radius:g} m)")
+    # the simulator's own start check (a disc touching a wall or leaving the map)
+    try:
+        make_state([a.start for a in agvs], check=collision_map_for(sim_grid, radius),
+                   cfg=SimConfig(radius_m=radius))
+    except SimParameterError as exc:
+        m = re.search(r"AGVs? (\d+)", str(exc))
+        i = int(m.group(1)) if m else 0
+        raise _err(f"agvs[{i}].start", f"{agvs[i].name}: {exc}") from None
+    slots: dict[tuple[float, float], str] = {}
+    for i, a in enumerate(agvs):
+        if a.slot in slots:
+            raise _err(f"agvs[{i}].slot", f"{a.name} has the same slot as {slots[a.slot]}")
+        slots[a.slot] = a.name
+
+
+def _check_inflated(grid, lead: AgvSpec, i_lead: int, inflation: float) -> None:
+    """The planner plans on the inflated grid: catch 205/206 before starting."""
+    if inflation <= 0.0:
+        return
+    inflated = grid.inflate(inflation)
+    for what, xy in (("start", lead.start), ("goal", lead.goal)):
+        try:
+            _check_point(inflated, xy, f"agvs[{i_lead}].{what}", what)
+        except FleetError as exc:
+            raise FleetError(f"{exc} once obstacles are inflated by planner.inflation_radius "
+                             f"= {inflation:g} m") from None
+
+
+def _graph(raw, names: list[str], seen: Mapping[str, int], leader: str) -> dict[str, tuple[str, ...]]:
+    if raw is None:
+        return {n: (() if n == leader else (leader,)) for n in names}
+    g = _mapping(raw, "graph")
+    graph: dict[str, tuple[str, ...]] = {n: () for n in names}
+    for recv, senders in g.items():
+        key = f"graph.{recv}"
+        if recv not in seen:
+            raise _err(key, f"unknown robot {recv!r}; robots are {', '.join(names)}")
+        if isinstance(senders, str):
+            senders = [senders]
+        if not isinstance(senders, list) or not all(isinstance(s, str) for s in senders):
+            raise _err(key, f"must be a list of robot names, got {senders!r}")
+        for s in senders:
+            if s not in seen:
+                raise _err(key, f"unknown robot {s!r}; robots are {', '.join(names)}")
+            if s == recv:
+                raise _err(key, f"{recv} cannot listen to itself")
+        if len(set(senders)) != len(senders):
+            raise _err(key, f"lists a sender twice: {senders!r}")
+        graph[recv] = tuple(senders)
+    try:
+        CommGraph(tuple(names), tuple((r, s) for r in names for s in graph[r]), leader)
+    except GraphError as exc:
+        raise _err("graph", str(exc)) from None
+    return graph
+
+
+#: Where a refusal of a node parameter that the bring-up derives from the
+#: fleet (not from a section) points in the fleet file.
+_DERIVED_KEYS = {"goal": "agvs[{leader}].goal", "edges": "graph", "agents": "agvs", "slots": "agvs",
+                 "start_poses": "agvs", "leader": "agvs", "role": "agvs"}
+
+
+def _check_nodes(fleet: Fleet, leader_index: int) -> None:
+    """Run every node's own configuration on the parameters the bring-up will
+    give it (:func:`planner_parameters`, :func:`formation_parameters`,
+    :func:`sim_parameters`), so that no node refuses a fleet that loaded."""
+    jobs = [("planner", PLANNER, planner_parameters(fleet))]
+    jobs += [("control", FORMATION, {**formation_parameters(fleet, a.name), "agent": a.name}) for a in fleet.agvs]
+    jobs.append(("sim", SIM, sim_parameters(fleet)))
+    for section, schema, params in jobs:
+        try:
+            schema.configure(params)
+        except ParamError as exc:
+            if exc.param in getattr(fleet, section):
+                key = f"{section}.{exc.param}"
+            else:
+                key = _DERIVED_KEYS.get(exc.param, section).format(leader=leader_index)
+            raise _err(key, exc.reason) from None
+
+
 def parse_fleet(doc, base_dir=None, source: str = "") -> Fleet:
     """Validate a fleet description already read from YAML.
+
+    The checks run in this order: the top-level keys; the map; the
+    ``planner``/``control``/``sim`` sections against the nodes' schema rows;
+    every AGV; the starts (apart, free of walls for the simulator's disc) and
+    slots; the leader's start and goal on the planner's inflated grid; the
+    graph; last, every node's own configuration on the parameters the
+    bring-up will pass (so a fleet that loads is one no node refuses).
 
     Parameters
     ----------
@@ -335,146 +438,22 @@ def parse_fleet(doc, base_dir=None, source: str = "") -> Fleet:
         (``agvs[1].start: ...``).
     """
     base = pathlib.Path(base_dir) if base_dir is not None else None
-    if not isinstance(doc, Mapping):
-        raise FleetError(f"(top level): a fleet file must be a mapping, got {type(doc).__name__}")
-    _check_keys(doc, _TOP_KEYS, "")
-    for req in ("map", "agvs"):
-        if req not in doc:
-            raise _err(req, "required key is missing")
-
-    # ---- map
-    if not isinstance(doc["map"], str) or not doc["map"].strip():
-        raise _err("map", f"must be a shipped map name or a file path, got {doc['map']!r}")
-    try:
-        map_path = resolve_map(doc["map"], base)
-        loaded = load_map(map_path)
-    except MapError as exc:
-        raise _err("map", str(exc)) from None
-
+    _top_level(doc)
+    map_path, loaded = _load_map(doc["map"], base)
     planner = _section(doc, "planner", PLANNER_PARAMS)
     control = _section(doc, "control", CONTROL_PARAMS)
     sim = _section(doc, "sim", SIM_PARAMS)
-    if "planner" in planner and planner["planner"] not in PLANNERS:
-        raise _err("planner.planner", f"unknown planner {planner['planner']!r}; choose one of {', '.join(PLANNERS)}")
-    if "mode" in sim and sim["mode"] not in ("lockstep", "realtime"):
-        raise _err("sim.mode", f"must be 'lockstep' or 'realtime', got {sim['mode']!r}")
-    grid = loaded.grid(allow_unknown=bool(planner.get("allow_unknown", False)))
-
-    # ---- agvs
-    raw = doc["agvs"]
-    if not isinstance(raw, list) or not raw:
-        raise _err("agvs", f"must be a non-empty list of AGVs, got {raw!r}")
-    agvs: list[AgvSpec] = []
-    seen: dict[str, int] = {}
-    for i, entry in enumerate(raw):
-        key = f"agvs[{i}]"
-        if not isinstance(entry, Mapping):
-            raise _err(key, f"must be a mapping, got {entry!r}")
-        _check_keys(entry, _AGV_KEYS, f"{key}.")
-        for req in ("name", "role", "start"):
-            if req not in entry:
-                raise _err(f"{key}.{req}", "required key is missing")
-        name = entry["name"]
-        if not isinstance(name, str) or not _NAME_RE.match(name):
-            raise _err(f"{key}.name", f"{name!r} is not a valid ROS namespace token "
-                       "(letters, digits and '_', not starting with a digit)")
-        if "__" in name or name.endswith("_") or name in _RESERVED:
-            raise _err(f"{key}.name", f"{name!r} is not allowed (no '__', no trailing '_', "
-                       f"not one of {', '.join(sorted(_RESERVED))})")
-        if name in seen:
-            raise _err(f"{key}.name", f"duplicate AGV name {name!r} (also agvs[{seen[name]}])")
-        seen[name] = i
-        role = entry["role"]
-        if role not in ("leader", "follower"):
-            raise _err(f"{key}.role", f"must be 'leader' or 'follower', got {role!r}")
-        start = _numbers(entry["start"], f"{key}.start", (3,))
-        _check_point(grid, start, f"{key}.start", "start")
-        goal = None
-        if role == "leader":
-            if "goal" not in entry:
-                raise _err(f"{key}.goal", "the leader needs a goal [x, y] or [x, y, yaw]")
-            goal = _numbers(entry["goal"], f"{key}.goal", (2, 3))
-            _check_point(grid, goal, f"{key}.goal", "goal")
-            slot = (0.0, 0.0)
-            if "slot" in entry:
-                s = _numbers(entry["slot"], f"{key}.slot", (2,))
-                if s != (0.0, 0.0):
-                    raise _err(f"{key}.slot", f"the leader's slot is the origin of the formation: "
-                               f"[0, 0] or omitted, got {entry['slot']!r}")
-        else:
-            if "goal" in entry:
-                raise _err(f"{key}.goal", "only the leader has a goal (followers keep their slot)")
-            if "slot" not in entry:
-                raise _err(f"{key}.slot", "a follower needs its slot [x, y] in the leader's body frame")
-            slot = _numbers(entry["slot"], f"{key}.slot", (2,))
-        agvs.append(AgvSpec(name=name, role=role, start=start, slot=slot, goal=goal))
-    leaders = [i for i, a in enumerate(agvs) if a.role == "leader"]
-    if len(leaders) != 1:
-        raise _err("agvs", f"exactly one AGV must have role 'leader', found {len(leaders)}"
-                   + (f" (agvs{leaders})" if leaders else ""))
-    radius = float(sim.get("radius", DEFAULT_RADIUS))
-    for i, a in enumerate(agvs):
-        for j in range(i):
-            b = agvs[j]
-            d = math.hypot(a.start[0] - b.start[0], a.start[1] - b.start[1])
-            if d < 2.0 * radius:
-                raise _err(f"agvs[{i}].start", f"{a.name} starts {d:.3g} m from {b.name}, "
-                           f"closer than two AGV radii ({2 * radius:g} m)")
-    slots = {}
-    for i, a in enumerate(agvs):
-        if a.slot in slots:
-            raise _err(f"agvs[{i}].slot", f"{a.name} has the same slot as {slots[a.slot]}")
-        slots[a.slot] = a.name
-    leader = agvs[leaders[0]].name
+    grid = loaded.grid(allow_unknown=bool(planner.get("allow_unknown", PLANNER["allow_unknown"].default)))
+    agvs, seen, i_lead = _agvs(doc["agvs"], grid)
+    _check_starts_and_slots(agvs, float(sim.get("radius", SIM["radius"].default)), loaded.grid())
+    _check_inflated(grid, agvs[i_lead], i_lead,
+                    float(planner.get("inflation_radius", PLANNER["inflation_radius"].default)))
     names = [a.name for a in agvs]
-    inflation = float(planner.get("inflation_radius", 0.0))
-    if inflation > 0.0:  # the planner plans on the inflated grid: catch 205/206 before starting
-        inflated = grid.inflate(inflation)
-        lead = agvs[leaders[0]]
-        for what, xy in (("start", lead.start), ("goal", lead.goal)):
-            try:
-                _check_point(inflated, xy, f"agvs[{leaders[0]}].{what}", what)
-            except FleetError as exc:
-                raise FleetError(f"{exc} once obstacles are inflated by planner.inflation_radius "
-                                 f"= {inflation:g} m") from None
-
-    # ---- graph
-    if "graph" in doc and doc["graph"] is not None:
-        g = _mapping(doc["graph"], "graph")
-        graph: dict[str, tuple[str, ...]] = {n: () for n in names}
-        for recv, senders in g.items():
-            key = f"graph.{recv}"
-            if recv not in seen:
-                raise _err(key, f"unknown robot {recv!r}; robots are {', '.join(names)}")
-            if isinstance(senders, str):
-                senders = [senders]
-            if not isinstance(senders, list) or not all(isinstance(s, str) for s in senders):
-                raise _err(key, f"must be a list of robot names, got {senders!r}")
-            for s in senders:
-                if s not in seen:
-                    raise _err(key, f"unknown robot {s!r}; robots are {', '.join(names)}")
-                if s == recv:
-                    raise _err(key, f"{recv} cannot listen to itself")
-            if len(set(senders)) != len(senders):
-                raise _err(key, f"lists a sender twice: {senders!r}")
-            graph[recv] = tuple(senders)
-    else:
-        graph = {n: (() if n == leader else (leader,)) for n in names}
-
-    from formation_control.graph import CommGraph, GraphError
-
-    try:
-        cg = CommGraph(tuple(names), tuple((r, s) for r in names for s in graph[r]), leader)
-        if "epsilon" in control:
-            try:
-                cg.check_gain(control["epsilon"])
-            except GraphError as exc:
-                raise _err("control.epsilon", str(exc)) from None
-    except GraphError as exc:
-        raise _err("graph", str(exc)) from None
-
-    return Fleet(map_yaml=str(map_path), agvs=tuple(agvs), graph=graph, planner=planner,
-                 control=control, sim=sim, source=source)
+    graph = _graph(doc.get("graph"), names, seen, agvs[i_lead].name)
+    fleet = Fleet(map_yaml=str(map_path), agvs=tuple(agvs), graph=graph, planner=planner,
+                  control=control, sim=sim, source=source)
+    _check_nodes(fleet, i_lead)
+    return fleet
 
 
 def load_fleet(path) -> Fleet:

@@ -1,6 +1,9 @@
 """ROS 2 node ``formation`` (in ``/<agv>``): the leader or follower law of one
-AGV (thin layer over :mod:`formation_control.consensus` and
-:mod:`formation_control.unicycle`).
+AGV. Every decision (hold reasons and their order, the settle rule, the
+leader's arrival, lock-step readiness) is made by the pure
+:class:`formation_control.controller.FormationController`; this module
+converts messages, keeps wall-clock deadlines and publishes. Its parameters
+are the rows of :data:`agv_ros.schemas.FORMATION`.
 
 Role ``leader``: tracks the latched ``/leader_path`` (parameter
 ``path_topic``) with :func:`consensus.leader_command` (Eq. 28) and stops for
@@ -48,10 +51,9 @@ from collections.abc import Mapping, Sequence
 
 import numpy as np
 import rclpy
-import rclpy.logging
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry, Path
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -59,7 +61,6 @@ from rclpy.parameter import Parameter
 from visualization_msgs.msg import MarkerArray
 
 from agv_common.errors import ParameterError
-from agv_common.limits import AgvLimits
 from agv_ros.conversions import (
     MessageError,
     diagnostic_array,
@@ -69,41 +70,17 @@ from agv_ros.conversions import (
     sec_to_time,
     twist_msg,
 )
+from agv_ros.params import declare, on_set, overrides, values
 from agv_ros.qos import LATCHED, STATE, STATUS
-from agv_ros.runtime import EXECUTORS, make_executor, param_descriptor, param_value, run_node
-from formation_control import consensus
-from formation_control.graph import CommGraph
-from formation_control.unicycle import UnicycleGains, unicycle_command
+from agv_ros.runtime import EXECUTORS, make_executor, run_node
+from agv_ros.schemas import FORMATION, FormationConfig, parse_edges
+from formation_control.controller import FormationController
 
 __all__ = ["FormationNode", "FormationNodeError", "OdomDispatch", "parse_edges", "read_odometry", "run_many",
            "main"]
 
-ROLES = ("leader", "follower")
-
-
 class FormationNodeError(ParameterError):
     """The formation node's parameters are invalid (it refuses to start)."""
-
-
-def parse_edges(edges: Sequence[str]) -> list[tuple[str, str]]:
-    """``["receiver<-sender", ...]`` -> ``[(receiver, sender), ...]``.
-
-    Raises
-    ------
-    FormationNodeError
-        For an entry without exactly one ``<-`` or with an empty name.
-    """
-    out = []
-    for e in edges:
-        parts = [p.strip() for p in str(e).split("<-")]
-        if len(parts) != 2 or not all(parts):
-            raise FormationNodeError(f"parameter 'edges': {e!r} is not of the form 'receiver<-sender'")
-        out.append((parts[0], parts[1]))
-    return out
-
-
-def _d(text: str, read_only: bool = True) -> ParameterDescriptor:
-    return param_descriptor(text, read_only=read_only)
 
 
 def read_odometry(msg: Odometry) -> tuple:
@@ -156,7 +133,8 @@ class OdomDispatch:
 
 
 class FormationNode(Node):
-    """Leader or follower formation node (see the module docstring).
+    """Leader or follower formation node (see the module docstring): wiring of
+    one :class:`formation_control.controller.FormationController`.
 
     Parameters
     ----------
@@ -181,48 +159,16 @@ class FormationNode(Node):
                  odom_dispatch: OdomDispatch | None = None, **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         self._odom_dispatch = odom_dispatch
-        dp = self.declare_parameter
-        dp("agent", "", _d("this AGV's name; '' = the last token of the node's namespace"))
-        dp("role", "follower", _d("'leader' (tracks path_topic) or 'follower' (consensus law)"))
-        dp("agents", Parameter.Type.STRING_ARRAY, _d("every robot's name"))
-        dp("edges", Parameter.Type.STRING_ARRAY, _d("graph edges 'receiver<-sender' (receiver listens to sender)"))
-        dp("slots", Parameter.Type.DOUBLE_ARRAY,
-           _d("flat [x0, y0, x1, y1, ...] slot of each agent (in 'agents' order) in the leader's body frame, m"))
-        dp("leader", "agv1", _d("the leader's name"))
-        dp("path_topic", "/leader_path", _d("nav_msgs/Path the leader tracks"))
-        dp("rate_hz", 20.0, _d("control rate (Hz); the law's step dt = 1/rate_hz, equal to the simulator's dt"))
-        dp("epsilon", 0.1, _d("consensus gain per step (Eq. 27); epsilon * max in-degree < 1"))
-        dp("feedforward", True, _d("add the reference neighbours' velocity to the follower command"))
-        dp("k", 0.2, _d("leader speed gain per metre of remaining path (Eq. 28)"))
-        dp("speed_offset", 0.0, _d("leader speed offset m of Eq. 28"))
-        dp("desired_speed", 0.6, _d("leader saturation speed u_1d (m/s)"))
-        dp("lookahead", 1.5, _d("leader pure-pursuit look-ahead along the path (m)"))
-        dp("unicycle_mode", "lookahead", _d("planar->unicycle conversion: 'lookahead' or 'heading'"))
-        dp("lookahead_b", 0.2, _d("distance of the controlled point ahead of the axle (m), lookahead mode"))
-        dp("max_v", 1.0, _d("max forward speed (m/s)"))
-        dp("min_v", -0.3, _d("min (reverse) speed (m/s), <= 0"))
-        dp("max_omega", 1.5, _d("max yaw rate (rad/s)"))
-        dp("max_accel", 1.0, _d("max linear acceleration (m/s^2)"))
-        dp("max_alpha", 3.0, _d("max angular acceleration (rad/s^2)"))
-        dp("turn_slowdown", 0.0, _d("leader: divide the Eq. 28 speed by 1 + turn_slowdown * |heading change of "
-                                    "the path within turn_preview| (0 = off, the paper's law)"))
-        dp("turn_preview", 3.0, _d("leader: how far ahead along the path a turn slows it (m)"))
-        dp("xy_goal_tolerance", 0.25, _d("the leader stops within this distance of the path's end (m)"))
-        dp("settle_tolerance", 0.05, _d("a follower this close to its slot (m) while its reference neighbours "
-                                        "stand still (< 0.02 m/s) stops instead of correcting (no spinning "
-                                        "on the spot, so its yaw stays a usable heading reference)"))
-        dp("odom_timeout_s", 0.5, _d("neighbour odometry older than this (sim s) -> hold and report"), )
-        dp("neighbour_wait_s", 0.05, _d("wall seconds to wait for neighbours' odometry of a step", False))
-        dp("own_odom_wall_timeout_s", 2.0, _d("wall seconds without own odometry (after the first) after which "
-                                              "the simulator is reported gone and a zero command is sent", False))
-        dp("marker_period", 0.5, _d("sim seconds between MarkerArray publications (0 = never)", False))
-        dp("diagnostics_period", 1.0, _d("sim seconds between /diagnostics reports (0 = only on events)", False))
         try:
-            self._configure()
-        except (ParameterError, ValueError) as exc:
+            declare(self, FORMATION)
+            given = values(self, FORMATION)
+            given["agent"] = given["agent"] or self.get_namespace().strip("/").split("/")[-1]
+            cfg: FormationConfig = FORMATION.configure(given)
+        except ParameterError as exc:
             self.get_logger().error(f"refusing to start: {exc}")
             raise FormationNodeError(str(exc)) from None
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_on_set_parameters_callback(on_set(FORMATION, self._apply))
+        self._setup(cfg)
         self._deadline_timer = None
         if own_deadline_timer:
             self._deadline_timer = self.create_timer(
@@ -230,88 +176,24 @@ class FormationNode(Node):
                 clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     # ------------------------------------------------------------ set-up
-    def _p(self, name: str):
-        return param_value(self, name)
-
-    def _configure(self) -> None:
-        me = str(self._p("agent")) or self.get_namespace().strip("/").split("/")[-1]
-        if not me:
-            raise FormationNodeError("no agent name: set parameter 'agent' or run in namespace /<agv>")
-        role = self._p("role")
-        if role not in ROLES:
-            raise FormationNodeError(f"parameter 'role' must be one of {ROLES}, got {role!r}")
-        agents = list(self._p("agents") or [])
-        if me not in agents:
-            raise FormationNodeError(f"this AGV {me!r} is not in parameter 'agents' {agents}")
-        leader = str(self._p("leader"))
-        if (role == "leader") != (me == leader):
-            raise FormationNodeError(f"role {role!r} contradicts parameter 'leader' = {leader!r} for AGV {me!r}")
-        slots = np.asarray(list(self._p("slots") or []), dtype=float)
-        if slots.size != 2 * len(agents) or not np.all(np.isfinite(slots)):
-            raise FormationNodeError(f"parameter 'slots' must hold 2 finite numbers per agent "
-                                     f"({2 * len(agents)}), got {slots.size}")
-        slots = slots.reshape(-1, 2)
-        self.graph = CommGraph(tuple(agents), tuple(parse_edges(self._p("edges") or [])), leader)
-        rate = float(self._p("rate_hz"))
-        if not (math.isfinite(rate) and rate > 0):
-            raise FormationNodeError(f"parameter 'rate_hz' must be > 0, got {rate}")
-        self.dt = 1.0 / rate
-        self.fgains = consensus.FollowerGains(epsilon=float(self._p("epsilon")),
-                                              feedforward=bool(self._p("feedforward")))
-        self.graph.check_gain(self.fgains.epsilon)
-        self.lgains = consensus.LeaderGains(
-            desired_speed_mps=float(self._p("desired_speed")), speed_gain_per_m=float(self._p("k")),
-            speed_offset=float(self._p("speed_offset")), lookahead_m=float(self._p("lookahead")),
-            xy_goal_tolerance=float(self._p("xy_goal_tolerance")),
-            turn_slowdown=float(self._p("turn_slowdown")), turn_preview_m=float(self._p("turn_preview")))
-        self.ugains = UnicycleGains(mode=str(self._p("unicycle_mode")), lookahead_b_m=float(self._p("lookahead_b")))
-        self.limits = AgvLimits(max_v_mps=float(self._p("max_v")), min_v_mps=float(self._p("min_v")),
-                                max_omega_radps=float(self._p("max_omega")),
-                                max_accel_mps2=float(self._p("max_accel")),
-                                max_alpha_radps2=float(self._p("max_alpha")))
-        self.odom_timeout = float(self._p("odom_timeout_s"))
-        self.settle_tol = float(self._p("settle_tolerance"))
-        if not (math.isfinite(self.settle_tol) and self.settle_tol >= 0):
-            raise FormationNodeError(f"parameter 'settle_tolerance' must be finite and >= 0, got {self.settle_tol}")
-        if not (self.odom_timeout > 0):
-            raise FormationNodeError(f"parameter 'odom_timeout_s' must be > 0, got {self.odom_timeout}")
-        self.neighbour_wait_s = float(self._p("neighbour_wait_s"))
-        self.marker_period = float(self._p("marker_period"))
-        self.diag_period = float(self._p("diagnostics_period"))
-        self.own_wall_timeout = float(self._p("own_odom_wall_timeout_s"))
-        for name in ("neighbour_wait_s", "marker_period", "diagnostics_period", "own_odom_wall_timeout_s"):
-            v = float(self._p(name))
-            if not (math.isfinite(v) and v >= 0):
-                raise FormationNodeError(f"parameter '{name}' must be finite and >= 0, got {v}")
-
-        self.agent = me
-        self.role = role
-        self.leader = leader
-        idx = self.graph.index
-        self.own_slot = slots[idx[me]]
-        self.nbrs = self.graph.neighbours(me)
-        self.nbr_slots = np.array([slots[idx[n]] for n in self.nbrs]).reshape(-1, 2)
-        self.heading_w = self.graph.heading_weights(me)
-        m = len(self.nbrs)
-        if role == "follower" and m == 0:
-            raise FormationNodeError(f"follower {me!r} listens to nobody (no edge '{me}<-...')")
-        # state
+    def _setup(self, cfg: FormationConfig) -> None:
+        s = cfg.controller
+        self.ctl = FormationController(s)
+        self.agent, self.role, self.leader, self.dt = s.agent, s.role, s.graph.leader, s.dt_s
+        self.nbrs = self.ctl.neighbours
+        self.path_topic = cfg.path_topic
+        self.neighbour_wait_s = cfg.neighbour_wait_s
+        self.own_wall_timeout = cfg.own_odom_wall_timeout_s
+        self.marker_period = cfg.marker_period
+        self.diag_period = cfg.diagnostics_period
+        # wiring state (the control state lives in self.ctl)
         self.own = None  # (pose (3,), vel (2,), t)
-        self.nb_odom = np.full((m, 5), np.nan)
-        self.nb_t = np.full(m, -math.inf)
-        self.nb_bad = np.zeros(m, dtype=bool)
         self.pending = False
         self._pending_wall = 0.0
         self._own_wall = 0.0
         self.sim_stale = False
-        self.path = None
-        self.progress = 0
-        self.arrived = False
         self.last_cmd = np.zeros(2)
         self.hold_reason = ""
-        self.error_m = math.nan
-        self.distance_to_goal = math.nan
-        self.desired_xy = None
         # counters
         self.n_answers = 0
         self.n_bad_odom = 0
@@ -332,34 +214,36 @@ class FormationNode(Node):
                 self._odom_dispatch.register(f"/{n}/odom", self, j)
             self._nb_subs = []
         self._cmd_msg = twist_msg(0.0, 0.0)  # filled in place for every answer (no per-step allocation)
-        if role == "leader":
-            self.create_subscription(Path, str(self._p("path_topic")), self._on_path, LATCHED)
+        if self.role == "leader":
+            self.create_subscription(Path, self.path_topic, self._on_path, LATCHED)
         self._markers_pub = self.create_publisher(MarkerArray, "formation_markers", 1)
-        self._diag_pub = self.create_publisher(type(diagnostic_array("x", "OK", "")), "/diagnostics", STATUS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STATUS)
         self._cmd_pub = self.create_publisher(Twist, "cmd_vel", STATE)
         self.get_logger().info(
-            f"{role} {me}: listens to {list(self.nbrs) or '(nobody)'}, slot {self.own_slot.tolist()}, "
-            f"dt {self.dt:g} s, epsilon {self.fgains.epsilon:g}")
+            f"{self.role} {self.agent}: listens to {list(self.nbrs) or '(nobody)'}, slot {self.ctl.own_slot.tolist()}, "
+            f"dt {self.dt:g} s, epsilon {s.follower.epsilon:g}")
 
-    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        for p in params:
-            if p.name in ("neighbour_wait_s", "marker_period", "diagnostics_period", "own_odom_wall_timeout_s"):
-                try:
-                    v = float(p.value)
-                except (TypeError, ValueError):
-                    return SetParametersResult(successful=False, reason=f"{p.name} must be a number")
-                if not (math.isfinite(v) and v >= 0):
-                    return SetParametersResult(successful=False, reason=f"{p.name} must be finite and >= 0, got {v}")
-        for p in params:
-            if p.name == "neighbour_wait_s":
-                self.neighbour_wait_s = float(p.value)
-            elif p.name == "marker_period":
-                self.marker_period = float(p.value)
-            elif p.name == "diagnostics_period":
-                self.diag_period = float(p.value)
-            elif p.name == "own_odom_wall_timeout_s":
-                self.own_wall_timeout = float(p.value)
-        return SetParametersResult(successful=True)
+    def _apply(self, changes: dict) -> None:
+        """Run-time changes of the settable parameters (already checked by the schema)."""
+        for name, attr in (("neighbour_wait_s", "neighbour_wait_s"), ("marker_period", "marker_period"),
+                           ("diagnostics_period", "diag_period"), ("own_odom_wall_timeout_s", "own_wall_timeout")):
+            if name in changes:
+                setattr(self, attr, float(changes[name]))
+
+    @property
+    def path(self) -> np.ndarray | None:
+        """The leader's current path (P, 2), or None."""
+        return self.ctl.path
+
+    @property
+    def arrived(self) -> bool:
+        """The leader stopped at the end of its path."""
+        return self.ctl.arrived
+
+    @property
+    def nb_bad(self) -> np.ndarray:
+        """Per neighbour: its latest odometry was invalid."""
+        return self.ctl.nb_bad
 
     def _warn_once(self, key: str, text: str, period_s: float = 2.0) -> None:
         now = time.monotonic()
@@ -384,7 +268,8 @@ class FormationNode(Node):
         self.pending = True
         self._pending_wall = self._own_wall = time.monotonic()
         self.sim_stale = False
-        self._try_answer()
+        if self.ctl.ready(t):
+            self._answer()
 
     def _nb_callback(self, j: int):
         def cb(msg: Odometry) -> None:
@@ -397,36 +282,24 @@ class FormationNode(Node):
         :func:`read_odometry` (``exc`` set: it was invalid)."""
         if exc is not None:
             self.n_bad_odom += 1
-            self.nb_bad[j] = True
+            self.ctl.neighbour_invalid(j)
             self._warn_once(f"nb{j}", f"dropped odometry of {self.nbrs[j]}: {exc} "
                             f"[{self.n_bad_odom} bad so far]; holding")
             return
-        self.nb_bad[j] = False
-        self.nb_odom[j, :3] = pose
-        self.nb_odom[j, 3:] = vel
-        self.nb_t[j] = t
-        if self.pending:
-            self._try_answer()
+        self.ctl.neighbour_odometry(j, pose, vel, t)
+        if self.pending and self.ctl.ready(self.own[2]):
+            self._answer()
 
     def _on_path(self, msg: Path) -> None:
         try:
             pts = path_to_array(msg)
         except MessageError as exc:
             self.n_bad_path += 1
-            self._warn_once("path", f"dropped path on {self._p('path_topic')}: {exc} [{self.n_bad_path} bad]; "
-                            + ("keeping the last good path" if self.path is not None else "holding"), 0.0)
+            self._warn_once("path", f"dropped path on {self.path_topic}: {exc} [{self.n_bad_path} bad]; "
+                            + ("keeping the last good path" if self.ctl.path is not None else "holding"), 0.0)
             return
-        self.path = pts
-        self.progress = 0
-        self.arrived = False
+        self.ctl.set_path(pts)
         self.get_logger().info(f"new path: {len(pts)} points to ({pts[-1, 0]:.2f}, {pts[-1, 1]:.2f})")
-
-    def _try_answer(self) -> None:
-        if self.own is None:
-            return
-        lo = self.own[2] - 1e-6
-        if all(tj >= lo for tj in self.nb_t.tolist()):  # plain Python: cheaper than np.all on 1-2 values
-            self._answer()
 
     def check_deadline(self, now_wall: float) -> None:
         """Answer with the latest neighbour data if a step waited longer than
@@ -444,48 +317,10 @@ class FormationNode(Node):
     def _answer(self) -> None:
         self.pending = False
         pose, vel, t = self.own
-        reason = ""
-        desired = np.zeros(2)
-        if self.role == "leader":
-            if self.path is None:
-                reason = "no valid path yet"
-            elif self.arrived:
-                self.distance_to_goal = float(np.hypot(*(pose[:2] - self.path[-1])))
-            else:
-                lc = consensus.leader_command(pose, self.path, self.progress, self.lgains)
-                self.progress = lc.progress_index
-                self.distance_to_goal = lc.distance_to_goal_m
-                if lc.done:
-                    self.arrived = True
-                    self.get_logger().info(f"goal reached at t={t:.2f} s ({self.distance_to_goal:.3f} m)")
-                else:
-                    desired = lc.velocity
-            self.desired_xy = pose[:2]
-            self.error_m = 0.0
-        else:
-            # plain Python over the 1-3 neighbours (numpy reductions cost more than they save here)
-            stale = [n for n, tj in zip(self.nbrs, self.nb_t.tolist(), strict=True) if not t - tj <= self.odom_timeout]
-            bad = [n for n, b in zip(self.nbrs, self.nb_bad.tolist(), strict=True) if b]
-            if bad:
-                reason = f"invalid odometry from {bad}"
-            elif stale:
-                reason = f"stale odometry from {stale} (older than {self.odom_timeout:g} s)"
-            else:
-                fc = consensus.follower_command(pose[:2], self.own_slot, self.nb_odom, self.nbr_slots,
-                                                self.fgains, self.dt, heading_weights=self.heading_w)
-                desired = fc.velocity
-                self.error_m = float(np.hypot(*fc.error))
-                ref = self.heading_w > 0
-                if self.error_m < self.settle_tol and np.all(np.abs(self.nb_odom[ref, 3]) < 0.02):
-                    desired = np.zeros(2)  # settled beside standing neighbours: stop
-                self.desired_xy = pose[:2] + fc.error
-        if reason:
-            cmd = np.zeros(2)
-        elif self.role == "leader" and self.arrived:
-            cmd = np.zeros(2)
-        else:
-            cmd = unicycle_command(desired, pose[2], vel, self.dt, self.limits, self.ugains)
-        self._publish_cmd(cmd, reason)
+        ans = self.ctl.answer(pose, vel, t)
+        if ans.arrived_now:
+            self.get_logger().info(f"goal reached at t={t:.2f} s ({self.ctl.distance_to_goal_m:.3f} m)")
+        self._publish_cmd(ans.cmd, ans.hold_reason)
         self._periodic(t, pose)
 
     def _publish_cmd(self, cmd: np.ndarray, reason: str) -> None:
@@ -511,10 +346,12 @@ class FormationNode(Node):
             if self._markers_pub.get_subscription_count() == 0:
                 self._periodic_diag(t)  # nobody visualises: the markers are not built
                 return
-            pos = np.vstack([pose[:2], self.nb_odom[:, :2]]) if len(self.nbrs) else pose[None, :2]
+            nb = self.ctl.nb_odom
+            pos = np.vstack([pose[:2], nb[:, :2]]) if len(self.nbrs) else pose[None, :2]
             pos = np.nan_to_num(pos)
-            links = [(0, j + 1) for j in range(len(self.nbrs)) if np.isfinite(self.nb_t[j])]
-            slots = self.desired_xy[None, :] if self.desired_xy is not None else np.zeros((0, 2))
+            links = [(0, j + 1) for j in range(len(self.nbrs)) if np.isfinite(self.ctl.nb_t[j])]
+            desired = self.ctl.desired_xy
+            slots = desired[None, :] if desired is not None else np.zeros((0, 2))
             self._markers_pub.publish(formation_markers(pos, slots, links, sec_to_time(t), ns=self.agent))
         self._periodic_diag(t)
 
@@ -523,7 +360,7 @@ class FormationNode(Node):
             self._next_diag_t = t + self.diag_period
             level = "WARN" if self.hold_reason else "OK"
             text = f"holding: {self.hold_reason}" if self.hold_reason else (
-                "arrived" if self.arrived else "tracking")
+                "arrived" if self.ctl.arrived else "tracking")
             self._diag(level, text, t)
 
     def _diag(self, level: str, text: str, t: float) -> None:
@@ -531,19 +368,15 @@ class FormationNode(Node):
                   "bad_odometry": self.n_bad_odom, "holds": self.n_holds,
                   "cmd_v": f"{self.last_cmd[0]:.3f}", "cmd_omega": f"{self.last_cmd[1]:.3f}"}
         if self.role == "leader":
-            values.update({"arrived": self.arrived, "distance_to_goal_m": f"{self.distance_to_goal:.3f}",
+            values.update({"arrived": self.ctl.arrived, "distance_to_goal_m": f"{self.ctl.distance_to_goal_m:.3f}",
                            "bad_paths": self.n_bad_path})
         else:
-            values["slot_error_m"] = f"{self.error_m:.3f}"
+            values["slot_error_m"] = f"{self.ctl.error_m:.3f}"
         self._diag_pub.publish(diagnostic_array(f"formation: {self.agent}", level, text, values,
                                                 stamp=sec_to_time(t), hardware_id=self.agent))
 
 
 # ------------------------------------------------------------------ hosting
-def _overrides(params: Mapping[str, object]) -> list[Parameter]:
-    return [Parameter(k, value=v) for k, v in params.items()]
-
-
 def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events",
              shared_clock: bool = True, shared_odom: bool = True, stop=None) -> int:
     """Host several formation nodes in one process and spin them.
@@ -589,7 +422,7 @@ def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events"
                 params["use_sim_time"] = False
             try:
                 node = FormationNode(namespace=s["namespace"], context=context, own_deadline_timer=False,
-                                     odom_dispatch=dispatch, parameter_overrides=_overrides(params))
+                                     odom_dispatch=dispatch, parameter_overrides=overrides(params))
             except FormationNodeError:
                 return 1
             if shared_clock:

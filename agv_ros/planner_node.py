@@ -22,17 +22,10 @@ from __future__ import annotations
 import math
 import sys
 import threading
-from dataclasses import replace
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
-from rcl_interfaces.msg import (
-    ParameterType,
-    SetParametersResult,
-)
-from rclpy.exceptions import ParameterUninitializedException
 from rclpy.node import Node
 
 from agv_common.errors import ErrorCode, MapError, ParameterError, PlanningError
@@ -45,67 +38,14 @@ from agv_ros.conversions import (
     pose_stamped_to_xy_yaw,
     yaw_to_quaternion,
 )
+from agv_ros.params import declare, on_set, values
 from agv_ros.qos import LATCHED, STATE, STATUS
-from agv_ros.runtime import param_descriptor as _desc
 from agv_ros.runtime import run_node
+from agv_ros.schemas import PLANNER, PlannerConfig
 from formation_planner.maps import load_map
-from formation_planner.planning import PLANNERS, PlanResult, plan
+from formation_planner.planning import PlanResult, plan
 
 __all__ = ["PlannerNode", "main"]
-
-_ACO = ("aco", "aco-goal", "apf-aco", "geodesic-aco")
-_INT_MAX = 2**31 - 1
-
-
-#: name -> (default, descriptor)
-_PARAMS = {
-    "map_yaml": ("warehouse", _desc("Nav2 map YAML or Moving AI .map file, or a shipped map name",
-                                    read_only=True)),
-    "leader": ("agv1", _desc("name (namespace) of the leader AGV; its odometry /<leader>/odom is the start",
-                             read_only=True)),
-    "planner": ("apf-aco", _desc(f"planner: one of {', '.join(PLANNERS)}")),
-    "seed": (0, _desc("seed of the stochastic planners (one fresh generator per plan)", imin=0, imax=_INT_MAX)),
-    "ants": (30, _desc("ACO ants per iteration M", imin=1, imax=100000)),
-    "iterations": (50, _desc("ACO iterations N_max", imin=1, imax=100000)),
-    "alpha": (1.0, _desc("ACO pheromone exponent", fmin=0.0, fmax=100.0)),
-    "beta": (6.0, _desc("ACO heuristic exponent", fmin=0.0, fmax=100.0)),
-    "rho": (0.1, _desc("ACO evaporation rate, in (0, 1)", fmin=0.0, fmax=1.0)),
-    "q": (10.0, _desc("ACO pheromone intensity Q, > 0", fmin=0.0, fmax=1e9)),
-    "smooth": (True, _desc("shorten the grid path by line-of-sight shortcuts")),
-    "inflation_radius": (0.0, _desc("m; obstacles grow by this before planning "
-                                    "(formation footprint radius + AGV radius)",
-                                    read_only=True, fmin=0.0, fmax=1000.0)),
-    "allow_unknown": (False, _desc("plan through unknown (-1) cells", read_only=True)),
-    "goal": (None, _desc("goal [x, y] or [x, y, yaw] in the map frame (m, rad); empty: wait for goal_pose",
-                         ptype=ParameterType.PARAMETER_DOUBLE_ARRAY)),
-}
-
-
-def _check_goal_values(values) -> tuple[float, ...] | None:
-    """Goal tuple of a ``goal`` parameter value (None when empty)."""
-    if values is None or len(values) == 0:
-        return None
-    vals = tuple(float(v) for v in values)
-    if len(vals) not in (2, 3):
-        raise ParameterError(f"goal must be [x, y] or [x, y, yaw], got {len(vals)} values")
-    if not all(math.isfinite(v) for v in vals):
-        raise ParameterError(f"goal must hold finite numbers, got {list(vals)}")
-    return vals
-
-
-def _planner_params(planner: str, ants: int, iterations: int, alpha: float, beta: float,
-                    rho: float, q: float):
-    """The planner's parameter dataclass (None for planners without parameters).
-    The ACO settings are checked for every planner."""
-    if planner not in PLANNERS:
-        raise ParameterError(f"planner must be one of {', '.join(PLANNERS)}, got {planner!r}")
-    from formation_planner.aco import AcoParams
-
-    # validated whatever the planner, so that switching planner later cannot fail
-    aco = replace(AcoParams(), n_ants=int(ants), n_iterations=int(iterations), alpha=float(alpha),
-                  beta=float(beta), rho=float(rho), q=float(q))
-    return aco if planner in _ACO else None
-
 
 class PlannerNode(Node):
     """Plans the leader's path; see the module docstring.
@@ -120,21 +60,15 @@ class PlannerNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("planner", **kwargs)
-        for name, (default, desc) in _PARAMS.items():
-            if default is None:
-                self.declare_parameter(name, rclpy.Parameter.Type.DOUBLE_ARRAY, desc)
-            else:
-                self.declare_parameter(name, default, desc)
+        declare(self, PLANNER)
         self._lock = threading.Condition()
-        self._config = self._read_config({})  # raises ParameterError
-        self._goal = self._config.pop("goal")
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self._cfg: PlannerConfig = PLANNER.configure(values(self, PLANNER))  # raises ParamError
+        self.add_on_set_parameters_callback(on_set(PLANNER, self._apply, self._validate))
 
-        self._loaded = load_map(str(self.get_parameter("map_yaml").value))
-        allow_unknown = bool(self.get_parameter("allow_unknown").value)
-        radius = float(self.get_parameter("inflation_radius").value)
-        self._grid = self._loaded.grid(allow_unknown=allow_unknown).inflate(radius)
-        self._leader = str(self.get_parameter("leader").value)
+        self._loaded = load_map(self._cfg.map_yaml)
+        radius = self._cfg.inflation_radius
+        self._grid = self._loaded.grid(allow_unknown=self._cfg.allow_unknown).inflate(radius)
+        self._leader = self._cfg.leader
 
         self._map_pub = self.create_publisher(OccupancyGrid, "map", LATCHED)
         self._path_pub = self.create_publisher(Path, "leader_path", LATCHED)
@@ -153,43 +87,25 @@ class PlannerNode(Node):
         self.get_logger().info(
             f"map {self._loaded.source} ({self._grid.width} x {self._grid.height} cells "
             f"of {self._grid.resolution:g} m, "
-            f"inflated by {radius:g} m); planner {self._config['planner']}; leader odometry /{self._leader}/odom")
-        if self._goal is not None:
-            self._request(self._goal, "goal parameter")
+            f"inflated by {radius:g} m); planner {self._cfg.planner}; leader odometry /{self._leader}/odom")
+        if self._cfg.goal is not None:
+            self._request(self._cfg.goal, "goal parameter")
 
     # ------------------------------------------------------------ parameters
-    def _read_config(self, changes: dict) -> dict:
-        """Validated planner settings from the current parameters plus ``changes``."""
-        def val(name):
-            if name in changes:
-                return changes[name]
-            try:
-                return self.get_parameter(name).value
-            except ParameterUninitializedException:
-                return None
-
-        cfg = {k: val(k) for k in ("planner", "seed", "ants", "iterations", "alpha", "beta", "rho", "q",
-                                   "smooth", "goal")}
-        try:
-            cfg["params"] = _planner_params(cfg["planner"], cfg["ants"], cfg["iterations"], cfg["alpha"],
-                                            cfg["beta"], cfg["rho"], cfg["q"])
-        except ParameterError as exc:
-            raise ParameterError(str(exc)) from None
-        cfg["goal"] = _check_goal_values(cfg["goal"])
-        return cfg
-
-    def _on_set_parameters(self, params) -> SetParametersResult:
-        changes = {p.name: p.value for p in params}
-        try:
-            cfg = self._read_config(changes)
-        except (ParameterError, ValueError, TypeError) as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        goal = cfg.pop("goal")
+    def _merged(self, changes: dict) -> PlannerConfig:
         with self._lock:
-            self._config = cfg
-        if "goal" in changes and goal is not None:
-            self._request(goal, "goal parameter")
-        return SetParametersResult(successful=True)
+            current = values(self, PLANNER)
+        return PLANNER.configure({**current, **changes})
+
+    def _validate(self, changes: dict) -> None:
+        self._merged(changes)  # raises ParamError for a refused combination
+
+    def _apply(self, changes: dict) -> None:
+        cfg = self._merged(changes)
+        with self._lock:
+            self._cfg = cfg
+        if "goal" in changes and cfg.goal is not None:
+            self._request(cfg.goal, "goal parameter")
 
     # ------------------------------------------------------------ inputs
     def _on_odom(self, msg: Odometry) -> None:
@@ -233,7 +149,7 @@ class PlannerNode(Node):
                 if self._closing:
                     return
                 (goal, origin), self._pending = self._pending, None
-                start, cfg = self._odom, dict(self._config)
+                start, cfg = self._odom, self._cfg
             try:
                 self._plan_once(start, goal, origin, cfg)
             except Exception as exc:  # noqa: BLE001 - keep the worker alive; shutdown races end here
@@ -241,9 +157,9 @@ class PlannerNode(Node):
                     return
                 self.get_logger().error(f"planning crashed: {type(exc).__name__}: {exc}")
 
-    def _plan_once(self, start, goal, origin: str, cfg: dict) -> None:
-        res: PlanResult = plan(self._grid, start[:2], goal[:2], cfg["planner"], params=cfg["params"],
-                               seed=int(cfg["seed"]), smooth=bool(cfg["smooth"]))
+    def _plan_once(self, start, goal, origin: str, cfg: PlannerConfig) -> None:
+        res: PlanResult = plan(self._grid, start[:2], goal[:2], cfg.planner, params=cfg.aco,
+                               seed=cfg.seed, smooth=cfg.smooth)
         if self._closing:
             return
         if not res.ok:
@@ -258,7 +174,7 @@ class PlannerNode(Node):
         values = {"planner": res.planner, "length_m": f"{res.length_m:.6f}",
                   "grid_length_m": f"{res.grid_length_m:.6f}", "poses": len(res.path),
                   "time_s": f"{res.time_s:.6f}", "iterations": res.iterations,
-                  "best_iteration": res.best_iteration, "seed": int(cfg["seed"]),
+                  "best_iteration": res.best_iteration, "seed": cfg.seed,
                   "start": _fmt(start[:2]), "goal": _fmt(goal), "source": origin}
         self.get_logger().info(f"{res.planner}: {res.message} from {_fmt(start[:2])} to {_fmt(goal)} "
                                f"in {res.time_s * 1000:.1f} ms ({origin})")
@@ -270,7 +186,7 @@ class PlannerNode(Node):
     def _report_failure(self, code: ErrorCode, message: str, goal, start=None, res: PlanResult | None = None) -> None:
         code = ErrorCode(code)
         with self._lock:
-            planner = self._config["planner"]
+            planner = self._cfg.planner
         values = {"error_code": int(code), "error": code.name, "planner": planner, "message": message}
         if goal is not None:
             values["goal"] = _fmt(goal)

@@ -1,15 +1,21 @@
 """How every node process of the project starts, spins and stops.
 
-One implementation of the Jazzy ``main`` idiom for the three node modules:
-``rclpy.init``, build the node, spin, return 0 on Ctrl-C / SIGTERM
-(``KeyboardInterrupt``, ``ExternalShutdownException``), 1 when the node
-refuses to start (a bad map or parameter: one logged line, no traceback),
-and always destroy the node and ``rclpy.try_shutdown()``.
+One implementation of the Jazzy ``main`` idiom for the three node modules
+(:func:`run_node`): ``rclpy.init``, build the node, spin, return 0 on Ctrl-C /
+SIGTERM (``KeyboardInterrupt``, ``ExternalShutdownException``), 1 when the
+node refuses to start (a bad map or parameter: one logged line, no
+traceback), and always destroy the node and ``rclpy.try_shutdown()``.
+
+Its two parts are used by every other process that spins (several nodes in
+one process, the benches): :func:`spin`, the one spin loop (optionally until
+a stop predicate holds), and :func:`shutdown_executor`, the one bounded
+shutdown (executor first, at most 1 s for in-flight callbacks, then the
+nodes).
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 
 import rclpy
 import rclpy.logging
@@ -18,9 +24,13 @@ from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _impl
 
-__all__ = ["EXECUTORS", "make_executor", "spin", "run_node", "param_descriptor", "param_value"]
+__all__ = ["EXECUTORS", "SHUTDOWN_TIMEOUT_S", "make_executor", "spin", "shutdown_executor", "run_node",
+           "param_descriptor", "param_value"]
 
 EXECUTORS = ("events", "single")
+
+#: Seconds :func:`shutdown_executor` waits for in-flight callbacks.
+SHUTDOWN_TIMEOUT_S = 1.0
 
 
 def param_descriptor(text: str, *, read_only: bool = False, fmin: float | None = None,
@@ -60,23 +70,67 @@ def make_executor(kind: str, context=None):
     raise ValueError(f"unknown executor {kind!r}; choose one of {', '.join(EXECUTORS)}")
 
 
-def spin(executor, context=None) -> None:
-    """Spin until the context shuts down.
+def spin(executor, context=None, stop: Callable[[], bool] | None = None, timeout_sec: float = 0.1) -> None:
+    """Spin ``executor`` until ``context`` shuts down or ``stop()`` is true.
 
     ``EventsExecutor.spin()`` in the Jazzy PyPI wheels never fires timers
     (measured: a 50 Hz steady timer did not run once in 5 s), while its
     ``spin_once`` does, so every executor is spun by ``spin_once`` calls.
     A publish that fails because a signal shut the context down mid-callback
     ends the loop quietly (found by tests/ros/test_bringup_loop.py).
+
+    Parameters
+    ----------
+    executor : rclpy.executors.Executor
+        The executor (its nodes already added).
+    context : rclpy.context.Context, optional
+        The context whose shutdown ends the loop (default: the global one).
+    stop : callable, optional
+        Checked before every ``spin_once``; True ends the loop (an exception
+        it raises propagates). Default: spin until shutdown.
+    timeout_sec : float
+        Longest wait of one ``spin_once`` (how late ``stop`` may be noticed
+        when nothing happens).
     """
-    while rclpy.ok(context=context):
+    while rclpy.ok(context=context) and not (stop is not None and stop()):
         try:
-            executor.spin_once(timeout_sec=0.1)
+            executor.spin_once(timeout_sec=timeout_sec)
         except _impl.RCLError:
             # SIGINT/SIGTERM shut the context down while a callback was publishing
             # ("publisher's context is invalid"): that is a normal shutdown, not a crash
             if rclpy.ok(context=context):
                 raise
+
+
+def shutdown_executor(executor, nodes: Iterable[object] = (), timeout_sec: float = SHUTDOWN_TIMEOUT_S) -> None:
+    """Shut ``executor`` down (bounded), then close and destroy ``nodes``.
+
+    The wait for in-flight callbacks is bounded: an unbounded one could keep
+    a node from exiting after SIGTERM (one planner needed SIGKILL in a
+    50-round bring-up loop). Then, in order, every node's ``close()`` (when
+    it has one, e.g. the planner's worker thread) and ``destroy_node()``;
+    the nodes are destroyed even when the executor's shutdown raises.
+
+    Parameters
+    ----------
+    executor : rclpy.executors.Executor or None
+        The executor (None: nothing to shut down, e.g. it was never made).
+    nodes : iterable of rclpy.node.Node
+        Nodes to destroy (None entries are skipped).
+    timeout_sec : float
+        Longest wait for in-flight callbacks (default 1 s).
+    """
+    try:
+        if executor is not None:
+            executor.shutdown(timeout_sec=timeout_sec)
+    finally:
+        for node in nodes:
+            if node is None:
+                continue
+            close = getattr(node, "close", None)
+            if callable(close):
+                close()
+            node.destroy_node()
 
 
 def run_node(argv: list[str], factory: Callable[[], object], *, logger_name: str,
@@ -127,15 +181,8 @@ def run_node(argv: list[str], factory: Callable[[], object], *, logger_name: str
         if rclpy.ok():
             raise
     finally:
-        if ex is not None:
-            # bounded: an unbounded wait for in-flight callbacks could keep a
-            # node from exiting after SIGTERM (one planner needed SIGKILL in a
-            # 50-round bring-up loop)
-            ex.shutdown(timeout_sec=1.0)
-        if node is not None:
-            close = getattr(node, "close", None)
-            if callable(close):
-                close()
-            node.destroy_node()
-        rclpy.try_shutdown()
+        try:
+            shutdown_executor(ex, [node])
+        finally:
+            rclpy.try_shutdown()
     return 0

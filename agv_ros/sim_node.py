@@ -1,5 +1,7 @@
-"""ROS 2 node ``agv_sim``: the fleet simulator (thin layer over
-:mod:`agv_sim.kinematics`).
+"""ROS 2 node ``agv_sim``: the fleet simulator (wiring of
+:mod:`agv_sim.kinematics` and the lock-step bookkeeping
+:class:`agv_sim.lockstep.LockstepBarrier`; parameters are the rows of
+:data:`agv_ros.schemas.SIM`).
 
 Publishes ``/clock`` (rosgraph_msgs/Clock), ``/<agv>/odom``
 (nav_msgs/Odometry, frame ``map``, child ``<agv>/base_link``) and
@@ -50,27 +52,27 @@ import time
 
 import numpy as np
 from builtin_interfaces.msg import Time
+from diagnostic_msgs.msg import DiagnosticArray
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry, Path
-from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock as ClockMsg
 
 from agv_common.errors import MapError, ParameterError
-from agv_common.limits import AgvLimits
+from agv_common.schema import ParamError
 from agv_ros.conversions import MessageError, diagnostic_array, odometry_msg, sec_to_time, twist_to_array
+from agv_ros.params import declare, on_set, values
 from agv_ros.qos import CLOCK, LATCHED, STATE, STATUS
-from agv_ros.runtime import EXECUTORS, param_value, run_node
-from agv_ros.runtime import param_descriptor as _desc
+from agv_ros.runtime import EXECUTORS, run_node
+from agv_ros.schemas import SIM, SimSettings
 from agv_sim import kinematics
 from agv_sim.collisions import Collision, collision_map_for
+from agv_sim.errors import SimParameterError
+from agv_sim.lockstep import LockstepBarrier
+from formation_planner.maps import load_map
 
 __all__ = ["SimNode", "SimNodeError", "main"]
-
-_NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
-MODES = ("lockstep", "realtime")
 
 
 class SimNodeError(ParameterError):
@@ -79,12 +81,10 @@ class SimNodeError(ParameterError):
 
 def _fill_odometry(msg: Odometry, stamp: Time, x: float, y: float, qz: float, qw: float,
                    v: float, omega: float) -> None:
-    """Update a pre-built Odometry in place (pose in ``map``, body twist).
-
-    This is the in-place twin of :func:`agv_ros.conversions.odometry_msg`
-    (which builds the message once at start-up); it exists so that a step
-    allocates no messages.
-    """
+    """Update a pre-built Odometry in place (pose in ``map``, body twist) from
+    one row of :func:`agv_sim.kinematics.odometry_arrays`, so that a step
+    allocates no messages (:func:`agv_ros.conversions.odometry_msg` builds
+    them once at start-up)."""
     msg.header.stamp = stamp
     p = msg.pose.pose
     p.position.x = x
@@ -112,118 +112,43 @@ class SimNode(Node):
 
     def __init__(self, **kwargs) -> None:
         super().__init__("agv_sim", **kwargs)
-        dp = self.declare_parameter
-        dp("map_yaml", "warehouse", _desc("Nav2 map YAML path or shipped map name; '' or 'none' = no walls",
-                                          read_only=True))
-        dp("agents", Parameter.Type.STRING_ARRAY,
-           _desc("AGV names; AGV i lives in namespace /<agents[i]>", read_only=True))
-        dp("start_poses", Parameter.Type.DOUBLE_ARRAY,
-           _desc("flat [x, y, yaw, ...] start pose of every AGV (m, m, rad)", read_only=True))
-        dp("dt", 0.05, _desc("step length (s of sim time)", read_only=True, fmin=1e-4, fmax=1.0))
-        dp("radius", 0.3, _desc("AGV collision disc radius (m)", read_only=True, fmin=0.01, fmax=10.0))
-        dp("max_v", 1.0, _desc("max forward speed (m/s)", read_only=True, fmin=0.0, fmax=100.0))
-        dp("min_v", -0.3, _desc("min (reverse) speed, <= 0 (m/s)", read_only=True, fmin=-100.0, fmax=0.0))
-        dp("max_omega", 1.5, _desc("max yaw rate (rad/s)", read_only=True, fmin=0.0, fmax=100.0))
-        dp("max_accel", 1.0, _desc("max linear acceleration (m/s^2)", read_only=True, fmin=0.0, fmax=1000.0))
-        dp("max_alpha", 3.0, _desc("max angular acceleration (rad/s^2)", read_only=True, fmin=0.0, fmax=1000.0))
-        dp("cmd_timeout", 0.5, _desc("sim seconds after which an AGV without a new command brakes",
-                                     read_only=True, fmin=0.0, fmax=1e9))
-        dp("mode", "lockstep", _desc("'lockstep' (advance when every live AGV answered) or 'realtime'",
-                                     read_only=True))
-        dp("real_time_factor", 1.0, _desc("sim seconds per wall second in realtime mode", fmin=0.0, fmax=1000.0))
-        dp("lockstep_timeout", 0.5, _desc("wall seconds to wait for missing commands of a step", fmin=0.0,
-                                          fmax=60.0))
-        dp("dead_after_steps", 5, ParameterDescriptor(
-            description="consecutive unanswered steps after which an AGV is no longer waited for"))
-        dp("wait_for_agents", 10.0, _desc("wall seconds to wait at start for every AGV's cmd_vel "
-                                          "publisher and odom subscriber", read_only=True, fmin=0.0, fmax=3600.0))
-        dp("odom_subscribers", Parameter.Type.INTEGER_ARRAY, ParameterDescriptor(
-            description="per AGV, how many odom subscribers to wait for at start (empty: 1 each)", read_only=True))
-        dp("hold_until_path", "", _desc("latched nav_msgs/Path topic; if set, time stands still at t = 0 "
-                                        "until a path arrives on it ('' = off)", read_only=True))
-        dp("hold_republish", 0.5, _desc("wall seconds between re-publications of step 0 while holding",
-                                        read_only=True, fmin=0.01, fmax=60.0))
-        dp("diagnostics_period", 1.0, _desc("sim seconds between periodic /diagnostics reports",
-                                            fmin=0.0, fmax=3600.0))
         try:
-            self._configure()
-        except (ParameterError, MapError, ValueError) as exc:
+            declare(self, SIM)
+            self._configure(SIM.configure(values(self, SIM)))
+        except (ParameterError, MapError) as exc:
             self.get_logger().error(f"refusing to start: {exc}")
             raise SimNodeError(str(exc)) from None
-        self.add_on_set_parameters_callback(self._on_set_parameters)
+        self.add_on_set_parameters_callback(on_set(SIM, self._apply))
 
     # ------------------------------------------------------------ set-up
-    def _p(self, name: str):
-        return param_value(self, name)
-
-    def _configure(self) -> None:
-        agents = list(self._p("agents") or [])
-        if not agents:
-            raise SimNodeError("parameter 'agents' must list at least one AGV name")
-        for a in agents:
-            if not _NAME_RE.match(a):
-                raise SimNodeError(f"parameter 'agents': {a!r} is not a valid ROS name token")
-        if len(set(agents)) != len(agents):
-            raise SimNodeError(f"parameter 'agents' has duplicate names: {agents}")
-        poses = np.asarray(list(self._p("start_poses") or []), dtype=float)
-        if poses.size != 3 * len(agents):
-            raise SimNodeError(f"parameter 'start_poses' must hold 3 numbers (x, y, yaw) per AGV: "
-                               f"{3 * len(agents)} for {len(agents)} agents, got {poses.size}")
-        mode = self._p("mode")
-        if mode not in MODES:
-            raise SimNodeError(f"parameter 'mode' must be one of {MODES}, got {mode!r}")
-        for name in ("real_time_factor", "lockstep_timeout"):
-            v = float(self._p(name))
-            if not (math.isfinite(v) and v > 0.0):
-                raise SimNodeError(f"parameter '{name}' must be a finite number > 0, got {v!r}")
-        if int(self._p("dead_after_steps")) < 1:
-            raise SimNodeError(f"parameter 'dead_after_steps' must be >= 1, got {self._p('dead_after_steps')}")
-        limits = AgvLimits(
-            max_v_mps=self._p("max_v"), min_v_mps=self._p("min_v"), max_omega_radps=self._p("max_omega"),
-            max_accel_mps2=self._p("max_accel"), max_alpha_radps2=self._p("max_alpha"))
-        cmd_timeout = float(self._p("cmd_timeout"))
-        self.cfg = kinematics.SimConfig(dt_s=float(self._p("dt")), radius_m=float(self._p("radius")),
-                                        cmd_timeout_s=cmd_timeout if cmd_timeout > 0 else math.inf,
-                                        limits=limits)
-        map_yaml = str(self._p("map_yaml"))
-        self.grid = None
-        if map_yaml.strip() and map_yaml.strip().lower() != "none":
-            from formation_planner.maps import load_map, package_map
-
-            path = map_yaml if (map_yaml.endswith((".yaml", ".yml", ".map")) or "/" in map_yaml) \
-                else package_map(map_yaml)
-            self.grid = load_map(path).grid()
+    def _configure(self, cfg: SimSettings) -> None:
+        self.cfg = cfg.config
+        map_yaml = cfg.map_yaml.strip()
+        self.grid = None if map_yaml.lower() in ("", "none") else load_map(map_yaml).grid()
         self.cmap = collision_map_for(self.grid, self.cfg.radius_m) if self.grid is not None else None
+        agents = list(cfg.agents)
         try:
-            self.state = kinematics.make_state(poses.reshape(-1, 3), check=self.cmap, cfg=self.cfg)
-        except kinematics.SimParameterError as exc:
+            self.state = kinematics.make_state(cfg.start_poses, check=self.cmap, cfg=self.cfg)
+        except SimParameterError as exc:
             msg = str(exc)
             for i, a in enumerate(agents):  # name the AGVs instead of indices
                 msg = re.sub(rf"\bAGVs? {i}\b", f"AGV {a}", msg).replace(f"and {i} ", f"and {a} ")
-            raise SimNodeError(f"start poses: {msg}") from None
+            raise ParamError("start_poses", msg) from None
 
         self.agents = agents
-        self.mode = mode
+        self.mode = cfg.mode
         n = len(agents)
         self.n = n
-        self.lockstep_timeout = float(self._p("lockstep_timeout"))
-        self.rtf = float(self._p("real_time_factor"))
-        self.dead_after = int(self._p("dead_after_steps"))
-        self.diag_period = float(self._p("diagnostics_period"))
-        self.wait_for_agents = float(self._p("wait_for_agents"))
-        subs = list(self._p("odom_subscribers") or [])
-        if subs and len(subs) != n:
-            raise SimNodeError(f"parameter 'odom_subscribers' must have one entry per agent ({n}), got {len(subs)}")
-        self.min_odom_subs = [int(v) for v in subs] if subs else [1] * n
+        self.lockstep_timeout = cfg.lockstep_timeout
+        self.rtf = cfg.real_time_factor
+        self.diag_period = cfg.diagnostics_period
+        self.wait_for_agents = cfg.wait_for_agents
+        self.min_odom_subs = list(cfg.odom_subscribers)
 
-        # command buffers: last command, sim time it was received, answered flags
+        # command buffers: last command and the sim time it was received; the lock-step bookkeeping
         self._cmd = np.zeros((n, 2))
         self._cmd_t = np.full(n, -math.inf)
-        self._answered = np.zeros(n, dtype=bool)
-        self._waited = np.zeros(n, dtype=bool)
-        self._missed = np.zeros(n, dtype=np.int64)
-        self._dead = np.zeros(n, dtype=bool)
-        self._n_waiting = 0
+        self.barrier = LockstepBarrier(n, cfg.dead_after_steps)
         self._running = False
         self._stepping = False
         self._published_wall = 0.0
@@ -239,7 +164,7 @@ class SimNode(Node):
 
         # one publisher / subscription per AGV, pre-built messages
         self._clock_pub = self.create_publisher(ClockMsg, "/clock", CLOCK)
-        self._diag_pub = self.create_publisher(type(diagnostic_array("x", "OK", "")), "/diagnostics", STATUS)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STATUS)
         self._odom_pubs = [self.create_publisher(Odometry, f"/{a}/odom", STATE) for a in agents]
         self._odom_msgs = [odometry_msg(0.0, 0.0, 0.0, 0.0, 0.0, sec_to_time(0.0), f"{a}/base_link")
                            for a in agents]
@@ -249,44 +174,38 @@ class SimNode(Node):
             for i, a in enumerate(agents)
         ]
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        if mode == "realtime":
+        if self.mode == "realtime":
             period = self.cfg.dt_s / self.rtf
         else:
             period = min(0.02, self.lockstep_timeout / 4.0)
         self._timer = self.create_timer(period, self._on_timer, clock=steady)
         self._init_wall = time.monotonic()
-        hold_topic = str(self._p("hold_until_path") or "")
+        hold_topic = cfg.hold_until_path
         self._holding = bool(hold_topic)
-        self._hold_republish = float(self._p("hold_republish"))
+        self._hold_republish = cfg.hold_republish
         if hold_topic:
             self._path_sub = self.create_subscription(Path, hold_topic, self._on_hold_path, LATCHED)
         self.get_logger().info(
-            f"{n} AGVs, dt {self.cfg.dt_s} s, mode {mode}, map {map_yaml or '(none)'}; waiting up to "
+            f"{n} AGVs, dt {self.cfg.dt_s} s, mode {self.mode}, map {map_yaml or '(none)'}; waiting up to "
             f"{self.wait_for_agents} s for every AGV's cmd_vel publisher and odom subscriber")
 
-    def _on_set_parameters(self, params: list[Parameter]) -> SetParametersResult:
-        for p in params:
-            if p.name in ("real_time_factor", "lockstep_timeout", "diagnostics_period"):
-                if p.type_ not in (Parameter.Type.DOUBLE, Parameter.Type.INTEGER):
-                    return SetParametersResult(successful=False, reason=f"{p.name} must be a number")
-                v = float(p.value)
-                if not math.isfinite(v) or v < 0.0 or (v == 0.0 and p.name != "diagnostics_period"):
-                    return SetParametersResult(successful=False, reason=f"{p.name} must be finite and > 0, got {v}")
-            elif p.name == "dead_after_steps":
-                if p.type_ != Parameter.Type.INTEGER or int(p.value) < 1:
-                    return SetParametersResult(successful=False, reason="dead_after_steps must be an integer >= 1")
-        for p in params:
-            if p.name == "real_time_factor":
-                self.rtf = float(p.value)
-                if self.mode == "realtime":
-                    self._timer.timer_period_ns = int(self.cfg.dt_s / self.rtf * 1e9)
-            elif p.name == "lockstep_timeout":
-                self.lockstep_timeout = float(p.value)
-            elif p.name == "diagnostics_period":
-                self.diag_period = float(p.value)
-            elif p.name == "dead_after_steps":
-                self.dead_after = int(p.value)
-        return SetParametersResult(successful=True)
+    def _apply(self, changes: dict) -> None:
+        """Run-time changes of the settable parameters (already checked by the schema)."""
+        if "real_time_factor" in changes:
+            self.rtf = float(changes["real_time_factor"])
+            if self.mode == "realtime":
+                self._timer.timer_period_ns = int(self.cfg.dt_s / self.rtf * 1e9)
+        if "lockstep_timeout" in changes:
+            self.lockstep_timeout = float(changes["lockstep_timeout"])
+        if "diagnostics_period" in changes:
+            self.diag_period = float(changes["diagnostics_period"])
+        if "dead_after_steps" in changes:
+            self.barrier.dead_after_steps = int(changes["dead_after_steps"])
+
+    @property
+    def dead_after(self) -> int:
+        """Consecutive unanswered steps after which an AGV is no longer waited for."""
+        return self.barrier.dead_after_steps
 
     # ------------------------------------------------------------ callbacks
     def _cmd_callback(self, i: int):
@@ -308,20 +227,14 @@ class SimNode(Node):
                     f"dropped a non-finite cmd_vel from {self.agents[i]} ({exc}); it brakes "
                     f"[{self.n_invalid_cmds} dropped so far]")
         self._cmd_t[i] = self.state.t_s
-        if self._dead[i]:
-            self._dead[i] = False
-            self._missed[i] = 0
+        ans = self.barrier.answer(i)
+        if ans.revived:
             self.get_logger().info(f"{self.agents[i]} answers again: waiting for it from the next step")
             self._publish_diag("agv_sim: agent", "OK", f"{self.agents[i]} answers again",
                                {"agent": self.agents[i]})
-        if self._answered[i]:
-            return
-        self._answered[i] = True
-        if self._waited[i]:
-            self._n_waiting -= 1
-            if (self._n_waiting == 0 and self._running and self.mode == "lockstep" and not self._stepping
-                    and not self._holding):
-                self._advance()
+        if (ans.completes and self._running and self.mode == "lockstep" and not self._stepping
+                and not self._holding):
+            self._advance()
 
     def _on_hold_path(self, msg: Path) -> None:
         if not self._holding:
@@ -329,7 +242,7 @@ class SimNode(Node):
         self._holding = False
         self.get_logger().info(f"path received ({len(msg.poses)} poses) after "
                                f"{time.monotonic() - self._init_wall:.2f} s wall: time runs from t = 0")
-        if self._running and self.mode == "lockstep" and self._n_waiting == 0 and not self._stepping:
+        if self._running and self.mode == "lockstep" and self.barrier.complete and not self._stepping:
             self._advance()
 
     def _on_timer(self) -> None:
@@ -344,7 +257,7 @@ class SimNode(Node):
         if self.mode == "realtime":
             self._advance()
         elif now - self._published_wall > self.lockstep_timeout and not self._stepping:
-            missing = [self.agents[i] for i in np.flatnonzero(self._waited & ~self._answered)]
+            missing = [self.agents[i] for i in self.barrier.missing()]
             self.n_lockstep_timeouts += 1
             self.get_logger().debug(f"t={self.state.t_s:.3f}: lock-step timeout, missing {missing}")
             self._advance()
@@ -371,14 +284,9 @@ class SimNode(Node):
         self._stepping = True
         try:
             if self.mode == "lockstep":
-                missed = self._waited & ~self._answered
-                self._missed[missed] += 1
-                self._missed[self._answered] = 0
-                newly_dead = missed & (self._missed >= self.dead_after) & ~self._dead
-                for i in np.flatnonzero(newly_dead):
-                    self._dead[i] = True
+                for i in self.barrier.close():
                     self._cmd_t[i] = -math.inf  # brake it
-                    msg = (f"{self.agents[i]} did not answer {self._missed[i]} consecutive steps: "
+                    msg = (f"{self.agents[i]} did not answer {self.barrier.missed[i]} consecutive steps: "
                            f"no longer waited for, braked (t={self.state.t_s:.2f} s)")
                     self.get_logger().warning(msg)
                     self._publish_diag("agv_sim: agent", "WARN", msg, {"agent": self.agents[i], "dead": True})
@@ -397,17 +305,14 @@ class SimNode(Node):
         stamp = sec_to_time(t)
         self._clock_msg.clock = stamp
         self._clock_pub.publish(self._clock_msg)
-        pose = st.pose.tolist()
-        vel = st.vel.tolist()
+        odo = kinematics.odometry_arrays(st)
+        pos, quat = odo.position.tolist(), odo.orientation_xyzw.tolist()
+        v, w = odo.linear_x_mps.tolist(), odo.angular_z_radps.tolist()
         for i in range(self.n):
-            x, y, yaw = pose[i]
-            h = 0.5 * yaw
             msg = self._odom_msgs[i]
-            _fill_odometry(msg, stamp, x, y, math.sin(h), math.cos(h), vel[i][0], vel[i][1])
+            _fill_odometry(msg, stamp, pos[i][0], pos[i][1], quat[i][2], quat[i][3], v[i], w[i])
             self._odom_pubs[i].publish(msg)
-        self._answered[:] = False
-        np.logical_not(self._dead, out=self._waited)
-        self._n_waiting = int(self._waited.sum())
+        self.barrier.open()
         self._published_wall = time.monotonic()
         if t >= self._next_diag_t - 1e-9:
             self._next_diag_t = t + (self.diag_period if self.diag_period > 0 else math.inf)
@@ -431,8 +336,8 @@ class SimNode(Node):
 
     def _periodic_diag(self) -> None:
         st = self.state
-        level = "ERROR" if self.n_collisions else ("WARN" if self._dead.any() else "OK")
-        dead = [self.agents[i] for i in np.flatnonzero(self._dead)]
+        level = "ERROR" if self.n_collisions else ("WARN" if self.barrier.dead.any() else "OK")
+        dead = [self.agents[i] for i in np.flatnonzero(self.barrier.dead)]
         stale = [self.agents[i] for i in np.flatnonzero(st.timed_out)]
         self._publish_diag("agv_sim", level, f"t={st.t_s:.2f} s, {self.n_steps} steps, "
                            f"{self.n_collisions} collisions", {

@@ -88,9 +88,7 @@ class CollisionMap:
         self.padded = np.pad(grid.occupied, k, constant_values=False)
         self._flat = self.padded.ravel()
         self._flat_off = self.offsets[:, 1] * self.padded.shape[1] + self.offsets[:, 0]
-        self.x0, self.y0 = grid.origin
-        self.x1 = self.x0 + grid.width * res
-        self.y1 = self.y0 + grid.height * res
+        self.x0, self.x1, self.y0, self.y1 = grid.extent
         # the disc is inside the map iff its centre is in this box
         self._box = (self.x0 + r, self.x1 - r, self.y0 + r, self.y1 - r)
         self.resolution = res

@@ -53,10 +53,15 @@ def test_node_commands_write_params_files(tmp_path):
 def test_default_graph_is_a_star_and_ints_become_doubles(example_doc):
     doc = copy.deepcopy(example_doc)
     del doc["graph"]
-    doc["sim"]["dt"] = 1  # an int for a double parameter
+    doc["sim"]["real_time_factor"] = 2  # an int for a double parameter
     fleet = parse_fleet(doc)
     assert fleet.edges == ["agv2<-agv1", "agv3<-agv1"]
-    assert isinstance(fleet.sim["dt"], float)
+    assert isinstance(fleet.sim["real_time_factor"], float)
+    # dt: 1 (the int this test used before the fleet loader ran the simulator's own rules) is a
+    # value the simulator refuses: 1 m/s for 1 s tunnels through a 0.3 m AGV
+    doc["sim"]["dt"] = 1
+    with pytest.raises(FleetError, match=r"^sim\.dt: .*no-tunnelling"):
+        parse_fleet(doc)
 
 
 def _set(doc, path, value):

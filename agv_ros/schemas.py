@@ -1,0 +1,391 @@
+"""The parameter schema of every node: one row per parameter, and the pure
+function that turns a node's parameter values into its core configuration.
+
+Used by the nodes (declaration with ranges, start-up and run-time
+validation, :mod:`agv_ros.params`), by the fleet loader
+(:mod:`agv_fleet.fleet`: a fleet file is refused before any process starts
+for every value a node would refuse) and by ``tools/gen_msgs_doc.py``
+(msgs_doc/reference.md). No rclpy here: the fleet loader imports this
+module without starting ROS.
+
+Defaults come from the cores' frozen dataclasses (:func:`core_default`)
+where the node uses the core's default; a row that gives its own default
+says why in its doc (the paper's values suit its 1 m grid, the nodes'
+defaults a warehouse).
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from agv_common.errors import ParameterError
+from agv_common.limits import AgvLimits
+from agv_common.schema import Param, ParamError, Schema, core_default
+from agv_sim.kinematics import SimConfig
+from formation_control.consensus import FollowerGains, LeaderGains
+from formation_control.controller import ROLES, ControllerSettings
+from formation_control.graph import CommGraph
+from formation_control.unicycle import UnicycleGains
+from formation_planner.aco import AcoParams
+from formation_planner.planning import PLANNERS
+
+__all__ = [
+    "FORMATION",
+    "PLANNER",
+    "SIM",
+    "SCHEMAS",
+    "FormationConfig",
+    "PlannerConfig",
+    "SimSettings",
+    "RESERVED_NAMES",
+    "agv_name_problem",
+    "parse_edges",
+]
+
+_INT_MAX = 2**31 - 1
+#: Names an AGV may not have: the namespaces of the fleet's shared nodes and topics.
+RESERVED_NAMES = frozenset({"planner", "agv_sim", "map", "clock", "diagnostics"})
+_NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
+_ACO_PLANNERS = ("aco", "aco-goal", "apf-aco", "geodesic-aco")
+
+
+def agv_name_problem(name: object) -> str:
+    """Why ``name`` cannot name an AGV (its ROS namespace), "" if it can.
+
+    An AGV name is a ROS name token that starts with a letter, has letters,
+    digits and single ``_`` only, does not end in ``_`` and is not one of
+    :data:`RESERVED_NAMES`.
+    """
+    if not isinstance(name, str) or not _NAME_RE.match(name):
+        return (f"{name!r} is not a valid AGV name (a ROS namespace token: letters, digits and '_', "
+                "starting with a letter)")
+    if "__" in name or name.endswith("_"):
+        return f"{name!r} is not a valid AGV name (no '__', no trailing '_')"
+    if name in RESERVED_NAMES:
+        return f"{name!r} is reserved (not one of {', '.join(sorted(RESERVED_NAMES))})"
+    return ""
+
+
+def _core(build: Callable[[], Any], core_names: dict[str, str], fallback: str) -> Any:
+    """Call a core constructor; its ParameterError is blamed on the node parameter
+    whose core name (``core_names``: core field -> parameter) the message names."""
+    try:
+        return build()
+    except ParamError:
+        raise
+    except ParameterError as exc:
+        text = str(exc)
+        for core, param in core_names.items():
+            if re.search(rf"\b{re.escape(core)}\b", text):
+                raise ParamError(param, f"refused: {text}") from None
+        raise ParamError(fallback, f"refused: {text}") from None
+
+
+def _limits(v: dict[str, Any]) -> AgvLimits:
+    return _core(lambda: AgvLimits(max_v_mps=v["max_v"], min_v_mps=v["min_v"], max_omega_radps=v["max_omega"],
+                                   max_accel_mps2=v["max_accel"], max_alpha_radps2=v["max_alpha"]),
+                 {"max_v_mps": "max_v", "min_v_mps": "min_v", "max_omega_radps": "max_omega",
+                  "max_accel_mps2": "max_accel", "max_alpha_radps2": "max_alpha"}, "max_v")
+
+
+def _limit_rows(fleet: str, for_what: str) -> list[Param]:
+    d = AgvLimits
+    return [
+        Param("max_v", "double", core_default(d, "max_v_mps"), f"max forward speed{for_what}", "m/s",
+              min=0.0, max=100.0, min_open=True, fleet=fleet, feeds="AgvLimits.max_v_mps"),
+        Param("min_v", "double", core_default(d, "min_v_mps"), f"min (reverse) speed, <= 0{for_what}", "m/s",
+              min=-100.0, max=0.0, fleet=fleet, feeds="AgvLimits.min_v_mps"),
+        Param("max_omega", "double", core_default(d, "max_omega_radps"), f"max yaw rate{for_what}", "rad/s",
+              min=0.0, max=100.0, min_open=True, fleet=fleet, feeds="AgvLimits.max_omega_radps"),
+        Param("max_accel", "double", core_default(d, "max_accel_mps2"), f"max linear acceleration{for_what}",
+              "m/s^2", min=0.0, max=1000.0, min_open=True, fleet=fleet, feeds="AgvLimits.max_accel_mps2"),
+        Param("max_alpha", "double", core_default(d, "max_alpha_radps2"), f"max angular acceleration{for_what}",
+              "rad/s^2", min=0.0, max=1000.0, min_open=True, fleet=fleet, feeds="AgvLimits.max_alpha_radps2"),
+    ]
+
+
+# ------------------------------------------------------------------ planner
+@dataclass(frozen=True)
+class PlannerConfig:
+    """The planner node's validated settings (see :data:`PLANNER`).
+
+    ``aco`` is the :class:`AcoParams` of an ACO planner, None for the others
+    (the ACO values are validated whatever the planner, so switching the
+    planner at run time cannot fail). ``goal`` is None when empty.
+    """
+
+    map_yaml: str
+    leader: str
+    planner: str
+    seed: int
+    smooth: bool
+    inflation_radius: float
+    allow_unknown: bool
+    aco: AcoParams | None
+    goal: tuple[float, ...] | None
+
+
+def _planner_config(v: dict[str, Any]) -> PlannerConfig:
+    aco = _core(lambda: AcoParams(n_ants=v["ants"], n_iterations=v["iterations"], alpha=v["alpha"],
+                                  beta=v["beta"], rho=v["rho"], q=v["q"]),
+                {"n_ants": "ants", "n_iterations": "iterations", "alpha": "alpha", "beta": "beta",
+                 "rho_min": "rho", "rho": "rho", "q": "q"}, "rho")
+    goal = tuple(v["goal"]) or None
+    if goal is not None and len(goal) not in (2, 3):
+        raise ParamError("goal", f"must be [x, y] or [x, y, yaw], got {len(goal)} values")
+    return PlannerConfig(map_yaml=v["map_yaml"], leader=v["leader"], planner=v["planner"], seed=v["seed"],
+                         smooth=v["smooth"], inflation_radius=v["inflation_radius"],
+                         allow_unknown=v["allow_unknown"], aco=aco if v["planner"] in _ACO_PLANNERS else None,
+                         goal=goal)
+
+
+_A = AcoParams
+PLANNER = Schema("planner", [
+    Param("map_yaml", "string", "warehouse", "Nav2 map YAML or Moving AI .map file, or a shipped map name"),
+    Param("leader", "string", "agv1", "name (namespace) of the leader AGV; its odometry /<leader>/odom is the start"),
+    Param("planner", "string", "apf-aco", "the planning algorithm", choices=PLANNERS, settable=True,
+          fleet="planner"),
+    Param("seed", "int", 0, "seed of the stochastic planners (one fresh generator per plan)", min=0, max=_INT_MAX,
+          settable=True, fleet="planner"),
+    Param("ants", "int", core_default(_A, "n_ants"), "ACO ants per iteration M", min=1, max=100000,
+          settable=True, fleet="planner", feeds="AcoParams.n_ants"),
+    Param("iterations", "int", core_default(_A, "n_iterations"), "ACO iterations N_max", min=1, max=100000,
+          settable=True, fleet="planner", feeds="AcoParams.n_iterations"),
+    Param("alpha", "double", core_default(_A, "alpha"), "ACO pheromone exponent (Eq. 13)", min=0.0, max=100.0,
+          settable=True, fleet="planner", feeds="AcoParams.alpha"),
+    Param("beta", "double", core_default(_A, "beta"), "ACO heuristic exponent (Eq. 13)", min=0.0, max=100.0,
+          settable=True, fleet="planner", feeds="AcoParams.beta"),
+    Param("rho", "double", core_default(_A, "rho"), "ACO evaporation rate (Eqs. 14, 17)", min=0.0, max=1.0,
+          min_open=True, max_open=True, settable=True, fleet="planner", feeds="AcoParams.rho"),
+    Param("q", "double", core_default(_A, "q"), "ACO pheromone intensity Q (Eq. 15)", min=0.0, max=1e9,
+          min_open=True, settable=True, fleet="planner", feeds="AcoParams.q"),
+    Param("smooth", "bool", True, "shorten the grid path by line-of-sight shortcuts", settable=True,
+          fleet="planner"),
+    Param("inflation_radius", "double", 0.0, "obstacles grow by this before planning (formation footprint "
+          "radius + AGV radius)", "m", min=0.0, max=1000.0, fleet="planner"),
+    Param("allow_unknown", "bool", False, "plan through unknown (-1) cells", fleet="planner"),
+    Param("goal", "double[]", None, "goal [x, y] or [x, y, yaw] in the map frame; empty: wait for goal_pose",
+          "m, m, rad", settable=True),
+], _planner_config)
+
+
+# ------------------------------------------------------------------ formation
+def parse_edges(edges: Sequence[str]) -> list[tuple[str, str]]:
+    """``["receiver<-sender", ...]`` -> ``[(receiver, sender), ...]``.
+
+    Raises
+    ------
+    ParamError
+        On parameter ``edges`` for an entry without exactly one ``<-`` or
+        with an empty name.
+    """
+    out = []
+    for e in edges:
+        parts = [p.strip() for p in str(e).split("<-")]
+        if len(parts) != 2 or not all(parts):
+            raise ParamError("edges", f"{e!r} is not of the form 'receiver<-sender'")
+        out.append((parts[0], parts[1]))
+    return out
+
+
+@dataclass(frozen=True)
+class FormationConfig:
+    """The formation node's validated settings (see :data:`FORMATION`):
+    the controller's core settings plus the node's own timing."""
+
+    controller: ControllerSettings
+    path_topic: str
+    neighbour_wait_s: float
+    own_odom_wall_timeout_s: float
+    marker_period: float
+    diagnostics_period: float
+
+
+def _formation_config(v: dict[str, Any]) -> FormationConfig:
+    me, role, agents, leader = v["agent"], v["role"], list(v["agents"]), v["leader"]
+    if not me:
+        raise ParamError("agent", "is empty: set parameter 'agent' or run in namespace /<agv>")
+    if me not in agents:
+        raise ParamError("agents", f"does not name this AGV {me!r}: {agents}")
+    if (role == "leader") != (me == leader):
+        raise ParamError("role", f"{role!r} contradicts parameter 'leader' = {leader!r} for AGV {me!r}")
+    slots = np.asarray(v["slots"], dtype=float)
+    if slots.size != 2 * len(agents):
+        raise ParamError("slots", f"must hold 2 finite numbers per agent ({2 * len(agents)}), got {slots.size}")
+    graph = _core(lambda: CommGraph(tuple(agents), tuple(parse_edges(v["edges"])), leader), {}, "edges")
+    fgains = _core(lambda: FollowerGains(epsilon=v["epsilon"], feedforward=v["feedforward"]), {}, "epsilon")
+    lgains = _core(lambda: LeaderGains(desired_speed_mps=v["desired_speed"], speed_gain_per_m=v["k"],
+                                       speed_offset=v["speed_offset"], lookahead_m=v["lookahead"],
+                                       xy_goal_tolerance=v["xy_goal_tolerance"], turn_slowdown=v["turn_slowdown"],
+                                       turn_preview_m=v["turn_preview"]),
+                   {"desired_speed_mps": "desired_speed", "speed_gain_per_m": "k", "speed_offset": "speed_offset",
+                    "lookahead_m": "lookahead", "xy_goal_tolerance": "xy_goal_tolerance",
+                    "turn_slowdown": "turn_slowdown", "turn_preview_m": "turn_preview"}, "desired_speed")
+    ugains = _core(lambda: UnicycleGains(mode=v["unicycle_mode"], lookahead_b_m=v["lookahead_b"]),
+                   {"mode": "unicycle_mode", "lookahead_b_m": "lookahead_b"}, "unicycle_mode")
+    settings = _core(lambda: ControllerSettings(
+        agent=me, role=role, graph=graph, slots=slots.reshape(-1, 2), dt_s=1.0 / v["rate_hz"], follower=fgains,
+        leader=lgains, unicycle=ugains, limits=_limits(v), odom_timeout_s=v["odom_timeout_s"],
+        settle_tolerance_m=v["settle_tolerance"]),
+        {"epsilon": "epsilon", "odom_timeout_s": "odom_timeout_s", "settle_tolerance_m": "settle_tolerance",
+         "listens to nobody": "edges", "dt_s": "rate_hz"}, "edges")
+    return FormationConfig(controller=settings, path_topic=v["path_topic"], neighbour_wait_s=v["neighbour_wait_s"],
+                           own_odom_wall_timeout_s=v["own_odom_wall_timeout_s"], marker_period=v["marker_period"],
+                           diagnostics_period=v["diagnostics_period"])
+
+
+_L, _F, _U, _C = LeaderGains, FollowerGains, UnicycleGains, ControllerSettings
+FORMATION = Schema("formation", [
+    Param("agent", "string", "", "this AGV's name; '' = the last token of the node's namespace"),
+    Param("role", "string", "follower", "'leader' (tracks path_topic) or 'follower' (consensus law)",
+          choices=ROLES),
+    Param("agents", "string[]", None, "every robot's name"),
+    Param("edges", "string[]", None, "graph edges 'receiver<-sender' (receiver listens to sender)"),
+    Param("slots", "double[]", None, "flat [x0, y0, x1, y1, ...] slot of each agent (in 'agents' order) in the "
+          "leader's body frame", "m"),
+    Param("leader", "string", "agv1", "the leader's name"),
+    Param("path_topic", "string", "/leader_path", "nav_msgs/Path the leader tracks"),
+    Param("rate_hz", "double", 20.0, "control rate; the law's step dt = 1/rate_hz, equal to the simulator's dt",
+          "Hz", min=0.0, min_open=True, fleet="control", feeds="ControllerSettings.dt_s (1/rate_hz)"),
+    Param("epsilon", "double", 0.1, "consensus gain per step (Eq. 27); epsilon * max in-degree < 1 (the core's "
+          "default 0.05 is the paper's; the node's suits 20 Hz)", min=0.0, max=1.0, min_open=True,
+          fleet="control", feeds="FollowerGains.epsilon"),
+    Param("feedforward", "bool", core_default(_F, "feedforward"), "add the reference neighbours' velocity to the "
+          "follower command", fleet="control", feeds="FollowerGains.feedforward"),
+    Param("k", "double", core_default(_L, "speed_gain_per_m"), "leader speed gain per metre of remaining path "
+          "(Eq. 28)", "1/m", min=0.0, min_open=True, fleet="control", feeds="LeaderGains.speed_gain_per_m"),
+    Param("speed_offset", "double", core_default(_L, "speed_offset"), "leader speed offset m of Eq. 28",
+          fleet="control", feeds="LeaderGains.speed_offset"),
+    Param("desired_speed", "double", 0.6, "leader saturation speed u_1d (Eq. 28; the paper's 1.5 m/s is the "
+          "core's default, the node's suits a warehouse)", "m/s", min=0.0, min_open=True, fleet="control",
+          feeds="LeaderGains.desired_speed_mps"),
+    Param("lookahead", "double", 1.5, "leader pure-pursuit look-ahead along the path (the core's default 10 is "
+          "the paper's Delta on its 1 m grid)", "m", min=0.0, min_open=True, fleet="control",
+          feeds="LeaderGains.lookahead_m"),
+    Param("unicycle_mode", "string", core_default(_U, "mode"), "planar->unicycle conversion",
+          choices=("lookahead", "heading"), fleet="control", feeds="UnicycleGains.mode"),
+    Param("lookahead_b", "double", core_default(_U, "lookahead_b_m"), "distance of the controlled point ahead of "
+          "the axle, lookahead mode", "m", min=0.0, min_open=True, fleet="control",
+          feeds="UnicycleGains.lookahead_b_m"),
+    *_limit_rows("control", " the formation law commands"),
+    Param("turn_slowdown", "double", core_default(_L, "turn_slowdown"), "leader: divide the Eq. 28 speed by 1 + "
+          "turn_slowdown * |heading change of the path within turn_preview| (0 = off, the paper's law)",
+          min=0.0, fleet="control", feeds="LeaderGains.turn_slowdown"),
+    Param("turn_preview", "double", core_default(_L, "turn_preview_m"), "leader: how far ahead along the path a "
+          "turn slows it", "m", min=0.0, min_open=True, fleet="control", feeds="LeaderGains.turn_preview_m"),
+    Param("xy_goal_tolerance", "double", core_default(_L, "xy_goal_tolerance"), "the leader stops within this "
+          "distance of the path's end", "m", min=0.0, min_open=True, fleet="control",
+          feeds="LeaderGains.xy_goal_tolerance"),
+    Param("settle_tolerance", "double", core_default(_C, "settle_tolerance_m"), "a follower this close to its "
+          "slot while its reference neighbours stand still stops instead of correcting (no spinning on the "
+          "spot, so its yaw stays a usable heading reference)", "m", min=0.0, fleet="control",
+          feeds="ControllerSettings.settle_tolerance_m"),
+    Param("odom_timeout_s", "double", core_default(_C, "odom_timeout_s"), "neighbour odometry older than this "
+          "(sim time) -> hold and report", "s", min=0.0, min_open=True, fleet="control",
+          feeds="ControllerSettings.odom_timeout_s"),
+    Param("neighbour_wait_s", "double", 0.05, "wall seconds to wait for neighbours' odometry of a step", "s",
+          min=0.0, settable=True),
+    Param("own_odom_wall_timeout_s", "double", 2.0, "wall seconds without own odometry (after the first) after "
+          "which the simulator is reported gone and a zero command is sent (0 = never)", "s", min=0.0,
+          settable=True),
+    Param("marker_period", "double", 0.5, "sim seconds between MarkerArray publications (0 = never)", "s",
+          min=0.0, settable=True),
+    Param("diagnostics_period", "double", 1.0, "sim seconds between /diagnostics reports (0 = only on events)",
+          "s", min=0.0, settable=True),
+], _formation_config)
+
+
+# ------------------------------------------------------------------ simulator
+MODES = ("lockstep", "realtime")
+
+
+@dataclass(frozen=True, eq=False)
+class SimSettings:
+    """The simulator node's validated settings (see :data:`SIM`)."""
+
+    map_yaml: str
+    agents: tuple[str, ...]
+    start_poses: np.ndarray
+    config: SimConfig
+    mode: str
+    real_time_factor: float
+    lockstep_timeout: float
+    dead_after_steps: int
+    wait_for_agents: float
+    odom_subscribers: tuple[int, ...]
+    hold_until_path: str
+    hold_republish: float
+    diagnostics_period: float
+
+
+def _sim_config(v: dict[str, Any]) -> SimSettings:
+    agents = list(v["agents"])
+    if not agents:
+        raise ParamError("agents", "must list at least one AGV name")
+    for a in agents:
+        problem = agv_name_problem(a)
+        if problem:
+            raise ParamError("agents", problem)
+    if len(set(agents)) != len(agents):
+        raise ParamError("agents", f"has duplicate names: {agents}")
+    poses = np.asarray(v["start_poses"], dtype=float)
+    if poses.size != 3 * len(agents):
+        raise ParamError("start_poses", f"must hold 3 numbers (x, y, yaw) per AGV: {3 * len(agents)} for "
+                         f"{len(agents)} agents, got {poses.size}")
+    subs = list(v["odom_subscribers"])
+    if subs and len(subs) != len(agents):
+        raise ParamError("odom_subscribers", f"must have one entry per agent ({len(agents)}), got {len(subs)}")
+    timeout = v["cmd_timeout"]
+    config = _core(lambda: SimConfig(dt_s=v["dt"], radius_m=v["radius"],
+                                     cmd_timeout_s=timeout if timeout > 0 else math.inf, limits=_limits(v)),
+                   {"dt_s": "dt", "radius_m": "radius", "cmd_timeout_s": "cmd_timeout", "no-tunnelling": "dt"},
+                   "dt")
+    return SimSettings(map_yaml=v["map_yaml"], agents=tuple(agents), start_poses=poses.reshape(-1, 3),
+                       config=config, mode=v["mode"], real_time_factor=v["real_time_factor"],
+                       lockstep_timeout=v["lockstep_timeout"], dead_after_steps=v["dead_after_steps"],
+                       wait_for_agents=v["wait_for_agents"],
+                       odom_subscribers=tuple(subs) if subs else (1,) * len(agents),
+                       hold_until_path=v["hold_until_path"], hold_republish=v["hold_republish"],
+                       diagnostics_period=v["diagnostics_period"])
+
+
+_S = SimConfig
+SIM = Schema("agv_sim", [
+    Param("map_yaml", "string", "warehouse", "Nav2 map YAML path or shipped map name; '' or 'none' = no walls"),
+    Param("agents", "string[]", None, "AGV names; AGV i lives in namespace /<agents[i]>"),
+    Param("start_poses", "double[]", None, "flat [x, y, yaw, ...] start pose of every AGV", "m, m, rad"),
+    Param("dt", "double", core_default(_S, "dt_s"), "step length (sim time)", "s", min=0.0, max=1.0,
+          min_open=True, fleet="sim", feeds="SimConfig.dt_s"),
+    Param("radius", "double", core_default(_S, "radius_m"), "AGV collision disc radius", "m", min=0.01,
+          max=10.0, fleet="sim", feeds="SimConfig.radius_m"),
+    *_limit_rows("sim", " the simulated wheels follow"),
+    Param("cmd_timeout", "double", core_default(_S, "cmd_timeout_s"), "sim seconds after which an AGV without "
+          "a new command brakes (0 = never)", "s", min=0.0, max=1e9, fleet="sim", feeds="SimConfig.cmd_timeout_s"),
+    Param("mode", "string", "lockstep", "'lockstep' (advance when every live AGV answered) or 'realtime'",
+          choices=MODES, fleet="sim"),
+    Param("real_time_factor", "double", 1.0, "sim seconds per wall second in realtime mode", min=0.0, max=1000.0,
+          min_open=True, settable=True, fleet="sim"),
+    Param("lockstep_timeout", "double", 0.5, "wall seconds to wait for missing commands of a step", "s",
+          min=0.0, max=60.0, min_open=True, settable=True, fleet="sim"),
+    Param("dead_after_steps", "int", 5, "consecutive unanswered steps after which an AGV is no longer waited for",
+          min=1, max=_INT_MAX, settable=True, fleet="sim"),
+    Param("wait_for_agents", "double", 10.0, "wall seconds to wait at start for every AGV's cmd_vel publisher "
+          "and odom subscriber", "s", min=0.0, max=3600.0, fleet="sim"),
+    Param("odom_subscribers", "int[]", None, "per AGV, how many odom subscribers to wait for at start "
+          "(empty: 1 each)"),
+    Param("hold_until_path", "string", "", "latched nav_msgs/Path topic; if set, time stands still at t = 0 "
+          "until a path arrives on it ('' = off)", fleet="sim"),
+    Param("hold_republish", "double", 0.5, "wall seconds between re-publications of step 0 while holding", "s",
+          min=0.01, max=60.0, fleet="sim"),
+    Param("diagnostics_period", "double", 1.0, "sim seconds between periodic /diagnostics reports", "s",
+          min=0.0, max=3600.0, settable=True, fleet="sim"),
+], _sim_config)
+
+#: Every node's schema by fleet-file section.
+SCHEMAS = {"planner": PLANNER, "control": FORMATION, "sim": SIM}

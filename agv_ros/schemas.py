@@ -99,7 +99,7 @@ def _limit_rows(fleet: str, for_what: str) -> list[Param]:
     return [
         Param("max_v", "double", core_default(d, "max_v_mps"), f"max forward speed{for_what}", "m/s",
               min=0.0, max=100.0, min_open=True, fleet=fleet, feeds="AgvLimits.max_v_mps"),
-        Param("min_v", "double", core_default(d, "min_v_mps"), f"min (reverse) speed, <= 0{for_what}", "m/s",
+        Param("min_v", "double", core_default(d, "min_v_mps"), f"min (reverse) speed{for_what}", "m/s",
               min=-100.0, max=0.0, fleet=fleet, feeds="AgvLimits.min_v_mps"),
         Param("max_omega", "double", core_default(d, "max_omega_radps"), f"max yaw rate{for_what}", "rad/s",
               min=0.0, max=100.0, min_open=True, fleet=fleet, feeds="AgvLimits.max_omega_radps"),

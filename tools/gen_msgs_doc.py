@@ -1,10 +1,12 @@
-"""Write msgs_doc/reference.md from the nodes themselves.
+"""Write msgs_doc/reference.md from the code itself.
 
-Each node is constructed in-process (private context, a 3-AGV example
-configuration) and asked what it declares: every parameter (type, default,
-range, read-only, description) and every publisher and subscription (topic,
-type, QoS). The file is therefore true by construction;
-tests/test_msgs_doc.py fails when it is out of date.
+Parameters come from each node's schema (agv_ros/schemas.py: type, default,
+range, units, read-only or settable, the fleet-file key, meaning), the one
+definition the nodes declare from. Topics come from the nodes: each is
+constructed in-process (private context, a 3-AGV example configuration) and
+asked for its publishers and subscriptions (topic, type, QoS). The file is
+therefore true by construction; tests/test_msgs_doc.py fails when it is out
+of date.
 
 Usage: python tools/gen_msgs_doc.py [--check]
 """
@@ -16,36 +18,30 @@ import os
 import pathlib
 import sys
 
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+OUT = ROOT / "msgs_doc" / "reference.md"
+sys.path.insert(0, str(ROOT))
+
+from agv_fleet.processes import claim_domain_id  # noqa: E402
+
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-os.environ.setdefault("ROS_DOMAIN_ID", str(100 + os.getpid() % 100))
+if "ROS_DOMAIN_ID" not in os.environ:  # a domain no other run on this machine holds
+    os.environ["ROS_DOMAIN_ID"] = str(claim_domain_id())
 
 import rclpy  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import DurabilityPolicy, ReliabilityPolicy  # noqa: E402
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
-OUT = ROOT / "msgs_doc" / "reference.md"
-sys.path.insert(0, str(ROOT))
-
 AGENTS = ["agv1", "agv2", "agv3"]
 COMMON = [
     Parameter("agents", Parameter.Type.STRING_ARRAY, AGENTS),
 ]
-FORMATION = COMMON + [
+FORMATION_PARAMS = COMMON + [
     Parameter("edges", Parameter.Type.STRING_ARRAY, ["agv2<-agv1", "agv3<-agv2"]),
     Parameter("slots", Parameter.Type.DOUBLE_ARRAY, [0.0, 0.0, -0.9, 0.5, -1.1, -0.7]),
 ]
-#: rclpy's own parameters and topics, the same on every node
-STANDARD = {"use_sim_time", "start_type_description_service"}
+#: rclpy's own topics, the same on every node
 STANDARD_TOPICS = {"/parameter_events", "/rosout"}
-TYPE_NAMES = {
-    Parameter.Type.BOOL: "bool", Parameter.Type.INTEGER: "int", Parameter.Type.DOUBLE: "double",
-    Parameter.Type.STRING: "string", Parameter.Type.BOOL_ARRAY: "bool[]",
-    Parameter.Type.INTEGER_ARRAY: "int[]", Parameter.Type.DOUBLE_ARRAY: "double[]",
-    Parameter.Type.STRING_ARRAY: "string[]", Parameter.Type.NOT_SET: "(not set)",
-}
-
-
 def _qos(q) -> str:
     rel = "reliable" if q.reliability == ReliabilityPolicy.RELIABLE else "best effort"
     dur = "transient local" if q.durability == DurabilityPolicy.TRANSIENT_LOCAL else "volatile"
@@ -57,26 +53,16 @@ def _type_name(cls) -> str:
     return f"{mod}/msg/{cls.__name__}"
 
 
-def _param_rows(node, skip: set[str]) -> list[str]:
-    rows = ["| parameter | type | default | range | read-only | meaning |", "|---|---|---|---|---|---|"]
-    for name in sorted(node._parameters):
-        if name in skip:
-            continue
-        p = node._parameters[name]
-        d = node.describe_parameter(name)
-        default = node._declared_defaults.get(name, p.value)
-        rng = ""
-        if d.floating_point_range:
-            r = d.floating_point_range[0]
-            rng = f"[{r.from_value:g}, {r.to_value:g}]"
-        elif d.integer_range:
-            r = d.integer_range[0]
-            rng = f"[{r.from_value}, {r.to_value}]"
-        shown = "(required)" if default is None else f"`{default!r}`"
-        desc = (d.description or "").replace("|", "\\|").replace("\n", " ")
-        ptype = Parameter.Type(d.type) if d.type else p.type_
-        rows.append(f"| `{name}` | {TYPE_NAMES.get(ptype, str(ptype))} | {shown} | {rng} | "
-                    f"{'yes' if d.read_only else ''} | {desc} |")
+def _param_rows(schema) -> list[str]:
+    rows = ["| parameter | type | default | range | units | at run time | fleet file | meaning |",
+            "|---|---|---|---|---|---|---|---|"]
+    for row in schema:
+        shown = "(empty)" if row.default is None else f"`{row.default!r}`"
+        desc = row.doc.replace("|", "\\|").replace("\n", " ")
+        rule = row.rule().replace("|", "\\|")
+        fleet = f"`{row.fleet}.{row.name}`" if row.fleet else ""
+        rows.append(f"| `{row.name}` | {row.type} | {shown} | {rule} | {row.units} | "
+                    f"{'settable' if row.settable else 'read-only'} | {fleet} | {desc} |")
     return rows
 
 
@@ -91,37 +77,25 @@ def _topic_rows(node) -> list[str]:
 
 
 def _make_nodes(ctx):
-    from rclpy.node import Node
+    from agv_ros.formation_node import FormationNode
+    from agv_ros.planner_node import PlannerNode
+    from agv_ros.schemas import FORMATION, PLANNER, SIM
+    from agv_ros.sim_node import SimNode
 
-    orig = Node.declare_parameter
-
-    def declare(self, name, value=None, descriptor=None, ignore_override=False):
-        defaults = self.__dict__.setdefault("_declared_defaults", {})
-        defaults[name] = None if isinstance(value, Parameter.Type) else value
-        return orig(self, name, value, descriptor, ignore_override)
-
-    Node.declare_parameter = declare
-    try:
-        from agv_ros.formation_node import FormationNode
-        from agv_ros.planner_node import PlannerNode
-        from agv_ros.sim_node import SimNode
-
-        sim = SimNode(context=ctx, parameter_overrides=COMMON + [
-            Parameter("start_poses", Parameter.Type.DOUBLE_ARRAY,
-                      [1.8, 48.5, -0.785, 1.5, 49.5, -0.785, 0.5, 48.5, -0.785]),
-            Parameter("wait_for_agents", Parameter.Type.DOUBLE, 0.0)])
-        planner = PlannerNode(context=ctx)
-        leader = FormationNode(context=ctx, namespace="/agv1", parameter_overrides=FORMATION + [
-            Parameter("role", Parameter.Type.STRING, "leader")])
-        follower = FormationNode(context=ctx, namespace="/agv3", parameter_overrides=FORMATION)
-    finally:
-        Node.declare_parameter = orig
+    sim = SimNode(context=ctx, parameter_overrides=COMMON + [
+        Parameter("start_poses", Parameter.Type.DOUBLE_ARRAY,
+                  [1.8, 48.5, -0.785, 1.5, 49.5, -0.785, 0.5, 48.5, -0.785]),
+        Parameter("wait_for_agents", Parameter.Type.DOUBLE, 0.0)])
+    planner = PlannerNode(context=ctx)
+    leader = FormationNode(context=ctx, namespace="/agv1", parameter_overrides=FORMATION_PARAMS + [
+        Parameter("role", Parameter.Type.STRING, "leader")])
+    follower = FormationNode(context=ctx, namespace="/agv3", parameter_overrides=FORMATION_PARAMS)
     return [
-        ("agv_sim `sim_node` (node `/agv_sim`, shown for agents agv1..agv3)", sim, STANDARD),
-        ("formation_planner `planner_node` (node `/planner`, leader agv1)", planner, STANDARD),
-        ("formation_control `formation_node`, leader (node `/agv1/formation`)", leader, STANDARD),
+        ("agv_sim `sim_node` (node `/agv_sim`, shown for agents agv1..agv3)", sim, SIM),
+        ("formation_planner `planner_node` (node `/planner`, leader agv1)", planner, PLANNER),
+        ("formation_control `formation_node`, leader (node `/agv1/formation`)", leader, FORMATION),
         ("formation_control `formation_node`, follower (node `/agv3/formation`, listening to agv2)",
-         follower, STANDARD),
+         follower, FORMATION),
     ]
 
 
@@ -133,17 +107,23 @@ def generate() -> str:
         lines = [
             "# Reference: every node's topics and parameters",
             "",
-            "Generated by `python tools/gen_msgs_doc.py` from the nodes themselves (each",
-            "constructed with a 3-AGV example configuration and asked what it declares);",
-            "`tests/test_msgs_doc.py` fails when this file is out of date. Meanings,",
-            "frames and examples: [topics.md](topics.md). Every node also has the",
-            "standard `use_sim_time` (the bring-up sets it to true) and rclpy's",
+            "Generated by `python tools/gen_msgs_doc.py`: topics from the nodes themselves",
+            "(each constructed with a 3-AGV example configuration and asked what it",
+            "publishes and subscribes), parameters from the schema the nodes declare",
+            "from (`agv_ros/schemas.py`); `tests/test_msgs_doc.py` fails when this file",
+            "is out of date. A range is checked at start-up and on every set (the",
+            "descriptor carries it, open bounds are checked by the node); *read-only*",
+            "parameters are set only at start-up (`--params-file`, `-p`); the *fleet",
+            "file* column is the key a fleet file sets it with (the others are set by",
+            "the bring-up from the fleet's AGVs and graph). Meanings, frames and",
+            "examples: [topics.md](topics.md). Every node also has the standard",
+            "`use_sim_time` (the bring-up sets it to true) and rclpy's",
             "`/parameter_events`, `/rosout` and `start_type_description_service`.",
             "",
         ]
-        for title, node, skip in nodes:
+        for title, node, schema in nodes:
             lines += [f"## {title}", "", "### Topics", "", *_topic_rows(node), "",
-                      "### Parameters", "", *_param_rows(node, skip), ""]
+                      "### Parameters", "", *_param_rows(schema), ""]
         for _, node, _ in nodes:
             node.destroy_node()
         return "\n".join(lines)

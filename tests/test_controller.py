@@ -1,0 +1,112 @@
+"""The pure formation controller (formation_control.controller): hold reasons
+and their order, the settle rule, the leader's arrival and lock-step
+readiness, with numbers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from agv_common.limits import AgvLimits
+from formation_control.consensus import FollowerGains, LeaderGains, follower_command, leader_command
+from formation_control.controller import ControllerError, ControllerSettings, FormationController
+from formation_control.graph import CommGraph
+from formation_control.unicycle import UnicycleGains, unicycle_command
+
+GRAPH = CommGraph(("agv1", "agv2", "agv3"), (("agv2", "agv1"), ("agv3", "agv2")), "agv1")
+SLOTS = np.array([[0.0, 0.0], [-1.0, 0.0], [-2.0, 0.0]])
+DT = 0.05
+
+
+def _settings(name: str, **kw) -> ControllerSettings:
+    role = "leader" if name == "agv1" else "follower"
+    base = dict(agent=name, role=role, graph=GRAPH, slots=SLOTS, dt_s=DT, follower=FollowerGains(epsilon=0.1),
+                leader=LeaderGains(desired_speed_mps=0.6, lookahead_m=1.0), unicycle=UnicycleGains(),
+                limits=AgvLimits(), odom_timeout_s=0.5, settle_tolerance_m=0.05)
+    base.update(kw)
+    return ControllerSettings(**base)
+
+
+def test_follower_command_is_the_consensus_law_through_the_limits():
+    c = FormationController(_settings("agv2"))
+    assert c.neighbours == ("agv1",)
+    pose, vel = np.array([-1.5, 0.3, 0.0]), np.array([0.2, 0.0])
+    c.neighbour_odometry(0, np.array([0.0, 0.0, 0.0]), np.array([0.5, 0.0]), 1.0)
+    ans = c.answer(pose, vel, 1.0)
+    assert ans.hold_reason == "" and not ans.arrived_now
+    fc = follower_command(pose[:2], SLOTS[1], c.nb_odom, SLOTS[[0]], FollowerGains(epsilon=0.1), DT,
+                          heading_weights=GRAPH.heading_weights("agv2"))
+    want = unicycle_command(fc.velocity, pose[2], vel, DT, AgvLimits(), UnicycleGains())
+    np.testing.assert_allclose(ans.cmd, want, rtol=0, atol=0)
+    np.testing.assert_allclose(c.error_m, math.hypot(0.5, 0.3), rtol=1e-12)
+    np.testing.assert_allclose(c.desired_xy, [-1.0, 0.0], atol=1e-12)
+
+
+def test_follower_holds_invalid_before_stale_and_resumes():
+    c = FormationController(_settings("agv3"))
+    pose, vel = np.array([-2.0, 0.0, 0.0]), np.zeros(2)
+    ans = c.answer(pose, vel, 0.0)  # nothing heard yet
+    assert ans.hold_reason == "stale odometry from ['agv2'] (older than 0.5 s)"
+    np.testing.assert_array_equal(ans.cmd, [0.0, 0.0])
+    c.neighbour_invalid(0)
+    assert c.answer(pose, vel, 0.0).hold_reason == "invalid odometry from ['agv2']"  # invalid wins
+    c.neighbour_odometry(0, np.array([-1.0, 0.0, 0.0]), np.zeros(2), 0.0)
+    assert c.answer(pose, vel, 0.5).hold_reason == ""  # exactly odom_timeout old: still fresh
+    assert c.answer(pose, vel, 0.5 + 1e-9).hold_reason.startswith("stale odometry")
+
+
+def test_follower_settles_beside_standing_neighbours_only():
+    c = FormationController(_settings("agv2"))
+    pose = np.array([-1.03, 0.0, 0.0])  # 0.03 m from its slot, inside settle_tolerance 0.05
+    c.neighbour_odometry(0, np.array([0.0, 0.0, 0.0]), np.array([0.01, 0.0]), 2.0)  # below 0.02 m/s
+    ans = c.answer(pose, np.zeros(2), 2.0)
+    np.testing.assert_array_equal(ans.cmd, [0.0, 0.0])
+    np.testing.assert_allclose(c.error_m, 0.03, atol=1e-12)
+    c.neighbour_odometry(0, np.array([0.0, 0.0, 0.0]), np.array([0.03, 0.0]), 2.05)  # the leader moves
+    assert c.answer(pose, np.zeros(2), 2.05).cmd[0] > 0.0
+
+
+def test_leader_holds_without_path_tracks_and_arrives_once():
+    c = FormationController(_settings("agv1"))
+    pose = np.array([0.0, 0.0, 0.0])
+    assert c.answer(pose, np.zeros(2), 0.0).hold_reason == "no valid path yet"
+    path = np.array([[0.0, 0.0], [5.0, 0.0]])
+    c.set_path(path)
+    ans = c.answer(pose, np.zeros(2), 0.0)
+    lc = leader_command(pose, path, 0, LeaderGains(desired_speed_mps=0.6, lookahead_m=1.0))
+    want = unicycle_command(lc.velocity, 0.0, np.zeros(2), DT, AgvLimits(), UnicycleGains())
+    np.testing.assert_array_equal(ans.cmd, want)
+    np.testing.assert_allclose(c.distance_to_goal_m, 5.0, atol=1e-12)
+    near = np.array([4.9, 0.0, 0.0])  # within xy_goal_tolerance 0.25
+    first = c.answer(near, np.zeros(2), 10.0)
+    assert first.arrived_now and c.arrived and first.hold_reason == ""
+    np.testing.assert_array_equal(first.cmd, [0.0, 0.0])
+    later = c.answer(np.array([4.8, 0.0, 0.0]), np.zeros(2), 10.05)
+    assert not later.arrived_now and c.arrived
+    np.testing.assert_allclose(c.distance_to_goal_m, 0.2, atol=1e-12)
+    c.set_path(np.array([[4.8, 0.0], [9.0, 0.0]]))  # a new path: tracking again
+    assert not c.arrived and c.answer(np.array([4.8, 0.0, 0.0]), np.zeros(2), 10.1).cmd[0] > 0.0
+
+
+def test_ready_waits_for_every_neighbour_of_the_step():
+    g = CommGraph(("agv1", "agv2", "agv3"), (("agv2", "agv1"), ("agv3", "agv1"), ("agv3", "agv2")), "agv1")
+    c = FormationController(_settings("agv3", graph=g, follower=FollowerGains(epsilon=0.2)))
+    assert c.neighbours == ("agv1", "agv2") and not c.ready(0.0)
+    c.neighbour_odometry(0, np.zeros(3), np.zeros(2), 0.05)
+    assert not c.ready(0.05)
+    c.neighbour_odometry(1, np.zeros(3), np.zeros(2), 0.05 - 5e-7)  # float noise in the stamp
+    assert c.ready(0.05) and not c.ready(0.1)
+
+
+@pytest.mark.parametrize(("kw", "words"), [
+    ({"agent": "agv9"}, "not in the agents"),
+    ({"role": "leader"}, "contradicts"),
+    ({"slots": SLOTS[:2]}, "2 finite numbers per agent"),
+    ({"odom_timeout_s": 0.0}, "odom_timeout_s"),
+    ({"follower": FollowerGains(epsilon=1.0)}, "epsilon"),
+])
+def test_settings_refuse_inconsistent_values(kw, words):
+    with pytest.raises(ControllerError if "epsilon" not in words else ValueError, match=words):
+        _settings("agv2", **kw)

@@ -46,11 +46,12 @@ import time
 
 import numpy as np
 
+from agv_fleet.processes import REPO_ROOT, ProcessGroup, child_env, claim_domain_id
+
 __all__ = ["main", "make_fleet", "machine_busy_s", "proc_cpu_s", "proc_rss_mb"]
 
 DT = 0.05
 SPACING_M = 1.5
-_REPO = pathlib.Path(__file__).resolve().parents[1]
 
 
 def _say(text: str) -> None:
@@ -141,57 +142,27 @@ def _formation_params(fleet: dict, name: str) -> dict:
             "use_sim_time": True}
 
 
-def _env() -> dict[str, str]:
-    env = dict(os.environ)
-    parts = [str(_REPO)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
-    env["PYTHONPATH"] = os.pathsep.join(dict.fromkeys(parts))
-    env["PYTHONUNBUFFERED"] = "1"
-    return env
+def _procs(logdir: pathlib.Path) -> ProcessGroup:
+    """A group for the bench's child processes: each in its own process
+    group, its output in ``<logdir>/<label>.log``, always killed (``stop``)."""
+    return ProcessGroup(grace_s=5.0, log_dir=logdir)
 
 
-class _Procs:
-    """Child processes, each in its own process group, always killed."""
+def _spawn(procs: ProcessGroup, label: str, argv: list[str]) -> subprocess.Popen:
+    """Start ``argv`` in ``procs`` (environment :func:`child_env`, cwd the repository)."""
+    return procs.spawn(label, argv, env=child_env(), cwd=REPO_ROOT).proc
 
-    def __init__(self, logdir: pathlib.Path) -> None:
-        self.logdir = logdir
-        self.procs: list[subprocess.Popen] = []
-        self._logs = []
 
-    def start(self, argv: list[str], label: str) -> subprocess.Popen:
-        log = open(self.logdir / f"{label}.log", "wb")  # noqa: SIM115 - closed in stop()
-        self._logs.append(log)
-        p = subprocess.Popen(argv, env=_env(), stdin=subprocess.DEVNULL, stdout=log, stderr=subprocess.STDOUT,
-                             cwd=str(_REPO), start_new_session=True)
-        self.procs.append(p)
-        return p
+def _spin_until(ex, ctx, done, timeout_sec: float = 0.1) -> None:
+    """:func:`agv_ros.runtime.spin` until ``done()``; raises RuntimeError when
+    the context was shut down first (Ctrl-C / SIGTERM: no result to report)."""
+    import rclpy
 
-    def stop(self) -> None:
-        import signal
+    from agv_ros.runtime import spin
 
-        for p in self.procs:
-            if p.poll() is None:
-                try:
-                    os.killpg(p.pid, signal.SIGTERM)
-                except (ProcessLookupError, PermissionError):
-                    pass
-        deadline = time.monotonic() + 5.0
-        for p in self.procs:
-            try:
-                p.wait(timeout=max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                pass
-        for p in self.procs:
-            try:
-                os.killpg(p.pid, signal.SIGKILL)
-            except (ProcessLookupError, PermissionError):
-                pass
-            try:
-                p.wait(timeout=5.0)
-            except subprocess.TimeoutExpired:  # pragma: no cover
-                pass
-        for log in self._logs:
-            log.close()
-        self.procs, self._logs = [], []
+    spin(ex, ctx, stop=done, timeout_sec=timeout_sec)
+    if not rclpy.ok(context=ctx):
+        raise RuntimeError("the ROS context was shut down (Ctrl-C or SIGTERM)")
 
 
 # ------------------------------------------------------------------ ping-pong floor
@@ -203,7 +174,7 @@ def _pong(executor: str) -> int:
     from rclpy.executors import ExternalShutdownException
 
     from agv_ros.qos import STATE
-    from agv_ros.runtime import make_executor
+    from agv_ros.runtime import make_executor, shutdown_executor, spin
 
     rclpy.init()
     node = rclpy.create_node("bench_pong")
@@ -218,18 +189,16 @@ def _pong(executor: str) -> int:
     ex = make_executor(executor)
     ex.add_node(node)
     try:
-        while rclpy.ok():
-            ex.spin_once(timeout_sec=0.1)
+        spin(ex)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        ex.shutdown()
-        node.destroy_node()
+        shutdown_executor(ex, [node])
         rclpy.try_shutdown()
     return 0
 
 
-def measure_floor(procs: _Procs, executor: str, rounds: int) -> dict:
+def measure_floor(procs: ProcessGroup, executor: str, rounds: int) -> dict:
     """Round trips Odometry -> Twist between this process and a ``--pong``
     subprocess, one in flight; returns median / p99 / mean in ms."""
     import rclpy
@@ -239,9 +208,9 @@ def measure_floor(procs: _Procs, executor: str, rounds: int) -> dict:
 
     from agv_ros.conversions import odometry_msg, sec_to_time
     from agv_ros.qos import STATE
-    from agv_ros.runtime import make_executor
+    from agv_ros.runtime import make_executor, shutdown_executor
 
-    procs.start([sys.executable, "-m", "agv_fleet.bench_fleet", "--pong", "--executor", executor], "pong")
+    _spawn(procs, "pong", [sys.executable, "-m", "agv_fleet.bench_fleet", "--pong", "--executor", executor])
     ctx = Context()
     rclpy.init(context=ctx)
     node = rclpy.create_node("bench_ping", context=ctx)
@@ -254,14 +223,12 @@ def measure_floor(procs: _Procs, executor: str, rounds: int) -> dict:
     rtt: list[float] = []
     try:
         deadline = time.monotonic() + 30.0
-        while pub.get_subscription_count() == 0 and time.monotonic() < deadline:
-            ex.spin_once(timeout_sec=0.05)
+        _spin_until(ex, ctx, lambda: pub.get_subscription_count() > 0 or time.monotonic() >= deadline, 0.05)
         # the first answers may be lost while the reverse direction is matched: resend until one comes back
         while not got and time.monotonic() < deadline:
             pub.publish(msg)
             end = time.monotonic() + 0.2
-            while not got and time.monotonic() < end:
-                ex.spin_once(timeout_sec=0.02)
+            _spin_until(ex, ctx, lambda end=end: bool(got) or time.monotonic() >= end, 0.02)
         if not got:
             raise RuntimeError("ping-pong: the pong process never answered")
         warm = max(20, rounds // 10)
@@ -271,13 +238,11 @@ def measure_floor(procs: _Procs, executor: str, rounds: int) -> dict:
             t0 = time.monotonic()
             pub.publish(msg)
             end = t0 + 2.0
-            while not got and time.monotonic() < end:
-                ex.spin_once(timeout_sec=0.5)
+            _spin_until(ex, ctx, lambda end=end: bool(got) or time.monotonic() >= end, 0.5)
             if got and k >= warm:
                 rtt.append(got[0] - t0)
     finally:
-        ex.shutdown()
-        node.destroy_node()
+        shutdown_executor(ex, [node])
         ctx.try_shutdown()
         procs.stop()
     a = np.asarray(rtt) * 1e3
@@ -316,8 +281,12 @@ def _timed_sim_class():
             self.record = False
             self.latencies: list[float] = []
 
+        def _first_awaited_answer(self, i: int) -> bool:
+            b = self.barrier  # agv_sim.lockstep.LockstepBarrier
+            return not b.answered[i] and bool(b.waited[i])
+
         def _on_cmd(self, i: int, msg) -> None:
-            if self.record and self._running and not self._answered[i] and self._waited[i]:
+            if self.record and self._running and self._first_awaited_answer(i):
                 self.latencies.append(time.monotonic() - self.pub_wall[i])
             super()._on_cmd(i, msg)
 
@@ -341,12 +310,12 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
 
     from agv_ros.conversions import array_to_path, sec_to_time
     from agv_ros.qos import LATCHED
-    from agv_ros.runtime import make_executor
+    from agv_ros.runtime import make_executor, shutdown_executor
 
     fleet = make_fleet(n)
     run_dir = workdir / f"{layout}-{n}"
     run_dir.mkdir(parents=True, exist_ok=True)
-    procs = _Procs(run_dir)
+    procs = _procs(run_dir)
     mod = "agv_ros.formation_node"
     ctx = Context()
     rclpy.init(context=ctx)
@@ -366,9 +335,9 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
                 params = _formation_params(fleet, name)
                 params.pop("use_sim_time")
                 pf.write_text(yaml.safe_dump({f"/{name}/formation": {"ros__parameters": params}}))
-                procs.start([sys.executable, "-m", mod, "--executor", executor, "--ros-args",
-                             "-r", "__node:=formation", "-r", f"__ns:=/{name}", "--params-file", str(pf),
-                             "-p", "use_sim_time:=true"], name)
+                _spawn(procs, name, [sys.executable, "-m", mod, "--executor", executor, "--ros-args",
+                                     "-r", "__node:=formation", "-r", f"__ns:=/{name}", "--params-file", str(pf),
+                                     "-p", "use_sim_time:=true"])
         else:
             specs = [{"namespace": f"/{name}", "parameters": _formation_params(fleet, name)}
                      for name in fleet["agents"]]
@@ -377,7 +346,7 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
             argv = [sys.executable, "-m", mod, "--executor", executor, "--spec-file", str(sf)]
             if layout == "one-process-per-node-subs":
                 argv += ["--odom-dispatch", "per-node"]
-            procs.start(argv, "host")
+            _spawn(procs, "host", argv)
         overrides = {"map_yaml": "none", "agents": fleet["agents"],
                      "start_poses": [float(v) for v in fleet["start"].ravel()], "dt": DT,
                      "lockstep_timeout": 0.5, "wait_for_agents": start_timeout_s, "diagnostics_period": 1.0}
@@ -387,11 +356,12 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
         ex.add_node(sim)
         ex.add_node(path_node)
         pids = {"sim (this process)": os.getpid()}
-        for i, p in enumerate(procs.procs):
-            pids[fleet["agents"][i] if layout == "per-process" else "formation host"] = p.pid
+        for label, pid in procs.pids.items():  # per-process: labelled by AGV name
+            pids[label if layout == "per-process" else "formation host"] = pid
         next_say = time.monotonic() + 10.0
-        while sim.n_steps < warmup:
-            ex.spin_once(timeout_sec=0.1)
+
+        def warm() -> bool:  # raises when there is no progress or a formation process died
+            nonlocal next_say
             now = time.monotonic()
             if now > next_say:
                 next_say = now + 10.0
@@ -399,19 +369,25 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
                 _say(f"  N={n} {layout}: {state}, {sim.n_steps} steps, {now - wall0:.0f} s")
             if now - wall0 > start_timeout_s + 60.0:
                 raise RuntimeError(f"N={n} {layout}: no progress after {now - wall0:.0f} s")
-            dead = [p.returncode for p in procs.procs if p.poll() is not None]
+            dead = [code for _label, code in procs.poll()]
             if dead:
                 raise RuntimeError(f"N={n} {layout}: a formation process exited ({dead}); logs in {run_dir}")
+            return sim.n_steps >= warmup
+
+        _spin_until(ex, ctx, warm)
         startup_s = time.monotonic() - wall0
         cpu0 = {k: proc_cpu_s(p) for k, p in pids.items()}
         busy0 = machine_busy_s()
         k0, t0, w0 = sim.n_steps, sim.state.t_s, time.monotonic()
         to0 = sim.n_lockstep_timeouts
         sim.record = True
-        while sim.n_steps < k0 + steps:
-            ex.spin_once(timeout_sec=0.1)
+
+        def measured() -> bool:
             if time.monotonic() - w0 > 600.0:
                 raise RuntimeError(f"N={n} {layout}: {sim.n_steps - k0} of {steps} steps in 600 s")
+            return sim.n_steps >= k0 + steps
+
+        _spin_until(ex, ctx, measured)
         sim.record = False
         wall = time.monotonic() - w0
         cpu1 = {k: proc_cpu_s(p) for k, p in pids.items()}
@@ -443,10 +419,7 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
             "cpu_other": max(0.0, (busy1 - busy0 - sum(cpu1[k] - cpu0[k] for k in pids)) / wall),
         }
     finally:
-        if ex is not None:
-            ex.shutdown()
-        if sim is not None:
-            sim.destroy_node()
+        shutdown_executor(ex, [sim])
         ctx.try_shutdown()
         procs.stop()
 
@@ -584,7 +557,8 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     if args.pong:
         return _pong(args.executor)
-    os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 101))
+    if not os.environ.get("ROS_DOMAIN_ID"):  # a domain no other run on this machine holds
+        os.environ["ROS_DOMAIN_ID"] = str(claim_domain_id())
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") or "LOCALHOST"
     sizes = _ints(args.sizes, [3, 10] if args.quick else [3, 10, 25])
     host_sizes = _ints(args.host_sizes, [] if args.quick else [100])
@@ -597,7 +571,7 @@ def main(argv: list[str] | None = None) -> int:
     _say(f"domain {os.environ['ROS_DOMAIN_ID']}, executor {args.executor}, logs in {work}, "
          f"{os.cpu_count()} CPUs")
     _say(f"ping-pong floor: {rounds} round trips")
-    floor = measure_floor(_Procs(work), args.executor, rounds)
+    floor = measure_floor(_procs(work), args.executor, rounds)
     _say(f"  floor median {floor['median_ms']:.3f} ms, p99 {floor['p99_ms']:.3f} ms")
     runs = [(n, "per-process") for n in sizes]
     before = (not args.quick) if args.before is None else args.before

@@ -13,7 +13,6 @@ that died is reported and ``up`` returns 1.
 from __future__ import annotations
 
 import argparse
-import os
 import pathlib
 import shutil
 import signal
@@ -21,35 +20,30 @@ import subprocess
 import sys
 import tempfile
 import threading
-import time
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from typing import TextIO
 
 from agv_fleet.fleet import FleetError, NodeSpec, load_fleet, node_commands
+from agv_fleet.processes import DEFAULT_GRACE_S, ProcessGroup, child_env
 
 __all__ = ["FleetProcessGroup", "fleet_env", "main"]
 
-#: Seconds between SIGTERM and SIGKILL when stopping.
-DEFAULT_GRACE_S = 5.0
-
 
 def fleet_env(domain_id: int | None = None, discovery_range: str | None = None,
-              base: dict[str, str] | None = None) -> dict[str, str]:
-    """Environment for fleet processes: ``base`` (default ``os.environ``) with
-    ``ROS_DOMAIN_ID`` (when given) and ``ROS_AUTOMATIC_DISCOVERY_RANGE``
-    (given, else the inherited value, else ``LOCALHOST``)."""
-    env = dict(os.environ if base is None else base)
-    if domain_id is not None:
-        env["ROS_DOMAIN_ID"] = str(int(domain_id))
-    if discovery_range is not None:
-        env["ROS_AUTOMATIC_DISCOVERY_RANGE"] = discovery_range
-    else:
-        env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    return env
+              base: Mapping[str, str] | None = None) -> dict[str, str]:
+    """Environment for fleet processes: :func:`agv_fleet.processes.child_env`
+    of ``base`` (default ``os.environ``) with ``ROS_DOMAIN_ID`` (when given)
+    and ``ROS_AUTOMATIC_DISCOVERY_RANGE`` (given, else the inherited value,
+    else ``LOCALHOST``)."""
+    return child_env(base, domain_id=domain_id, discovery_range=discovery_range)
 
 
-class FleetProcessGroup:
+class FleetProcessGroup(ProcessGroup):
     """Node processes started together and always stopped together.
+
+    A :class:`agv_fleet.processes.ProcessGroup` of one
+    :class:`~agv_fleet.processes.ChildProcess` per node spec, each line of
+    output prefixed with ``[<label>]``.
 
     Parameters
     ----------
@@ -59,7 +53,8 @@ class FleetProcessGroup:
         Where prefixed output lines go (default ``sys.stdout``); None to
         discard them (they still go to ``log_dir``).
     log_dir : path-like, optional
-        When given, each node's raw output is also written to ``<label>.log``.
+        When given, each node's raw output is also written to ``<label>.log``
+        (``/`` of the label replaced by ``_``).
     grace_s : float
         Seconds between SIGTERM and SIGKILL in :meth:`stop`.
 
@@ -72,113 +67,39 @@ class FleetProcessGroup:
 
     def __init__(self, specs: Sequence[NodeSpec], stream: TextIO | None = sys.stdout,
                  log_dir=None, grace_s: float = DEFAULT_GRACE_S) -> None:
+        super().__init__(grace_s=grace_s, log_dir=log_dir)
         self.specs = list(specs)
         self.stream = stream
-        self.log_dir = pathlib.Path(log_dir) if log_dir is not None else None
-        self.grace_s = float(grace_s)
-        self.procs: dict[str, subprocess.Popen] = {}
-        self._threads: list[threading.Thread] = []
         self._lock = threading.Lock()
-        self._stopping = False
 
-    # ------------------------------------------------------------ start
+    @property
+    def procs(self) -> dict[str, subprocess.Popen]:
+        """The ``subprocess.Popen`` of each started node, by label."""
+        return {k: c.proc for k, c in self.children.items()}
+
     def start(self) -> FleetProcessGroup:
         """Start every process (each in a new session / process group)."""
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
         try:
             for spec in self.specs:
-                proc = subprocess.Popen(
-                    spec.argv, env=spec.env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
-                    stderr=subprocess.STDOUT, start_new_session=True,
-                )
-                self.procs[spec.name] = proc
-                t = threading.Thread(target=self._pump, args=(spec.name, proc), daemon=True,
-                                     name=f"out-{spec.name}")
-                t.start()
-                self._threads.append(t)
+                self.spawn(spec.name, spec.argv, env=spec.env,
+                           on_line=self._printer(spec.name) if self.stream is not None else None)
         except BaseException:
             self.stop()
             raise
         return self
 
-    def _pump(self, label: str, proc: subprocess.Popen) -> None:
-        log = None
-        if self.log_dir is not None:
-            log = open(self.log_dir / f"{label.replace('/', '_')}.log", "wb")  # noqa: SIM115
-        try:
-            for raw in iter(proc.stdout.readline, b""):
-                if log is not None:
-                    log.write(raw)
-                    log.flush()
-                if self.stream is not None:
-                    line = raw.decode("utf-8", errors="replace").rstrip("\n")
-                    with self._lock:
-                        self.stream.write(f"[{label}] {line}\n")
-                        self.stream.flush()
-        except (OSError, ValueError):
-            pass
-        finally:
-            proc.stdout.close()
-            if log is not None:
-                log.close()
+    def _printer(self, label: str):
+        def write(line: str) -> None:
+            with self._lock:
+                self.stream.write(f"[{label}] {line}\n")
+                self.stream.flush()
 
-    # ------------------------------------------------------------ state
-    @property
-    def pids(self) -> dict[str, int]:
-        """Process id (= process group id) of each node, by label."""
-        return {k: p.pid for k, p in self.procs.items()}
-
-    def poll(self) -> list[tuple[str, int]]:
-        """``(label, exit code)`` of every process that has exited (empty while all run)."""
-        return [(k, p.returncode) for k, p in self.procs.items() if p.poll() is not None]
-
-    def running(self) -> bool:
-        """Whether every process is still alive."""
-        return bool(self.procs) and not self.poll()
-
-    # ------------------------------------------------------------ stop
-    @staticmethod
-    def _killpg(proc: subprocess.Popen, sig: int) -> None:
-        try:
-            os.killpg(proc.pid, sig)
-        except (ProcessLookupError, PermissionError):
-            pass
-
-    def stop(self, grace_s: float | None = None) -> dict[str, int | None]:
-        """SIGTERM every process group, SIGKILL what is left after ``grace_s``.
-
-        Returns
-        -------
-        dict
-            Exit code of each process by label (negative: killed by that signal).
-        """
-        grace = self.grace_s if grace_s is None else float(grace_s)
-        self._stopping = True
-        for p in self.procs.values():
-            if p.poll() is None:
-                self._killpg(p, signal.SIGTERM)
-        deadline = time.monotonic() + grace
-        for p in self.procs.values():
-            try:
-                p.wait(timeout=max(0.0, deadline - time.monotonic()))
-            except subprocess.TimeoutExpired:
-                pass
-        for p in self.procs.values():
-            self._killpg(p, signal.SIGKILL)  # the group too: no grandchild outlives us
-            try:
-                p.wait(timeout=5.0)
-            except subprocess.TimeoutExpired:  # pragma: no cover - unkillable process
-                pass
-        for t in self._threads:
-            t.join(timeout=2.0)
-        return {k: p.returncode for k, p in self.procs.items()}
+        return write
 
     def __enter__(self) -> FleetProcessGroup:
         return self.start()
-
-    def __exit__(self, *exc) -> None:
-        self.stop()
 
 
 # ------------------------------------------------------------------ CLI

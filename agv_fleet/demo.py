@@ -75,7 +75,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--wall-timeout", type=float, default=600.0, metavar="SECONDS",
                    help="give up after this much wall time (default 600)")
     p.add_argument("--domain-id", type=int, default=None,
-                   help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else derived from the process id)")
+                   help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else the first id in 1..101 that no other "
+                        "run on this machine holds, see agv_fleet.processes.claim_domain_id)")
     p.add_argument("--progress", type=float, default=10.0, metavar="SIM_SECONDS",
                    help="sim seconds between progress lines (default 10)")
     p.add_argument("--verbose", action="store_true", help="echo the nodes' output")
@@ -224,8 +225,7 @@ def _plots(out: pathlib.Path, grid, mon: _Monitor, times: np.ndarray, traj: np.n
     import matplotlib.pyplot as plt
 
     fig, ax = plt.subplots(figsize=(8, 8))
-    x0, y0 = grid.origin
-    ext = [x0, x0 + grid.width * grid.resolution, y0, y0 + grid.height * grid.resolution]
+    ext = grid.extent
     ax.imshow(grid.occupied, origin="lower", extent=ext, cmap="Greys", vmin=0, vmax=1.5, interpolation="nearest")
     if mon.path is not None:
         ax.plot(mon.path[:, 0], mon.path[:, 1], "k--", lw=1.2, label="planned path (leader)")
@@ -314,17 +314,19 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
 
-    from agv_fleet.bringup import FleetProcessGroup, fleet_env
+    from agv_fleet.bringup import FleetProcessGroup
     from agv_fleet.fleet import load_fleet, node_commands
+    from agv_fleet.processes import child_env, claim_domain_id
+    from agv_ros.runtime import shutdown_executor
     from formation_planner.maps import load_map
 
     wall0 = time.monotonic()
     fleet = load_fleet(fleet_path)
     out = pathlib.Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    if domain_id is None:
-        domain_id = int(os.environ.get("ROS_DOMAIN_ID") or (1 + os.getpid() % 101))
-    env = fleet_env(domain_id)
+    if domain_id is None:  # a claimed id stays held by this process until it exits
+        domain_id = int(os.environ.get("ROS_DOMAIN_ID") or claim_domain_id())
+    env = child_env(domain_id=domain_id)
     say = (lambda s: print(s, file=stream, flush=True)) if stream is not None else (lambda s: None)  # noqa: T201
     workdir = tempfile.mkdtemp(prefix="agv-demo-")
     specs = node_commands(fleet, workdir, env=env)
@@ -369,8 +371,7 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
     finally:
         wall_end_run = time.monotonic()
         group.stop()
-        ex.shutdown()
-        node.destroy_node()
+        shutdown_executor(ex, [node])
         ctx.try_shutdown()
     wall_total = time.monotonic() - wall0
 

@@ -43,7 +43,6 @@ and returns the command lines (:class:`NodeSpec`).
 from __future__ import annotations
 
 import math
-import os
 import pathlib
 import re
 import sys
@@ -54,6 +53,7 @@ import yaml
 
 from agv_common.errors import MapError
 from agv_common.schema import Param, ParamError
+from agv_fleet.processes import child_env
 from agv_ros.schemas import FORMATION, PLANNER, SIM, agv_name_problem
 from agv_sim.collisions import collision_map_for
 from agv_sim.errors import SimParameterError
@@ -524,10 +524,6 @@ def _write_params(path: pathlib.Path, full_name: str, params: Mapping[str, objec
     path.write_text(yaml.safe_dump(doc, sort_keys=False, default_flow_style=None), encoding="utf-8")
 
 
-def _repo_root() -> str:
-    return str(pathlib.Path(__file__).resolve().parents[1])
-
-
 def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
                   env: Mapping[str, str] | None = None, use_sim_time: bool = True) -> list[NodeSpec]:
     """Command lines of every node of ``fleet``: simulator, planner, formation nodes.
@@ -546,8 +542,9 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
     python : str, optional
         Interpreter (default ``sys.executable``).
     env : mapping, optional
-        Base environment (default ``os.environ``); the repository root is
-        prepended to ``PYTHONPATH`` so the modules import from any cwd.
+        Base environment (default ``os.environ``), completed by
+        :func:`agv_fleet.processes.child_env` (the repository root first on
+        ``PYTHONPATH``, so the modules import from any cwd).
     use_sim_time : bool
         Value of every node's ``use_sim_time`` (default True).
 
@@ -559,10 +556,7 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
     wd = pathlib.Path(workdir)
     wd.mkdir(parents=True, exist_ok=True)
     py = python or sys.executable
-    base = dict(os.environ if env is None else env)
-    parts = [_repo_root()] + [p for p in base.get("PYTHONPATH", "").split(os.pathsep) if p]
-    base["PYTHONPATH"] = os.pathsep.join(dict.fromkeys(parts))
-    base.setdefault("PYTHONUNBUFFERED", "1")
+    base = child_env(env)
     sim_time = "true" if use_sim_time else "false"
 
     jobs = [("agv_sim", "agv_ros.sim_node", "agv_sim", "/", sim_parameters(fleet)),

@@ -72,7 +72,7 @@ from agv_ros.conversions import (
 )
 from agv_ros.params import declare, on_set, overrides, values
 from agv_ros.qos import LATCHED, STATE, STATUS
-from agv_ros.runtime import EXECUTORS, make_executor, run_node
+from agv_ros.runtime import EXECUTORS, make_executor, run_node, shutdown_executor, spin
 from agv_ros.schemas import FORMATION, FormationConfig, parse_edges
 from formation_control.controller import FormationController
 
@@ -445,17 +445,12 @@ def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events"
         ex.add_node(host)
         for n in nodes:
             ex.add_node(n)
-        while rclpy.ok(context=context) and not (stop is not None and stop()):
-            ex.spin_once(timeout_sec=0.1)
+        spin(ex, context, stop=stop)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         gc.unfreeze()
-        if ex is not None:
-            ex.shutdown()
-        for n in nodes:
-            n.destroy_node()
-        host.destroy_node()
+        shutdown_executor(ex, [*nodes, host])
     return 0
 
 

@@ -1,7 +1,9 @@
 """Fixtures for the ROS integration tests.
 
 Isolation: before anything initialises rclpy, this module gives the whole
-pytest session its own ``ROS_DOMAIN_ID`` (1..101, from the pytest PID; set
+pytest session its own ``ROS_DOMAIN_ID`` (the first id in 1..101 that no
+other process on this machine holds, claimed with a lock file held for the
+session: :func:`agv_fleet.processes.claim_domain_id`; set
 ``AGV_TEST_DOMAIN_ID`` to force one) and ``ROS_AUTOMATIC_DISCOVERY_RANGE=
 LOCALHOST``, so parallel runs on one machine never hear each other and no
 traffic leaves it. Subprocesses inherit both.
@@ -22,7 +24,9 @@ from __future__ import annotations
 
 import os
 
-os.environ["ROS_DOMAIN_ID"] = os.environ.get("AGV_TEST_DOMAIN_ID") or str(1 + os.getpid() % 101)
+from agv_fleet.processes import claim_domain_id  # standard library only: rclpy is not loaded yet
+
+os.environ["ROS_DOMAIN_ID"] = str(claim_domain_id(override=os.environ.get("AGV_TEST_DOMAIN_ID")))
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.pop("ROS_STATIC_PEERS", None)
 
@@ -30,6 +34,8 @@ import pytest  # noqa: E402
 import rclpy  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+
+from agv_fleet.processes import ProcessGroup  # noqa: E402
 
 from .helpers import NodeProcess  # noqa: E402
 
@@ -59,16 +65,14 @@ def ros_node(ros_context, request):
 
 @pytest.fixture
 def node_processes(tmp_path):
-    procs: list[NodeProcess] = []
+    group = ProcessGroup(grace_s=3.0)
 
     def start(module: str, *args: str, env: dict[str, str] | None = None) -> NodeProcess:
-        log = tmp_path / f"proc{len(procs)}_{module.rsplit('.', 1)[-1]}.log"
-        p = NodeProcess(module, list(args), log, env=env)
-        procs.append(p)
-        return p
+        n = len(group.children)
+        log = tmp_path / f"proc{n}_{module.rsplit('.', 1)[-1]}.log"
+        return group.add(f"proc{n}", NodeProcess(module, list(args), log, env=env))
 
     try:
         yield start
     finally:
-        for p in reversed(procs):
-            p.stop(grace_s=3.0)
+        group.stop()

@@ -43,7 +43,6 @@ import json
 import os
 import re
 import shutil
-import signal
 import subprocess
 import sys
 
@@ -51,6 +50,7 @@ import pytest
 import yaml
 
 from agv_common.grid import GridMap
+from agv_fleet.processes import ChildProcess
 from formation_planner.maps import write_nav2_map
 
 from .helpers import REPO_ROOT, subprocess_env
@@ -149,15 +149,13 @@ def test_fleet_reaches_goal_over_lossy_udp(lossy_netns, tmp_path):
            "--out", str(out), "--timeout", "120", "--wall-timeout", str(WALL_TIMEOUT_S),
            "--domain-id", os.environ["ROS_DOMAIN_ID"], "--progress", "20"]
     log = tmp_path / "demo.log"
-    with open(log, "wb") as f:
-        proc = subprocess.Popen(cmd, stdout=f, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL, env=env,
-                                cwd=str(REPO_ROOT), start_new_session=True)
-        try:
-            rc = proc.wait(timeout=WALL_TIMEOUT_S + 40.0)
-        finally:
-            if proc.poll() is None:
-                os.killpg(proc.pid, signal.SIGKILL)
-                proc.wait(10.0)
+    proc = ChildProcess(cmd, env=env, cwd=REPO_ROOT, log_path=log).start()
+    try:
+        rc = proc.wait(WALL_TIMEOUT_S + 40.0)
+    finally:
+        if proc.poll() is None:
+            proc.kill(10.0)  # SIGKILL of its whole process group
+        proc.close()
     text = log.read_text(errors="replace")
     counts = _counters(lossy_netns)
     summary = json.loads((out / "summary.json").read_text()) if (out / "summary.json").exists() else {}

@@ -45,10 +45,13 @@ def prefix(tmp_path_factory):
     # build from a copy so that the build leaves nothing (build/, *.egg-info) in the repository
     shutil.copytree(REPO_ROOT, src, ignore=_IGNORE)
     pfx = tmp / "prefix"
+    # --ignore-installed: without it pip first uninstalls the same distribution from the running
+    # environment (the user's .venv), and the test suite must leave the user's install alone
     cmd = [sys.executable, "-m", "pip", "install", "--no-deps", "--no-compile", "--disable-pip-version-check",
-           "--timeout", "20", "--prefix", str(pfx), str(src)]
+           "--ignore-installed", "--timeout", "20", "--prefix", str(pfx), str(src)]
     if _have_build_backend():
         cmd.insert(5, "--no-build-isolation")  # no index needed at all
+    before = _installed_here()
     try:
         res = subprocess.run(cmd, capture_output=True, text=True, timeout=180)
     except subprocess.TimeoutExpired:
@@ -58,7 +61,16 @@ def prefix(tmp_path_factory):
         if "No matching distribution" in out or "build dependencies" in out:
             pytest.skip(f"pip cannot get the build backend here:\n{out[-1500:]}")
         pytest.fail(f"pip install failed:\n$ {' '.join(cmd)}\n{out[-4000:]}")
+    assert _installed_here() == before, "installing into the prefix changed the running environment's install"
     return pfx
+
+
+def _installed_here() -> str | None:
+    """Where the running environment has the project installed (its dist-info), or None."""
+    res = subprocess.run([sys.executable, "-m", "pip", "show", "-f", "agv-formation-fleet"], capture_output=True,
+                         text=True, timeout=60)
+    loc = [ln for ln in res.stdout.splitlines() if ln.startswith("Location:")]
+    return loc[0] if res.returncode == 0 and loc else None
 
 
 def _site_packages(pfx: pathlib.Path) -> str:

@@ -119,8 +119,7 @@ def naive_step(state: FleetState, cmd, cmd_age_s, grid: GridMap | None,
     other: list[int | None] = [None] * n
     revert = [False] * n
     if grid is not None:
-        res, (x0, y0) = grid.resolution, grid.origin
-        x1, y1 = x0 + grid.width * res, y0 + grid.height * res
+        res, (x0, x1, y0, y1) = grid.resolution, grid.extent
         for i in range(n):
             if state.stopped[i]:
                 continue

@@ -146,9 +146,7 @@ def _figures(runs: dict, out: pathlib.Path) -> list[pathlib.Path]:
             ax1.plot(np.arange(1, hist.shape[1] + 1), np.mean(hist, axis=0),
                      color=colours[name], label=f"{name} (mean of {hist.shape[0]} seeds)")
         if grid is not None:
-            ext = (grid.origin[0], grid.origin[0] + grid.width * grid.resolution,
-                   grid.origin[1], grid.origin[1] + grid.height * grid.resolution)
-            ax0.imshow(grid.occupied, origin="lower", cmap="Greys", extent=ext, alpha=0.8)
+            ax0.imshow(grid.occupied, origin="lower", cmap="Greys", extent=grid.extent, alpha=0.8)
         ax0.set_title(f"{label}: best path per planner")
         ax0.set_aspect("equal")
         ax0.legend(fontsize=7)

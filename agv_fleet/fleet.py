@@ -242,8 +242,7 @@ def _section(doc: Mapping, name: str, table: Mapping[str, Param]) -> dict:
 def _check_point(grid, xy, key: str, what: str) -> None:
     x, y = xy[0], xy[1]
     if not grid.contains_world(x, y):
-        x0, y0 = grid.origin
-        x1, y1 = x0 + grid.width * grid.resolution, y0 + grid.height * grid.resolution
+        x0, x1, y0, y1 = grid.extent
         raise _err(key, f"{what} ({x:g}, {y:g}) lies off the map [{x0:g}, {x1:g}) x [{y0:g}, {y1:g})")
     ix, iy = grid.world_to_cell(x, y)
     if grid.occupied[iy, ix]:

@@ -33,7 +33,7 @@ from formation_control.controller import ROLES, ControllerSettings
 from formation_control.graph import CommGraph
 from formation_control.unicycle import UnicycleGains
 from formation_planner.aco import AcoParams
-from formation_planner.planning import PLANNERS
+from formation_planner.planning import ACO_PLANNERS, PLANNERS
 
 __all__ = [
     "FORMATION",
@@ -52,7 +52,6 @@ _INT_MAX = 2**31 - 1
 #: Names an AGV may not have: the namespaces of the fleet's shared nodes and topics.
 RESERVED_NAMES = frozenset({"planner", "agv_sim", "map", "clock", "diagnostics"})
 _NAME_RE = re.compile(r"^[A-Za-z][A-Za-z0-9_]*$")
-_ACO_PLANNERS = ("aco", "aco-goal", "apf-aco", "geodesic-aco")
 
 
 def agv_name_problem(name: object) -> str:
@@ -141,7 +140,7 @@ def _planner_config(v: dict[str, Any]) -> PlannerConfig:
         raise ParamError("goal", f"must be [x, y] or [x, y, yaw], got {len(goal)} values")
     return PlannerConfig(map_yaml=v["map_yaml"], leader=v["leader"], planner=v["planner"], seed=v["seed"],
                          smooth=v["smooth"], inflation_radius=v["inflation_radius"],
-                         allow_unknown=v["allow_unknown"], aco=aco if v["planner"] in _ACO_PLANNERS else None,
+                         allow_unknown=v["allow_unknown"], aco=aco if v["planner"] in ACO_PLANNERS else None,
                          goal=goal)
 
 

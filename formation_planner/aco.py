@@ -40,10 +40,10 @@ Variants (:func:`run` ``name``):
     over that iteration's successful ants); ``tau`` clipped to
     ``[tau_min, tau_max]``; Eq. 18 adaptive volatility. When ``improve`` is
     on, the iteration's best few paths are shortened geometrically before
-    the update (see :func:`shorten_path`: cut to a later path cell that is an
-    allowed neighbour; replace a sub-path by a free octile run when
-    shorter). This looks only at the path's own cells and straight runs
-    between them; no search over the map is made.
+    the update (see :func:`formation_planner.geometry.shorten_path`: cut to
+    a later path cell that is an allowed neighbour; replace a sub-path by a
+    free octile run when shorter). This looks only at the path's own cells
+    and straight runs between them; no search over the map is made.
 ``"geodesic-aco"``
     apf-aco with ``h_j`` the exact geodesic distance to the goal
     (:func:`formation_planner.exact.distance_field`): an improvement beyond
@@ -52,7 +52,6 @@ Variants (:func:`run` ``name``):
 
 from __future__ import annotations
 
-import weakref
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -61,7 +60,9 @@ from scipy import ndimage
 from agv_common.errors import ErrorCode, ParameterError, PlanningError
 from agv_common.grid import MOVE_COST, MOVES, GridMap
 from formation_planner.apf import ApfParams, apf_plan, force_field
-from formation_planner.planning import CellPlan
+from formation_planner.cellplan import CellPlan
+from formation_planner.exact import distance_field
+from formation_planner.geometry import shorten_path
 
 __all__ = [
     "AcoParams",
@@ -72,7 +73,7 @@ __all__ = [
     "global_update_classical",
     "global_update_improved",
     "adapt_volatility",
-    "shorten_path",
+    "shorten_path",  # re-exported from formation_planner.geometry
     "run",
 ]
 
@@ -237,8 +238,6 @@ def heuristic_table(name: str, grid: GridMap, goal: int, params: AcoParams) -> n
         if name == "apf-aco":
             hj = _octile(grid, goal)
         else:
-            from formation_planner.exact import distance_field
-
             hj = np.asarray(distance_field(grid, goal), dtype=float)
         with np.errstate(divide="ignore"):
             eta = 1.0 / (d + hj[tgt])  # eta_ij of Eq. 19 (our choice, module doc)
@@ -326,125 +325,215 @@ def adapt_volatility(rho: float, stall: int, params: AcoParams) -> float:
     return max(params.gamma_rho * rho, params.rho_min) if rho >= params.rho_min else params.rho_min
 
 
-# ------------------------------------------------- geometric shortening
-_MOVE_INDEX = np.full((3, 3), -1, dtype=np.int64)
-for _k, (_dx, _dy) in enumerate(MOVES):
-    _MOVE_INDEX[_dx + 1, _dy + 1] = _k
-_RAYS: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-_SHORTEN_MAX_CELLS = 4000  # longer paths skip the octile step (its arrays are n^2)
-
-
-def ray_table(grid: GridMap) -> np.ndarray:
-    """Number of consecutive allowed moves from each cell in each of the 8
-    directions, shape (n_cells, 8) (cached per grid)."""
-    rays = _RAYS.get(grid)
-    if rays is not None:
-        return rays
-    table = grid.neighbour_table
-    valid = table >= 0
-    tgt = np.where(valid, table, 0)
-    cols = np.arange(8)[None, :]
-    rays = np.zeros(table.shape, dtype=np.int64)
-    for _ in range(max(grid.width, grid.height) + 1):
-        nxt = np.where(valid, 1 + rays[tgt, cols], 0)
-        if np.array_equal(nxt, rays):
-            break
-        rays = nxt
-    rays.setflags(write=False)
-    _RAYS[grid] = rays
-    return rays
-
-
-def _run_cells(grid: GridMap, a: int, b: int, diagonal_first: bool) -> np.ndarray:
-    """Cells after ``a`` of the octile run a -> b (assumed free)."""
-    w = grid.width
-    ax, ay, bx, by = a % w, a // w, b % w, b // w
-    dx, dy = bx - ax, by - ay
-    sx, sy = int(np.sign(dx)), int(np.sign(dy))
-    nd = min(abs(dx), abs(dy))
-    ns = max(abs(dx), abs(dy)) - nd
-    st = sy * w + sx
-    ss = sx if abs(dx) > abs(dy) else sy * w
-    if diagonal_first:
-        steps = [st] * nd + [ss] * ns
-    else:
-        steps = [ss] * ns + [st] * nd
-    return a + np.cumsum(np.asarray(steps, dtype=np.int64))
-
-
-def shorten_path(grid: GridMap, path) -> np.ndarray:
-    """Shorten a cell path using only its own cells and straight runs.
-
-    1. Cut: from each cell jump to the farthest later path cell that is an
-       allowed neighbour (removes detours and loops).
-    2. Octile runs: from each anchor, replace the sub-path to the farthest
-       later path cell whose obstacle-free octile run (diagonal-first or
-       straight-first, no corner cutting) is shorter than the sub-path.
-       Freeness is read in O(1) from :func:`ray_table`, for all pairs of
-       path cells at once.
-
-    Returns a valid path, never longer than the input.
-    """
-    p = np.asarray(path, dtype=np.int64)
-    if p.size < 3:
-        return p
-    table = grid.neighbour_table
-    # 1. neighbour cuts
-    pos = {int(c): i for i, c in enumerate(p)}
-    out = [int(p[0])]
-    i = 0
-    while i < p.size - 1:
-        j = max([pos.get(c, -1) for c in table[p[i]].tolist()] + [i + 1])
-        out.append(int(p[j]))
-        i = j
-    p = np.asarray(out, dtype=np.int64)
-    n = p.size
-    if n < 3 or n > _SHORTEN_MAX_CELLS:
-        return p
-    # 2. octile runs, all pairs (a, b) of path positions
-    w = grid.width
-    rays = ray_table(grid)
-    ix, iy = p % w, p // w
-    step = np.where((np.abs(np.diff(ix)) == 1) & (np.abs(np.diff(iy)) == 1), np.sqrt(2.0), 1.0)
-    cum = np.concatenate([[0.0], np.cumsum(step)])
-    dx = ix[None, :] - ix[:, None]
-    dy = iy[None, :] - iy[:, None]
-    adx, ady = np.abs(dx), np.abs(dy)
-    sx, sy = np.sign(dx), np.sign(dy)
-    nd = np.minimum(adx, ady)
-    ns = np.maximum(adx, ady) - nd
-    wide = adx > ady
-    kd = _MOVE_INDEX[sx + 1, sy + 1]
-    ks = np.where(wide, _MOVE_INDEX[sx + 1, 1], _MOVE_INDEX[1, sy + 1])
-    kd0, ks0 = np.maximum(kd, 0), np.maximum(ks, 0)
-    pa = np.broadcast_to(p[:, None], dx.shape)
-    st_d = sy * w + sx
-    st_s = np.where(wide, sx, sy * w)
-    corner_d = np.clip(pa + nd * st_d, 0, grid.n_cells - 1)
-    corner_s = np.clip(pa + ns * st_s, 0, grid.n_cells - 1)
-    d_ok_a = (nd == 0) | (rays[pa, kd0] >= nd)
-    s_ok_a = (ns == 0) | (rays[pa, ks0] >= ns)
-    ok_diag_first = d_ok_a & ((ns == 0) | (rays[corner_d, ks0] >= ns))
-    ok_straight_first = s_ok_a & ((nd == 0) | (rays[corner_s, kd0] >= nd))
-    gain = (cum[None, :] - cum[:, None]) - (ns + np.sqrt(2.0) * nd)
-    later = np.arange(n)[None, :] > np.arange(n)[:, None] + 1
-    valid = later & (gain > 1e-9) & (ok_diag_first | ok_straight_first)
-    far = n - 1 - np.argmax(valid[:, ::-1], axis=1)
-    has = valid.any(axis=1)
-    res = [p[:1]]
-    a = 0
-    while a < n - 1:
-        if has[a]:
-            b = int(far[a])
-            res.append(_run_cells(grid, int(p[a]), int(p[b]), bool(ok_diag_first[a, b])))
-            a = b
-        else:
-            res.append(p[a + 1 : a + 2])
-            a += 1
-    return np.concatenate(res)
-
-
 # ------------------------------------------------------------------ run
+# run() is split into named steps: _colony (set-up of the tables), _walk (one
+# iteration's ant walks, built from _roulette, _advance and _backtrack),
+# _update (one iteration's pheromone and best-path updates) and _converged
+# (the stopping rule). The random draws are those of the walk alone: one
+# rng.random(M) per step, in step order.
+@dataclass
+class _Colony:
+    """What one run keeps fixed (set up by :func:`_colony`), plus the pheromone
+    ``tau`` that the updates change in place."""
+
+    grid: GridMap
+    start: int
+    goal: int
+    params: AcoParams
+    improved: bool  # apf-aco / geodesic-aco: Eqs. 16-19 instead of 13-15
+    heur: np.ndarray  # heuristic factor per directed edge, shape (n_cells, 8)
+    tau: np.ndarray  # pheromone per directed edge, shape (n_cells, 8)
+    m: int  # ants per iteration
+    cap: int  # step cap per ant per iteration (moves plus backtracks)
+    depth: int  # stack depth: the longest loop-free path plus one
+    alpha: float
+    lam: float  # lambda of Eq. 16
+    tau0: float  # tau_0 of Eq. 16
+    ants: np.ndarray  # arange(m)
+
+
+def _colony(name: str, grid: GridMap, start: int, goal: int, params: AcoParams) -> _Colony:
+    """Set-up of a run: heuristic and initial pheromone tables and the sizes."""
+    improved = name in ("apf-aco", "geodesic-aco")
+    heur = heuristic_table(name, grid, goal, params)
+    tau = initial_pheromone(grid, start, goal, params, seeded=improved)
+    m = int(params.n_ants)
+    n_free = int(grid.free_flat.sum())
+    cap = int(params.max_steps) or 4 * n_free
+    return _Colony(grid=grid, start=start, goal=goal, params=params, improved=improved,
+                   heur=heur, tau=tau, m=m, cap=cap, depth=min(cap, n_free) + 1,
+                   alpha=float(params.alpha), lam=float(params.local_lambda), tau0=float(params.tau_0),
+                   ants=np.arange(m))
+
+
+@dataclass
+class _Walk:
+    """The ``M`` ants of one iteration, moving together (module doc).
+
+    Ant ``a``'s current path is ``stack[a, : sp[a] + 1]``; ``cost[a, j]`` is
+    the cost of the move onto ``stack[a, j]`` (taken back on a backtrack) and
+    ``length[a]`` their sum. ``visited`` is the tabu mask, flat (ant, cell).
+    """
+
+    stack: np.ndarray
+    cost: np.ndarray
+    sp: np.ndarray
+    visited: np.ndarray
+    cur: np.ndarray
+    active: np.ndarray
+    reached: np.ndarray
+    length: np.ndarray
+
+    @classmethod
+    def at_start(cls, col: _Colony) -> _Walk:
+        """All ants on the start cell, which is tabu for each of them."""
+        m, n_cells = col.m, col.grid.n_cells
+        stack = np.empty((m, col.depth), dtype=np.int64)
+        stack[:, 0] = col.start
+        visited = np.zeros(m * n_cells, dtype=bool)
+        visited[col.ants * n_cells + col.start] = True
+        return cls(stack=stack, cost=np.zeros((m, col.depth)), sp=np.zeros(m, dtype=np.int64),
+                   visited=visited, cur=np.full(m, col.start, dtype=np.int64),
+                   active=np.ones(m, dtype=bool), reached=np.zeros(m, dtype=bool), length=np.zeros(m))
+
+
+def _roulette(w: np.ndarray, r: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Roulette-wheel choice of a move per ant: transition probabilities of
+    Eqs. 12/19, ``w`` the numerators (0 on forbidden moves), ``r`` uniform
+    draws. Returns (ant has an allowed move, chosen column)."""
+    cum = np.cumsum(w, axis=1)
+    tot = cum[:, -1]
+    has = tot > 0
+    k = np.minimum((cum <= (r * tot)[:, None]).sum(axis=1), 7)
+    return has, k
+
+
+def _advance(col: _Colony, walk: _Walk, weight: np.ndarray, mv: np.ndarray, km: np.ndarray,
+             cm: np.ndarray, nxt: np.ndarray) -> None:
+    """Ants ``mv`` take move column ``km`` from cell ``cm`` to cell ``nxt``;
+    the improved variants apply the local update on each crossed edge."""
+    if col.improved:
+        local_update(col.tau, cm, km, col.lam, col.tau0)  # Eq. 16
+        t = col.tau[cm, km]
+        weight[cm, km] = (t if col.alpha == 1.0 else t**col.alpha) * col.heur[cm, km]
+    sp = walk.sp
+    sp[mv] += 1
+    walk.stack[mv, sp[mv]] = nxt
+    step_cost = MOVE_COST[km]
+    walk.cost[mv, sp[mv]] = step_cost
+    walk.length[mv] += step_cost
+    walk.cur[mv] = nxt
+    walk.visited[mv * col.grid.n_cells + nxt] = True
+    arrived = nxt == col.goal
+    if arrived.any():
+        done = mv[arrived]
+        walk.active[done] = False
+        walk.reached[done] = True
+
+
+def _backtrack(walk: _Walk, bt: np.ndarray) -> None:
+    """Ants ``bt`` have no allowed move: pop the dead end (it stays tabu); an
+    ant whose stack empties stops."""
+    sp = walk.sp
+    walk.length[bt] -= walk.cost[bt, sp[bt]]
+    sp[bt] -= 1
+    dead = sp[bt] < 0
+    walk.active[bt[dead]] = False
+    alive = bt[~dead]
+    walk.cur[alive] = walk.stack[alive, sp[alive]]
+
+
+def _walk(col: _Colony, rng: np.random.Generator) -> _Walk:
+    """One iteration's walk: every ant moves until it reaches the goal, its
+    stack empties or the step cap ``col.cap`` is spent."""
+    walk = _Walk.at_start(col)
+    table = col.grid.neighbour_table
+    n_cells = col.grid.n_cells
+    weight = (col.tau if col.alpha == 1.0 else col.tau**col.alpha) * col.heur  # numerators of Eqs. 12/19
+    for _ in range(col.cap):
+        idx = col.ants[walk.active]
+        if idx.size == 0:
+            break
+        r = rng.random(col.m)[idx]  # one draw per ant per step
+        c = walk.cur[idx]
+        nb = table[c]
+        has, k = _roulette(weight[c] * ~walk.visited[(idx * n_cells)[:, None] + nb], r)  # forbidden: weight 0
+        if has.all():
+            mv, km, cm, nxt = idx, k, c, nb[col.ants[: idx.size], k]
+        else:
+            mv, km, cm = idx[has], k[has], c[has]
+            nxt = nb[has, km]
+        if mv.size:
+            _advance(col, walk, weight, mv, km, cm, nxt)
+        if not has.all():
+            _backtrack(walk, idx[~has])
+    return walk
+
+
+@dataclass
+class _Search:
+    """What one run carries from iteration to iteration."""
+
+    rho: float  # current global evaporation (Eq. 18 adapts it)
+    best_len: float = np.inf
+    best_path: np.ndarray | None = None
+    best_iter: int = 0
+    stall: int = 0  # iterations without a better path
+    history: list[float] = field(default_factory=list)
+    cache: dict[bytes, np.ndarray] = field(default_factory=dict)  # shorten_path results by path bytes
+
+
+def _iteration_paths(col: _Colony, walk: _Walk, ok: np.ndarray,
+                     cache: dict[bytes, np.ndarray]) -> tuple[list[np.ndarray], np.ndarray]:
+    """Paths and lengths in cells of the ants ``ok`` that reached the goal; in
+    the improved variants the ``improve_top`` shortest are first shortened."""
+    params = col.params
+    paths = [walk.stack[a, : walk.sp[a] + 1] for a in ok]
+    lens = walk.length[ok].copy()
+    if col.improved and params.improve and params.improve_top > 0:
+        for j in np.argsort(lens, kind="stable")[: params.improve_top]:
+            key = paths[j].tobytes()
+            if key not in cache:
+                cache[key] = shorten_path(col.grid, paths[j])
+            paths[j] = cache[key]
+            lens[j] = col.grid.path_length_cells(paths[j])
+    return paths, lens
+
+
+def _update(col: _Colony, walk: _Walk, state: _Search, it: int) -> None:
+    """One iteration's updates after the walk: global pheromone update, best
+    path so far, adaptive volatility, history."""
+    params, tau = col.params, col.tau
+    ok = np.nonzero(walk.reached)[0]
+    if ok.size:
+        paths, lens = _iteration_paths(col, walk, ok, state.cache)
+        j_best = int(np.argmin(lens))
+        it_best, it_len = paths[j_best], float(lens[j_best])
+        if col.improved:  # Eq. 17, L_worst over the iteration's unshortened ant paths
+            global_update_improved(tau, col.grid, it_best, it_len, float(np.max(walk.length[ok])),
+                                   state.rho, params.epsilon, params.tau_min, params.tau_max)
+        else:  # Eqs. 14-15
+            global_update_classical(tau, col.grid, paths, lens, state.rho, params.q)
+        if it_len < state.best_len - 1e-9:
+            state.best_len, state.best_path, state.best_iter = it_len, it_best.copy(), it
+            state.stall = 0
+        else:
+            state.stall += 1
+    else:
+        if not col.improved:
+            tau *= 1.0 - state.rho  # Eq. 14 with no depositing ant
+        state.stall += 1
+    if col.improved:
+        state.rho = adapt_volatility(state.rho, state.stall, params)  # Eq. 18
+    state.history.append(float(state.best_len))
+
+
+def _converged(params: AcoParams, state: _Search) -> bool:
+    """The optional stopping rule: a path is known and ``stop_after``
+    iterations in a row did not improve it (never when ``stop_after`` is 0)."""
+    return bool(params.stop_after and state.best_path is not None and state.stall >= params.stop_after)
+
+
 def run(name: str, grid: GridMap, start: int, goal: int, *, params: AcoParams | None = None,
         rng: np.random.Generator | None = None) -> CellPlan:
     """Run one ACO variant from cell ``start`` to cell ``goal``.
@@ -480,118 +569,21 @@ def run(name: str, grid: GridMap, start: int, goal: int, *, params: AcoParams | 
     params = params or AcoParams()
     rng = rng if rng is not None else np.random.default_rng(0)
     start, goal = int(start), int(goal)
-    table = grid.neighbour_table
-    improved = name in ("apf-aco", "geodesic-aco")
-    heur = heuristic_table(name, grid, goal, params)
-    tau = initial_pheromone(grid, start, goal, params, seeded=improved)
+    col = _colony(name, grid, start, goal, params)
     if start == goal:
         return CellPlan(cells=np.array([start], dtype=np.int64), iterations=0,
                         best_iteration=0, history=[])
-
-    m = int(params.n_ants)
-    n_free = int(grid.free_flat.sum())
-    cap = int(params.max_steps) or 4 * n_free
-    depth = min(cap, n_free) + 1
-    alpha = float(params.alpha)
-    lam, tau0 = float(params.local_lambda), float(params.tau_0)
-    rho = float(params.rho)
-    ants = np.arange(m)
-    n_cells = grid.n_cells
-    best_len, best_path, best_iter = np.inf, None, 0
-    history: list[float] = []
-    stall = 0
-    cache: dict[bytes, np.ndarray] = {}
+    state = _Search(rho=float(params.rho))
     it = 0
     for it in range(1, int(params.n_iterations) + 1):
-        stack = np.empty((m, depth), dtype=np.int64)
-        cost = np.zeros((m, depth))
-        stack[:, 0] = start
-        sp = np.zeros(m, dtype=np.int64)
-        visited = np.zeros(m * n_cells, dtype=bool)  # tabu, flat (ant, cell)
-        visited[ants * n_cells + start] = True
-        cur = np.full(m, start, dtype=np.int64)
-        active = np.ones(m, dtype=bool)
-        reached = np.zeros(m, dtype=bool)
-        length = np.zeros(m)
-        weight = (tau if alpha == 1.0 else tau**alpha) * heur  # numerators of Eqs. 12/19
-        for _ in range(cap):
-            idx = ants[active]
-            if idx.size == 0:
-                break
-            r = rng.random(m)[idx]  # one draw per ant per step
-            c = cur[idx]
-            nb = table[c]
-            w = weight[c] * ~visited[(idx * n_cells)[:, None] + nb]  # forbidden: weight 0
-            cum = np.cumsum(w, axis=1)
-            tot = cum[:, -1]
-            has = tot > 0
-            k = np.minimum((cum <= (r * tot)[:, None]).sum(axis=1), 7)
-            if has.all():
-                mv, km, cm, nxt = idx, k, c, nb[ants[: idx.size], k]
-            else:
-                mv, km, cm = idx[has], k[has], c[has]
-                nxt = nb[has, km]
-            if mv.size:
-                if improved:
-                    local_update(tau, cm, km, lam, tau0)  # Eq. 16
-                    t = tau[cm, km]
-                    weight[cm, km] = (t if alpha == 1.0 else t**alpha) * heur[cm, km]
-                sp[mv] += 1
-                stack[mv, sp[mv]] = nxt
-                step_cost = MOVE_COST[km]
-                cost[mv, sp[mv]] = step_cost
-                length[mv] += step_cost
-                cur[mv] = nxt
-                visited[mv * n_cells + nxt] = True
-                arrived = nxt == goal
-                if arrived.any():
-                    done = mv[arrived]
-                    active[done] = False
-                    reached[done] = True
-            if not has.all():  # backtrack: pop the dead end, it stays tabu
-                bt = idx[~has]
-                length[bt] -= cost[bt, sp[bt]]
-                sp[bt] -= 1
-                dead = sp[bt] < 0
-                active[bt[dead]] = False
-                alive = bt[~dead]
-                cur[alive] = stack[alive, sp[alive]]
-        ok = np.nonzero(reached)[0]
-        if ok.size:
-            paths = [stack[a, : sp[a] + 1] for a in ok]
-            lens = length[ok].copy()
-            if improved and params.improve and params.improve_top > 0:
-                for j in np.argsort(lens, kind="stable")[: params.improve_top]:
-                    key = paths[j].tobytes()
-                    if key not in cache:
-                        cache[key] = shorten_path(grid, paths[j])
-                    paths[j] = cache[key]
-                    lens[j] = grid.path_length_cells(paths[j])
-            j_best = int(np.argmin(lens))
-            it_best, it_len = paths[j_best], float(lens[j_best])
-            if improved:
-                global_update_improved(tau, grid, it_best, it_len, float(np.max(length[ok])),
-                                       rho, params.epsilon, params.tau_min, params.tau_max)
-            else:
-                global_update_classical(tau, grid, paths, lens, rho, params.q)
-            if it_len < best_len - 1e-9:
-                best_len, best_path, best_iter = it_len, it_best.copy(), it
-                stall = 0
-            else:
-                stall += 1
-        else:
-            if not improved:
-                tau *= 1.0 - rho
-            stall += 1
-        if improved:
-            rho = adapt_volatility(rho, stall, params)  # Eq. 18
-        history.append(float(best_len))
-        if params.stop_after and best_path is not None and stall >= params.stop_after:
+        walk = _walk(col, rng)
+        _update(col, walk, state, it)
+        if _converged(params, state):
             break
-    if best_path is None:
+    if state.best_path is None:
         raise PlanningError(
             ErrorCode.NO_VALID_PATH,
-            f"{name}: no ant reached the goal in {it} iterations of {m} ants "
-            f"(step cap {cap})")
-    return CellPlan(cells=np.asarray(best_path, dtype=np.int64), iterations=it,
-                    best_iteration=best_iter, history=history)
+            f"{name}: no ant reached the goal in {it} iterations of {col.m} ants "
+            f"(step cap {col.cap})")
+    return CellPlan(cells=np.asarray(state.best_path, dtype=np.int64), iterations=it,
+                    best_iteration=state.best_iter, history=state.history)

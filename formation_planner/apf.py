@@ -48,7 +48,7 @@ import numpy as np
 
 from agv_common.errors import ErrorCode, ParameterError, PlanningError
 from agv_common.grid import MOVES, GridMap
-from formation_planner.planning import CellPlan
+from formation_planner.cellplan import CellPlan
 
 __all__ = [
     "ApfParams",

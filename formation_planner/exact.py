@@ -17,7 +17,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from agv_common.errors import ErrorCode, PlanningError
 from agv_common.grid import MOVE_COST, SQRT2, GridMap
-from formation_planner.planning import CellPlan
+from formation_planner.cellplan import CellPlan
 
 __all__ = ["astar", "distance_field", "dijkstra_path", "grid_graph"]
 

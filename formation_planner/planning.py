@@ -1,55 +1,81 @@
 """One entry point for every planner: world-coordinate queries in, a checked
 :class:`PlanResult` out, with Nav2's error codes.
 
-Each planner module provides a cell-level function with the signature::
+:data:`PLANNER_REGISTRY` maps each planner name to a cell-level function::
 
-    fn(grid: GridMap, start: int, goal: int, *, params, rng) -> CellPlan
+    fn(grid: GridMap, start: int, goal: int, params, rng) -> CellPlan
 
 that takes flat cell indices of a free start and goal and raises
 :class:`~agv_common.errors.PlanningError` with ``NO_VALID_PATH``
-when it finds no path. :func:`plan` does everything around it: checks the
-query (codes 203-206), times the call, optionally shortcuts the path and
-verifies that the result is collision-free before it is returned.
+when it finds no path (the planner modules return a
+:class:`~formation_planner.cellplan.CellPlan`). :func:`plan` does everything
+around it: checks the query (codes 203-206), times the call, optionally
+shortcuts the path and verifies that the result is collision-free before it
+is returned.
 """
 
 from __future__ import annotations
 
 import time
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
+from functools import partial
+from types import MappingProxyType
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from agv_common.errors import ErrorCode, PlanningError
 from agv_common.grid import GridMap
+from formation_planner import aco, apf, exact
+from formation_planner.cellplan import CellPlan, validate_cell_path
+from formation_planner.smoothing import shortcut
 
-__all__ = ["CellPlan", "PlanResult", "PLANNERS", "check_query", "plan", "validate_cell_path"]
+__all__ = [
+    "ACO_PLANNERS",
+    "CellPlan",
+    "CellPlanner",
+    "PLANNER_REGISTRY",
+    "PLANNERS",
+    "PlanResult",
+    "check_query",
+    "plan",
+    "validate_cell_path",
+]
+
+#: A cell-level planner as :func:`plan` calls it: ``fn(grid, start, goal, params, rng)``.
+CellPlanner = Callable[[GridMap, int, int, Any, np.random.Generator], CellPlan]
+
+
+def _run_astar(grid: GridMap, start: int, goal: int, params: Any, rng: np.random.Generator) -> CellPlan:
+    return exact.astar(grid, start, goal)
+
+
+def _run_apf(grid: GridMap, start: int, goal: int, params: Any, rng: np.random.Generator) -> CellPlan:
+    return apf.apf_plan(grid, start, goal, params=params or apf.ApfParams())
+
+
+def _run_aco(name: str, grid: GridMap, start: int, goal: int, params: Any, rng: np.random.Generator) -> CellPlan:
+    return aco.run(name, grid, start, goal, params=params, rng=rng)
+
+
+#: Planner name -> the function that runs it (read-only, in :data:`PLANNERS` order).
+PLANNER_REGISTRY: Mapping[str, CellPlanner] = MappingProxyType({
+    "apf-aco": partial(_run_aco, "apf-aco"),  # paper section 3, Eqs. 16-19
+    "aco": partial(_run_aco, "aco"),  # classical, Eqs. 12-15 with Eq. 13 read literally
+    "aco-goal": partial(_run_aco, "aco-goal"),
+    "apf": _run_apf,  # paper section 2, Eqs. 1-11
+    "astar": _run_astar,
+    "geodesic-aco": partial(_run_aco, "geodesic-aco"),
+})
 
 #: Names accepted by :func:`plan` (and ``agv-fleet plan --planner``).
-PLANNERS = ("apf-aco", "aco", "aco-goal", "apf", "astar", "geodesic-aco")
+PLANNERS = tuple(PLANNER_REGISTRY)
 
-
-@dataclass
-class CellPlan:
-    """What a cell-level planner returns.
-
-    Attributes
-    ----------
-    cells : numpy.ndarray of int64
-        Flat cell indices from start to goal inclusive; consecutive cells are
-        8-neighbours with no corner cut.
-    iterations : int
-        Iterations run (0 for a deterministic planner).
-    best_iteration : int
-        1-based iteration at which the final best path was first found
-        (0 for a deterministic planner).
-    history : list of float
-        Best path length in cells after each iteration.
-    """
-
-    cells: np.ndarray
-    iterations: int = 0
-    best_iteration: int = 0
-    history: list[float] = field(default_factory=list)
+#: Planners whose ``params`` is an :class:`~formation_planner.aco.AcoParams`
+#: (``apf`` takes an :class:`~formation_planner.apf.ApfParams`, ``astar`` none).
+ACO_PLANNERS = aco.VARIANTS
 
 
 @dataclass
@@ -100,7 +126,7 @@ class PlanResult:
         }
 
 
-def check_query(grid: GridMap, start_xy, goal_xy) -> tuple[int, int]:
+def check_query(grid: GridMap, start_xy: ArrayLike, goal_xy: ArrayLike) -> tuple[int, int]:
     """Flat cell indices of a start and goal in world metres.
 
     Raises
@@ -119,8 +145,7 @@ def check_query(grid: GridMap, start_xy, goal_xy) -> tuple[int, int]:
         if not (np.isfinite(x) and np.isfinite(y)):
             raise PlanningError(off, f"{name} ({x}, {y}) is not a finite point")
         if not grid.contains_world(x, y):
-            x0, y0 = grid.origin
-            x1, y1 = x0 + grid.width * grid.resolution, y0 + grid.height * grid.resolution
+            x0, x1, y0, y1 = grid.extent
             raise PlanningError(
                 off, f"{name} ({x:g}, {y:g}) lies outside the map [{x0:g}, {x1:g}) x [{y0:g}, {y1:g})"
             )
@@ -131,49 +156,22 @@ def check_query(grid: GridMap, start_xy, goal_xy) -> tuple[int, int]:
     return out[0], out[1]
 
 
-def validate_cell_path(grid: GridMap, cells, start: int, goal: int) -> None:
-    """Raise ``AssertionError``-free :class:`PlanningError` (UNKNOWN) unless
-    ``cells`` runs from ``start`` to ``goal`` through free cells by allowed
-    8-connected moves (no corner cutting). A planner bug must never reach a
-    robot as a path."""
-    cells = np.asarray(cells, dtype=np.int64)
-    if cells.size == 0 or cells[0] != start or cells[-1] != goal:
-        raise PlanningError(ErrorCode.UNKNOWN, "planner returned a path that does not join start and goal")
-    if cells.size > 1:
-        table = grid.neighbour_table
-        ok = (table[cells[:-1]] == cells[1:, None]).any(axis=1)
-        if not ok.all():
-            k = int(np.argmin(ok))
-            raise PlanningError(
-                ErrorCode.UNKNOWN,
-                f"planner returned an invalid move at step {k} ({cells[k]} -> {cells[k + 1]})",
-            )
-
-
-def _run_cell_planner(name: str, grid: GridMap, start: int, goal: int, params, rng) -> CellPlan:
-    # Imported lazily so that a user of one planner does not pay for the others.
-    if name == "astar":
-        from formation_planner.exact import astar
-
-        return astar(grid, start, goal)
-    if name == "apf":
-        from formation_planner.apf import ApfParams, apf_plan
-
-        return apf_plan(grid, start, goal, params=params or ApfParams())
-    if name in ("aco", "aco-goal", "apf-aco", "geodesic-aco"):
-        from formation_planner import aco
-
-        return aco.run(name, grid, start, goal, params=params, rng=rng)
-    raise PlanningError(ErrorCode.INVALID_PLANNER, f"unknown planner {name!r}; choose one of {', '.join(PLANNERS)}")
+def _run_cell_planner(name: str, grid: GridMap, start: int, goal: int, params: Any,
+                      rng: np.random.Generator) -> CellPlan:
+    runner = PLANNER_REGISTRY.get(name)
+    if runner is None:
+        raise PlanningError(ErrorCode.INVALID_PLANNER,
+                            f"unknown planner {name!r}; choose one of {', '.join(PLANNERS)}")
+    return runner(grid, start, goal, params, rng)
 
 
 def plan(
     grid: GridMap,
-    start_xy,
-    goal_xy,
+    start_xy: ArrayLike,
+    goal_xy: ArrayLike,
     planner: str = "apf-aco",
     *,
-    params=None,
+    params: Any = None,
     seed: int | None = 0,
     rng: np.random.Generator | None = None,
     smooth: bool = False,
@@ -217,8 +215,6 @@ def plan(
         grid_len = grid.path_length_cells(cp.cells) * grid.resolution
         length = grid_len
         if smooth:
-            from formation_planner.smoothing import shortcut
-
             pts = shortcut(grid, pts)
             length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T))) if len(pts) > 1 else 0.0
         return PlanResult(

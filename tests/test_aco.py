@@ -7,6 +7,7 @@ from agv_common.errors import ErrorCode, ParameterError, PlanningError
 from agv_common.grid import SQRT2, GridMap
 from formation_planner import aco
 from formation_planner.exact import astar
+from formation_planner.geometry import shorten_path
 from formation_planner.maps import load_map, package_map
 from formation_planner.planning import plan, validate_cell_path
 
@@ -126,7 +127,7 @@ def test_shorten_path_never_longer():
     grid = _grid(COMPLEX)
     rng = np.random.default_rng(0)
     cp = aco.run("aco", grid, 0, 99, params=aco.AcoParams(n_iterations=1), rng=rng)
-    short = aco.shorten_path(grid, cp.cells)
+    short = shorten_path(grid, cp.cells)
     validate_cell_path(grid, short, 0, 99)
     assert grid.path_length_cells(short) <= grid.path_length_cells(cp.cells) + 1e-12
 

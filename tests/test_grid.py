@@ -1,4 +1,4 @@
-"""Tests of the lead's GridMap core (formation_planner/grid.py)."""
+"""Tests of the lead's GridMap core (agv_common/grid.py)."""
 
 import numpy as np
 import pytest
@@ -31,6 +31,17 @@ def test_index_unravel_and_cells_to_world():
     ix, iy = g.unravel(idx)
     assert (int(ix), int(iy)) == (3, 2)
     np.testing.assert_allclose(g.cells_to_world([0, idx]), [[2.0, 2.0], [8.0, 6.0]])
+
+
+def test_extent_is_left_right_bottom_top_in_metres():
+    # 11 columns x 7 rows of 0.25 m from (-1.5, 2.0): x spans 2.75 m, y 1.75 m
+    g = GridMap(np.zeros((7, 11), bool), resolution=0.25, origin=(-1.5, 2.0))
+    assert g.extent == (-1.5, 1.25, 2.0, 3.75)
+    assert all(isinstance(v, float) for v in g.extent)
+    x0, x1, y0, y1 = g.extent
+    assert g.contains_world(x0, y0) and g.contains_world(x1 - 1e-9, y1 - 1e-9)
+    assert not g.contains_world(x1, y0) and not g.contains_world(x0, y1)
+    assert GridMap(np.zeros((2, 3), bool)).extent == (0.0, 3.0, 0.0, 2.0)
 
 
 def test_neighbour_table_forbids_corner_cutting():

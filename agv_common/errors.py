@@ -7,6 +7,7 @@ operator who knows Nav2 reads them without a table. Every error is a
 
 from __future__ import annotations
 
+import math
 from enum import IntEnum
 
 __all__ = [
@@ -14,6 +15,7 @@ __all__ = [
     "MapError",
     "PlanningError",
     "ParameterError",
+    "check_finite",
 ]
 
 
@@ -60,3 +62,11 @@ class PlanningError(ValueError):
     def name(self) -> str:
         """Nav2 name of the error code, e.g. ``"GOAL_OCCUPIED"``."""
         return self.code.name
+
+
+def check_finite(name: str, value: float, error: type[ValueError] = ParameterError) -> float:
+    """``float(value)``, or ``error`` naming ``name`` when it is not finite."""
+    v = float(value)
+    if not math.isfinite(v):
+        raise error(f"{name} must be finite, got {value!r}")
+    return v

@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike
 
-from agv_common.errors import ParameterError
+from agv_common.errors import ParameterError, check_finite
 
 __all__ = ["AgvLimits", "LimitError", "apply_limits"]
 
@@ -27,10 +27,7 @@ class LimitError(ParameterError):
 
 
 def _finite(name: str, value: float) -> float:
-    v = float(value)
-    if not np.isfinite(v):
-        raise LimitError(f"{name} must be finite, got {value!r}")
-    return v
+    return check_finite(name, value, LimitError)
 
 
 @dataclass(frozen=True)

@@ -2,9 +2,7 @@
 
 from __future__ import annotations
 
-import numpy as np
-
-from agv_common.errors import ParameterError
+from agv_common.errors import ParameterError, check_finite
 
 __all__ = ["SimParameterError", "finite"]
 
@@ -15,7 +13,4 @@ class SimParameterError(ParameterError):
 
 def finite(name: str, value: float) -> float:
     """``float(value)``, or :class:`SimParameterError` naming ``name`` if it is not finite."""
-    v = float(value)
-    if not np.isfinite(v):
-        raise SimParameterError(f"{name} must be finite, got {value!r}")
-    return v
+    return check_finite(name, value, SimParameterError)

@@ -12,12 +12,14 @@ sim-time timeout, stops everything and writes to ``--out``:
 * ``formation_error.png``: each follower's formation error over time.
 
 Formation error of a follower at a step: the distance between its position
-and its desired slot around the leader's *actual* pose, ``|x_i - (x_L +
-R(yaw_L) p_i)|`` (:func:`formation_control.consensus.formation_error`).
+and its slot position for the leader's actual pose, as the followers aim at
+it (:data:`ERROR_DEFINITION`); its oscillation figure in
+:mod:`formation_control.metrics`.
 
-Arrival: the leader within ``xy_goal_tolerance`` of its goal, every follower
-within the same tolerance of its slot, every AGV stopped (``|v| < 0.02`` m/s,
-``|omega| < 0.05`` rad/s). Exit status 0 only if the formation arrived with no
+Arrival: :func:`formation_control.arrival.formation_arrived` (the leader
+within ``xy_goal_tolerance`` of its goal, every follower within the same
+tolerance of its slot, every AGV stopped), the rule the leader's node and
+every benchmark use. Exit status 0 only if the formation arrived with no
 collision; 1 otherwise; 2 for a bad fleet file.
 """
 
@@ -33,22 +35,24 @@ import time
 
 import numpy as np
 
-__all__ = ["main", "run_demo", "SUMMARY_KEYS", "DEFAULT_FLEET"]
+__all__ = ["main", "run_demo", "SUMMARY_KEYS", "DEFAULT_FLEET", "ERROR_DEFINITION"]
 
 #: The shipped fleet file of the paper's AGV case.
 DEFAULT_FLEET = pathlib.Path(__file__).resolve().parent / "fleets" / "warehouse.yaml"
 
 #: What each key of summary.json means.
 SUMMARY_KEYS = {
-    "goal_reached": "leader at its goal and every follower in its slot (within xy_goal_tolerance), all stopped",
+    "goal_reached": "formation_control.arrival.formation_arrived: leader at its goal and every follower at its slot "
+                    "(within xy_goal_tolerance), all stopped",
     "collisions": "collisions reported by the simulator on /diagnostics",
     "planner": "planner name reported by the planner node",
     "path_length_m": "length of the published /leader_path",
     "planning_time_s": "planner's own time for the plan (from its /diagnostics)",
-    "formation_rms_error_m": "RMS over followers and steps of |x_i - (x_L + R(yaw_L) p_i)|",
+    "formation_rms_error_m": "RMS over followers and steps of |x_i - D_i| (see error_definition)",
     "formation_max_error_m": "max over followers and steps of the same error",
     "formation_rms_error_after_10s_m": "the same RMS, steps after t = 10 s (start transient excluded)",
     "formation_final_error_m": "each follower's error at the last step",
+    "formation_oscillation_m": "the error's part above 0.3 Hz, as a peak-to-peak amplitude (formation_control.metrics)",
     "sim_time_s": "sim time at the end",
     "path_received_sim_s": "sim time when the path reached the monitor (the leader holds until then)",
     "time_to_goal_after_path_s": "the leader's arrival time minus path_received_sim_s",
@@ -63,7 +67,11 @@ SUMMARY_KEYS = {
     "error_definition": "text of the formation error definition",
 }
 
-STOP_V, STOP_OMEGA = 0.02, 0.05
+#: The formation error the demo reports (the offline runner and the bench use the same).
+ERROR_DEFINITION = ("for each follower i: |x_i - D_i|, D_i its slot position for the leader's actual pose as the "
+                    "followers aim at it (formation_control.arrival.desired_positions: along the leader's path with "
+                    "control.frame 'path', turned with the leader's yaw with 'leader'); RMS/max over followers and "
+                    "monitor steps")
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -97,6 +105,9 @@ class _Monitor:
         deep = QoSProfile(depth=500, reliability=ReliabilityPolicy.RELIABLE)
 
         self.node = node
+        self.fleet = fleet
+        self.frame = self.shape = None
+        self.mode = "path"
         self.names = fleet.names
         self.n = len(self.names)
         self.leader = self.names.index(fleet.leader.name)
@@ -147,12 +158,15 @@ class _Monitor:
         return cb
 
     def _on_path(self, msg) -> None:
-        from agv_ros.conversions import MessageError, path_to_array
+        from agv_fleet.offline import reference_frame
+        from agv_ros.conversions import MessageError, path_start_yaw, path_to_array
 
         try:
             self.path = path_to_array(msg)
+            start_yaw = path_start_yaw(msg)
         except MessageError:
             return
+        self.frame, self.shape, self.mode = reference_frame(self.fleet, self.path, start_yaw)
         if self.path_t is None:
             self.path_t = self.t_rows[-1] if self.t_rows else 0.0
 
@@ -166,18 +180,29 @@ class _Monitor:
                 self.path_length = float(vals["length_m"]) if "length_m" in vals else None
                 self.planning_time = float(vals["time_s"]) if "time_s" in vals else None
 
-    def errors(self, row: np.ndarray) -> np.ndarray:
-        from formation_control.consensus import formation_error
+    def desired(self, row: np.ndarray) -> np.ndarray:
+        """Every AGV's slot position (n, 2) for the leader's pose in ``row``, as
+        the followers aim at it (the leader's own position before a path)."""
+        from formation_control.arrival import desired_positions
 
-        e = formation_error(row[self.leader, :3], row[:, :2], self.slots)
-        return np.hypot(e[:, 0], e[:, 1])
+        if self.frame is None:
+            return np.repeat(row[self.leader:self.leader + 1, :2], self.n, axis=0)
+        return desired_positions(self.frame, self.shape, row[self.leader, :3], self.mode)
+
+    def errors(self, row: np.ndarray) -> np.ndarray:
+        from formation_control.arrival import slot_errors
+
+        e = slot_errors(row[:, :2], self.desired(row))
+        e[self.leader] = 0.0
+        return e
 
     def _check_arrival(self, t: float) -> None:
+        from formation_control.arrival import leader_arrived
+
         row = self.rows[-1]
         err = self.errors(row)
-        dist = float(np.hypot(*(row[self.leader, :2] - self.goal)))
         lead = self.names[self.leader]
-        if self.arrival[lead] is None and dist <= self.tol:
+        if self.arrival[lead] is None and leader_arrived(row[self.leader, :2], self.goal, self.tol):
             self.arrival[lead] = t
         if self.arrival[lead] is not None:
             for i, name in enumerate(self.names):
@@ -186,30 +211,24 @@ class _Monitor:
 
     def status(self) -> tuple[float, float, float, bool]:
         """(sim time, leader distance to goal, max follower error, arrived)."""
+        from formation_control.arrival import formation_arrived
+
         if not self.rows:
             return 0.0, math.nan, math.nan, False
         row = self.rows[-1]
+        desired = self.desired(row)
         err = self.errors(row)
-        err[self.leader] = 0.0
         dist = float(np.hypot(*(row[self.leader, :2] - self.goal)))
-        stopped = bool(np.all(np.abs(row[:, 3]) < STOP_V) and np.all(np.abs(row[:, 4]) < STOP_OMEGA))
-        arrived = dist <= self.tol and bool(np.all(err <= self.tol)) and stopped
+        arrived = formation_arrived(row[:, :2], row[:, 3:], desired, self.leader, self.goal, self.tol)
         return self.t_rows[-1], dist, float(err.max()), arrived
 
 
 def _clearances(grid, traj: np.ndarray, radius: float) -> tuple[float, float]:
-    """(min disc-to-occupied-cell distance, min AGV centre distance) over a
-    trajectory array (steps, n, 2)."""
-    xy = traj.reshape(-1, 2)
-    occ = np.argwhere(grid.occupied)
-    wall = math.inf
-    if occ.size:
-        res = grid.resolution
-        lo = grid.origin + occ[:, ::-1] * res
-        for chunk in np.array_split(xy, max(1, xy.shape[0] // 2000)):
-            dx = np.maximum(np.maximum(lo[None, :, 0] - chunk[:, None, 0], chunk[:, None, 0] - lo[None, :, 0] - res), 0)
-            dy = np.maximum(np.maximum(lo[None, :, 1] - chunk[:, None, 1], chunk[:, None, 1] - lo[None, :, 1] - res), 0)
-            wall = min(wall, float(np.sqrt(dx * dx + dy * dy).min()) - radius)
+    """(min disc-to-obstacle-or-map-edge distance, min AGV centre distance)
+    over a trajectory array (steps, n, 2)."""
+    from agv_common.clearance import clearance
+
+    wall = float(np.min(clearance(grid, traj.reshape(-1, 2)))) - radius
     n = traj.shape[1]
     agv = math.inf
     for i in range(n):
@@ -258,7 +277,7 @@ def _plots(out: pathlib.Path, grid, mon: _Monitor, times: np.ndarray, traj: np.n
     ax.axhline(mon.tol, color="k", ls=":", lw=0.8, label="arrival tolerance")
     ax.set_xlabel("sim time (s)")
     ax.set_ylabel("formation error (m)")
-    ax.set_title("Follower distance to its slot around the leader")
+    ax.set_title("Follower distance to its slot (as the followers aim at it)")
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
@@ -318,6 +337,7 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
     from agv_fleet.fleet import load_fleet, node_commands
     from agv_fleet.processes import child_env, claim_domain_id
     from agv_ros.runtime import shutdown_executor
+    from formation_control.metrics import error_figures
     from formation_planner.maps import load_map
 
     wall0 = time.monotonic()
@@ -377,7 +397,10 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
 
     times = np.array(mon.t_rows)
     rows = np.array(mon.rows).reshape(-1, mon.n, 5)
-    err = np.array([mon.errors(r) for r in rows]).reshape(-1, mon.n)
+    desired = np.array([mon.desired(r) for r in rows]).reshape(-1, mon.n, 2)
+    err = np.hypot(*(rows[:, :, :2] - desired).transpose(2, 0, 1)) if len(rows) else np.zeros((0, mon.n))
+    err[:, mon.leader] = 0.0
+    figures = error_figures(times, rows[:, :, :2], desired, mon.leader)
     foll = [i for i in range(mon.n) if i != mon.leader]
     ef = err[:, foll]
     late = ef[times > 10.0] if len(times) else ef
@@ -407,6 +430,7 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
         "formation_rms_error_m": r6(float(np.sqrt(np.mean(ef ** 2)))) if ef.size else None,
         "formation_max_error_m": r6(float(ef.max())) if ef.size else None,
         "formation_rms_error_after_10s_m": r6(float(np.sqrt(np.mean(late ** 2)))) if late.size else None,
+        "formation_oscillation_m": r6(figures["oscillation_m"]),
         "formation_final_error_m": {mon.names[i]: r6(float(err[-1, i])) for i in foll} if len(err) else {},
         "sim_time_s": r6(t_end),
         # lock-step runs faster than real time, so the leader's wait for its
@@ -425,8 +449,7 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
         "min_agv_distance_m": r6(agv_c),
         "fleet": str(fleet_path),
         "domain_id": domain_id,
-        "error_definition": "for each follower i: |x_i - (x_leader + R(yaw_leader) slot_i)|, slot_i in the "
-                            "leader's body frame; RMS/max over followers and monitor steps",
+        "error_definition": ERROR_DEFINITION,
         "keys": SUMMARY_KEYS,
     }
     (out / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")

@@ -59,7 +59,9 @@ from agv_sim.collisions import collision_map_for
 from agv_sim.errors import SimParameterError
 from agv_sim.kinematics import SimConfig, make_state
 from formation_control.graph import CommGraph, GraphError
+from formation_control.shape import footprint_radius
 from formation_planner.maps import load_map, resolve_map
+from formation_planner.planning import escape_cells
 
 __all__ = [
     "AgvSpec",
@@ -72,6 +74,7 @@ __all__ = [
     "load_fleet",
     "parse_fleet",
     "planner_parameters",
+    "clearances",
     "formation_parameters",
     "sim_parameters",
     "node_commands",
@@ -344,19 +347,33 @@ def _check_starts_and_slots(agvs: list[AgvSpec], radius: float, sim_grid) -> Non
         if a.slot in slots:
             raise _err(f"agvs[{i}].slot", f"{a.name} has the same slot as {slots[a.slot]}")
         slots[a.slot] = a.name
+    # every slot around the leader's start pose must be free: the formation forms there
+    lead = next(a for a in agvs if a.role == "leader")
+    x0, y0, th = lead.start
+    c, s = math.cos(th), math.sin(th)
+    at = [(x0 + c * a.slot[0] - s * a.slot[1], y0 + s * a.slot[0] + c * a.slot[1], th) for a in agvs]
+    try:
+        make_state(at, check=collision_map_for(sim_grid, radius), cfg=SimConfig(radius_m=radius))
+    except SimParameterError as exc:
+        m = re.search(r"AGVs? (\d+)", str(exc))
+        i = int(m.group(1)) if m else 0
+        raise _err(f"agvs[{i}].slot", f"{agvs[i].name}'s slot around the leader's start pose, at "
+                   f"({at[i][0]:.2f}, {at[i][1]:.2f}), is not free for its disc: the formation forms there "
+                   f"before it moves; move the leader's start or change the slot") from None
 
 
 def _check_inflated(grid, lead: AgvSpec, i_lead: int, inflation: float) -> None:
-    """The planner plans on the inflated grid: catch 205/206 before starting."""
+    """The planner plans on the grid cleared by its smallest inflation: catch
+    205/206 before starting (a start or goal inside the inflation is fine
+    when the planner can leave or enter it, :func:`escape_cells`)."""
     if inflation <= 0.0:
         return
-    inflated = grid.inflate(inflation)
+    cleared = grid.clear_of(inflation)
     for what, xy in (("start", lead.start), ("goal", lead.goal)):
-        try:
-            _check_point(inflated, xy, f"agvs[{i_lead}].{what}", what)
-        except FleetError as exc:
-            raise FleetError(f"{exc} once obstacles are inflated by planner.inflation_radius "
-                             f"= {inflation:g} m") from None
+        if escape_cells(grid, cleared, xy, inflation + grid.resolution) is None:
+            raise _err(f"agvs[{i_lead}].{what}", f"{what} ({xy[0]:g}, {xy[1]:g}) has no free cell within "
+                       f"{inflation + grid.resolution:g} m that keeps the planner's smallest clearance "
+                       f"{inflation:g} m (AGV radius + margin, or planner.min_inflation_radius)")
 
 
 def _graph(raw, names: list[str], seen: Mapping[str, int], leader: str) -> dict[str, tuple[str, ...]]:
@@ -445,12 +462,11 @@ def parse_fleet(doc, base_dir=None, source: str = "") -> Fleet:
     grid = loaded.grid(allow_unknown=bool(planner.get("allow_unknown", PLANNER["allow_unknown"].default)))
     agvs, seen, i_lead = _agvs(doc["agvs"], grid)
     _check_starts_and_slots(agvs, float(sim.get("radius", SIM["radius"].default)), loaded.grid())
-    _check_inflated(grid, agvs[i_lead], i_lead,
-                    float(planner.get("inflation_radius", PLANNER["inflation_radius"].default)))
     names = [a.name for a in agvs]
     graph = _graph(doc.get("graph"), names, seen, agvs[i_lead].name)
     fleet = Fleet(map_yaml=str(map_path), agvs=tuple(agvs), graph=graph, planner=planner,
                   control=control, sim=sim, source=source)
+    _check_inflated(grid, agvs[i_lead], i_lead, min(clearances(fleet)))
     _check_nodes(fleet, i_lead)
     return fleet
 
@@ -481,11 +497,36 @@ def load_fleet(path) -> Fleet:
 
 
 # ------------------------------------------------------ node parameters
+def clearances(fleet: Fleet) -> tuple[float, float]:
+    """The planner's inflations for this fleet, unless the fleet file sets
+    them: ``(inflation_radius, min_inflation_radius)``.
+
+    * preferred: the formation's footprint, farthest slot + AGV radius
+      (``sim.radius``) + ``control.margin``
+      (:func:`formation_control.shape.footprint_radius`): on such a path the
+      user's formation fits at every heading;
+    * fallback: AGV radius + margin, what a column on the path needs; where
+      the planner had to use less than the footprint the formation contracts
+      (:mod:`formation_control.pathframe`).
+    """
+    radius = float(fleet.sim.get("radius", SIM["radius"].default))
+    margin = float(fleet.control.get("margin", FORMATION["margin"].default))
+    preferred = footprint_radius([a.slot for a in fleet.agvs], radius, margin)
+    inflation = float(fleet.planner.get("inflation_radius", preferred))
+    fallback = float(fleet.planner.get("min_inflation_radius", min(radius + margin, inflation)))
+    return inflation, fallback
+
+
 def planner_parameters(fleet: Fleet) -> dict[str, object]:
-    """Parameters of the planner node (``/planner``)."""
+    """Parameters of the planner node (``/planner``); the inflations from
+    :func:`clearances` unless the fleet file sets them."""
     lead = fleet.leader
+    inflation, fallback = clearances(fleet)
     params: dict[str, object] = {"map_yaml": fleet.map_yaml, "leader": lead.name,
-                                 "goal": [float(v) for v in (lead.goal or ())]}
+                                 "goal": [float(v) for v in (lead.goal or ())],
+                                 "inflation_radius": inflation}
+    if "min_inflation_radius" in PLANNER:
+        params["min_inflation_radius"] = fallback
     params.update(fleet.planner)
     return params
 
@@ -503,6 +544,8 @@ def formation_parameters(fleet: Fleet, name: str) -> dict[str, object]:
         "slots": slots,
         "leader": fleet.leader.name,
         "path_topic": "/leader_path",
+        "map_yaml": fleet.map_yaml,
+        "radius": float(fleet.sim.get("radius", SIM["radius"].default)),
     }
     params.update(fleet.control)
     return params

@@ -28,6 +28,7 @@ __all__ = [
     "clock_msg",
     "yaw_to_quaternion",
     "quaternion_to_yaw",
+    "path_start_yaw",
     "pose_stamped_to_xy_yaw",
     "path_to_array",
     "array_to_path",
@@ -127,9 +128,24 @@ def path_to_array(msg: Path, frame_id: str | None = "map") -> np.ndarray:
     return pts
 
 
-def array_to_path(points, stamp: Time, frame_id: str = "map") -> Path:
-    """nav_msgs/Path through world points (k, 2); each pose faces the next
-    point (the last keeps the previous heading)."""
+def path_start_yaw(msg: Path) -> float:
+    """The yaw of a path's first pose (the leader's yaw when it was planned)."""
+    if not msg.poses:
+        raise MessageError("path is empty")
+    return quaternion_to_yaw(msg.poses[0].pose.orientation)
+
+
+def array_to_path(points, stamp: Time, frame_id: str = "map", *, end_yaw: float | None = None,
+                  start_yaw: float | None = None) -> Path:
+    """nav_msgs/Path through world points (k, 2).
+
+    Each pose faces along the segment it starts (towards the next point).
+    The last pose has ``end_yaw`` when given (a goal's orientation), else
+    the last segment's heading (0 for a one-point path). The first pose has
+    ``start_yaw`` when given: the robot's yaw when the path was planned (as a
+    Nav2 path starts at the robot's pose; the formation nodes read it with
+    :func:`path_start_yaw`).
+    """
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     header = Header(stamp=stamp, frame_id=frame_id)
     msg = Path(header=header)
@@ -137,7 +153,10 @@ def array_to_path(points, stamp: Time, frame_id: str = "map") -> Path:
         return msg
     d = np.diff(pts, axis=0)
     yaw = np.arctan2(d[:, 1], d[:, 0]) if len(d) else np.zeros(0)
-    yaw = np.append(yaw, yaw[-1] if len(yaw) else 0.0)
+    last = float(end_yaw) if end_yaw is not None else (yaw[-1] if len(yaw) else 0.0)
+    yaw = np.append(yaw, last)
+    if start_yaw is not None and len(yaw) > 1:
+        yaw[0] = float(start_yaw)
     msg.poses = [
         PoseStamped(header=header, pose=_pose(x, y, a)) for (x, y), a in zip(pts, yaw, strict=True)
     ]

@@ -66,6 +66,7 @@ from agv_ros.conversions import (
     diagnostic_array,
     formation_markers,
     odometry_to_arrays,
+    path_start_yaw,
     path_to_array,
     sec_to_time,
     twist_msg,
@@ -214,7 +215,7 @@ class FormationNode(Node):
                 self._odom_dispatch.register(f"/{n}/odom", self, j)
             self._nb_subs = []
         self._cmd_msg = twist_msg(0.0, 0.0)  # filled in place for every answer (no per-step allocation)
-        if self.role == "leader":
+        if self.role == "leader" or s.frame == "path":  # path-frame followers lay their slots along it
             self.create_subscription(Path, self.path_topic, self._on_path, LATCHED)
         self._markers_pub = self.create_publisher(MarkerArray, "formation_markers", 1)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STATUS)
@@ -293,13 +294,17 @@ class FormationNode(Node):
     def _on_path(self, msg: Path) -> None:
         try:
             pts = path_to_array(msg)
+            start_yaw = path_start_yaw(msg)
         except MessageError as exc:
             self.n_bad_path += 1
             self._warn_once("path", f"dropped path on {self.path_topic}: {exc} [{self.n_bad_path} bad]; "
                             + ("keeping the last good path" if self.ctl.path is not None else "holding"), 0.0)
             return
-        self.ctl.set_path(pts)
-        self.get_logger().info(f"new path: {len(pts)} points to ({pts[-1, 0]:.2f}, {pts[-1, 1]:.2f})")
+        self.ctl.set_path(pts, start_yaw)
+        fr = self.ctl.frame
+        self.get_logger().info(f"new path: {len(pts)} points to ({pts[-1, 0]:.2f}, {pts[-1, 1]:.2f}); "
+                               f"formation shape from {fr.sigma_allowed.min():.2f} to 2 along it"
+                               + ("; the formation turns round the leader first" if fr.rigid_start else ""))
 
     def check_deadline(self, now_wall: float) -> None:
         """Answer with the latest neighbour data if a step waited longer than

@@ -6,11 +6,25 @@ file, or a shipped map name such as ``warehouse``) and publishes it on
 leader's odometry on ``/<leader>/odom``. It plans from the leader's latest
 pose to the goal given by the ``goal`` parameter (at start-up or when the
 parameter is set) or by a ``goal_pose`` message, with
-:func:`formation_planner.planning.plan`, and publishes ``leader_path``
-(nav_msgs/Path in frame ``map``, latched). Every answer is reported on
-``/diagnostics``: OK with length, time and iterations, or ERROR with the
-Nav2 error name and code; a failed plan publishes no path, so the last good
-one stays latched.
+:func:`formation_planner.planning.plan_with_fallback` (that is
+:func:`~formation_planner.planning.plan`, at each inflation it tries), and
+publishes ``leader_path`` (nav_msgs/Path in frame ``map``, latched). The
+path starts at the leader's exact position and ends at the exact goal (not
+at their cells' centres);
+its poses face along the path, and the last one has the goal's yaw when the
+goal gives one (``goal`` [x, y, yaw], or a ``goal_pose`` whose orientation
+is not the identity). Every answer is reported on ``/diagnostics``: OK with
+length, time, iterations and the inflation used, or ERROR with the Nav2
+error name and code; a failed plan publishes no path, so the last good one
+stays latched.
+
+Clearance fallback: with ``0 < min_inflation_radius < inflation_radius``, a
+query refused on the grid inflated by ``inflation_radius`` with
+START_OCCUPIED, GOAL_OCCUPIED or NO_VALID_PATH is retried at smaller
+inflations down to ``min_inflation_radius``
+(:func:`formation_planner.planning.fallback_radii`); the first path found is
+published and the log says which inflation it used. Inflated grids are
+computed once per radius (the map is static).
 
 Planning runs in a worker thread (an ACO run may take seconds), so the node
 keeps taking odometry, goals and parameter requests meanwhile; a goal that
@@ -29,6 +43,7 @@ from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rclpy.node import Node
 
 from agv_common.errors import ErrorCode, MapError, ParameterError, PlanningError
+from agv_common.grid import GridMap
 from agv_ros.conversions import (
     MessageError,
     array_to_path,
@@ -36,14 +51,13 @@ from agv_ros.conversions import (
     grid_to_occupancy,
     odometry_to_arrays,
     pose_stamped_to_xy_yaw,
-    yaw_to_quaternion,
 )
 from agv_ros.params import declare, on_set, values
 from agv_ros.qos import LATCHED, STATE, STATUS
 from agv_ros.runtime import run_node
 from agv_ros.schemas import PLANNER, PlannerConfig
 from formation_planner.maps import load_map
-from formation_planner.planning import PlanResult, plan
+from formation_planner.planning import FallbackPlan, PlanResult, fallback_radii, plan_with_fallback
 
 __all__ = ["PlannerNode", "main"]
 
@@ -67,7 +81,11 @@ class PlannerNode(Node):
 
         self._loaded = load_map(self._cfg.map_yaml)
         radius = self._cfg.inflation_radius
-        self._grid = self._loaded.grid(allow_unknown=self._cfg.allow_unknown).inflate(radius)
+        self._raw_grid = self._loaded.grid(allow_unknown=self._cfg.allow_unknown)
+        self._inflated: dict[float, GridMap] = {}
+        # inflation_radius and min_inflation_radius are read-only: the radii are fixed
+        self._radii = fallback_radii(radius, self._cfg.min_inflation_radius)
+        self._grid = self._inflate(radius)
         self._leader = self._cfg.leader
 
         self._map_pub = self.create_publisher(OccupancyGrid, "map", LATCHED)
@@ -87,9 +105,22 @@ class PlannerNode(Node):
         self.get_logger().info(
             f"map {self._loaded.source} ({self._grid.width} x {self._grid.height} cells "
             f"of {self._grid.resolution:g} m, "
-            f"inflated by {radius:g} m); planner {self._cfg.planner}; leader odometry /{self._leader}/odom")
+            f"inflated by {radius:g} m{self._fallback_note()}); planner {self._cfg.planner}; "
+            f"leader odometry /{self._leader}/odom")
         if self._cfg.goal is not None:
             self._request(self._cfg.goal, "goal parameter")
+
+    def _inflate(self, radius: float) -> GridMap:
+        """The map inflated by ``radius`` m, computed once per radius."""
+        grid = self._inflated.get(radius)
+        if grid is None:
+            grid = self._inflated[radius] = self._raw_grid.clear_of(radius)
+        return grid
+
+    def _fallback_note(self) -> str:
+        if len(self._radii) == 1:
+            return ""
+        return ", falling back to " + ", ".join(f"{r:g}" for r in self._radii[1:]) + " m"
 
     # ------------------------------------------------------------ parameters
     def _merged(self, changes: dict) -> PlannerConfig:
@@ -131,7 +162,10 @@ class PlannerNode(Node):
             code = ErrorCode.UNKNOWN if finite else ErrorCode.GOAL_OUTSIDE_MAP
             self._report_failure(code, f"invalid goal_pose: {exc}", None)
             return
-        self._request((x, y, yaw), "goal_pose")
+        q = msg.pose.orientation
+        identity = q.x == 0.0 and q.y == 0.0 and q.z == 0.0 and abs(q.w) == 1.0
+        # an identity orientation says no yaw: the path's last pose keeps the last segment's heading
+        self._request((x, y) if identity else (x, y, yaw), "goal_pose")
 
     def _request(self, goal: tuple[float, ...], origin: str) -> None:
         with self._lock:
@@ -158,32 +192,44 @@ class PlannerNode(Node):
                 self.get_logger().error(f"planning crashed: {type(exc).__name__}: {exc}")
 
     def _plan_once(self, start, goal, origin: str, cfg: PlannerConfig) -> None:
-        res: PlanResult = plan(self._grid, start[:2], goal[:2], cfg.planner, params=cfg.aco,
-                               seed=cfg.seed, smooth=cfg.smooth)
+        fb: FallbackPlan = plan_with_fallback(self._raw_grid, start[:2], goal[:2], self._radii, cfg.planner,
+                                              inflate=self._inflate, params=cfg.aco, seed=cfg.seed,
+                                              smooth=cfg.smooth)
+        res: PlanResult = fb.result
         if self._closing:
             return
+        time_s = sum(r.time_s for r in {id(r): r for _, r in fb.attempts}.values())  # a reused answer once
         if not res.ok:
-            self._report_failure(ErrorCode(res.error_code), res.message, goal, start, res)
+            message = res.message
+            if len(fb.attempts) > 1:
+                message += f" (at inflation {fb.inflation_m:g} m; {_tries(fb)})"
+            self._report_failure(ErrorCode(res.error_code), message, goal, start, res,
+                                 {"inflation_m": f"{fb.inflation_m:g}", "time_s": f"{time_s:.6f}"})
             return
         stamp = self.get_clock().now().to_msg()
-        msg = array_to_path(res.path, stamp, "map")
-        if len(goal) == 3 and msg.poses:
-            msg.poses[-1].pose.orientation = yaw_to_quaternion(goal[2])
+        msg = array_to_path(res.path, stamp, "map", end_yaw=goal[2] if len(goal) == 3 else None,
+                            start_yaw=start[2] if len(start) > 2 else None)
         self._path_pub.publish(msg)
         self.plans_published += 1
         values = {"planner": res.planner, "length_m": f"{res.length_m:.6f}",
                   "grid_length_m": f"{res.grid_length_m:.6f}", "poses": len(res.path),
                   "time_s": f"{res.time_s:.6f}", "iterations": res.iterations,
                   "best_iteration": res.best_iteration, "seed": cfg.seed,
-                  "start": _fmt(start[:2]), "goal": _fmt(goal), "source": origin}
+                  "start": _fmt(start[:2]), "goal": _fmt(goal), "source": origin,
+                  "inflation_m": f"{fb.inflation_m:g}", "preferred_inflation_m": f"{self._radii[0]:g}"}
+        if len(fb.attempts) > 1:
+            first = fb.attempts[0][1]
+            self.get_logger().warn(f"planned with inflation {fb.inflation_m:g} m (preferred {self._radii[0]:g} m "
+                                   f"failed: {first.error}); {_tries(fb)}")
         self.get_logger().info(f"{res.planner}: {res.message} from {_fmt(start[:2])} to {_fmt(goal)} "
-                               f"in {res.time_s * 1000:.1f} ms ({origin})")
+                               f"at inflation {fb.inflation_m:g} m in {time_s * 1000:.1f} ms ({origin})")
         self._diag_pub.publish(diagnostic_array(self._diag_name(), "OK", res.message, values, stamp))
 
     def _diag_name(self) -> str:
         return f"{self.get_fully_qualified_name()}: global path"
 
-    def _report_failure(self, code: ErrorCode, message: str, goal, start=None, res: PlanResult | None = None) -> None:
+    def _report_failure(self, code: ErrorCode, message: str, goal, start=None, res: PlanResult | None = None,
+                        extra: dict | None = None) -> None:
         code = ErrorCode(code)
         with self._lock:
             planner = self._cfg.planner
@@ -194,6 +240,7 @@ class PlannerNode(Node):
             values["start"] = _fmt(start[:2])
         if res is not None:
             values["time_s"] = f"{res.time_s:.6f}"
+        values.update(extra or {})
         self.get_logger().error(f"planning failed: {code.name} ({int(code)}): {message}; "
                                 "no path published (the last good path stays latched)")
         self._diag_pub.publish(diagnostic_array(self._diag_name(), "ERROR", f"{code.name}: {message}", values,
@@ -209,6 +256,12 @@ class PlannerNode(Node):
 
 def _fmt(values) -> str:
     return "[" + ", ".join(f"{float(v):.6g}" for v in values) + "]"
+
+
+def _tries(fb: FallbackPlan) -> str:
+    """``"tried 3.1 m: NO_VALID_PATH, 1.2 m: OK"``: every inflation a fallback plan tried."""
+    return "tried " + ", ".join(f"{r:g} m: {res.error}" if not res.ok else f"{r:g} m: OK"
+                                for r, res in fb.attempts)
 
 
 def _refusal(exc: BaseException) -> str:

@@ -16,6 +16,7 @@ defaults a warehouse).
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 from collections.abc import Callable, Sequence
@@ -24,15 +25,18 @@ from typing import Any
 
 import numpy as np
 
-from agv_common.errors import ParameterError
+from agv_common.clearance import clearance
+from agv_common.errors import MapError, ParameterError
 from agv_common.limits import AgvLimits
 from agv_common.schema import Param, ParamError, Schema, core_default
 from agv_sim.kinematics import SimConfig
 from formation_control.consensus import FollowerGains, LeaderGains
-from formation_control.controller import ROLES, ControllerSettings
+from formation_control.controller import FRAMES, ROLES, ControllerSettings, LeaderExtras
 from formation_control.graph import CommGraph
+from formation_control.shape import ShapeSettings
 from formation_control.unicycle import UnicycleGains
 from formation_planner.aco import AcoParams
+from formation_planner.maps import load_map, resolve_map
 from formation_planner.planning import ACO_PLANNERS, PLANNERS
 
 __all__ = [
@@ -117,6 +121,8 @@ class PlannerConfig:
     ``aco`` is the :class:`AcoParams` of an ACO planner, None for the others
     (the ACO values are validated whatever the planner, so switching the
     planner at run time cannot fail). ``goal`` is None when empty.
+    ``min_inflation_radius`` 0 means no clearance fallback; otherwise it is
+    at most ``inflation_radius``.
     """
 
     map_yaml: str
@@ -128,6 +134,7 @@ class PlannerConfig:
     allow_unknown: bool
     aco: AcoParams | None
     goal: tuple[float, ...] | None
+    min_inflation_radius: float = 0.0
 
 
 def _planner_config(v: dict[str, Any]) -> PlannerConfig:
@@ -138,10 +145,13 @@ def _planner_config(v: dict[str, Any]) -> PlannerConfig:
     goal = tuple(v["goal"]) or None
     if goal is not None and len(goal) not in (2, 3):
         raise ParamError("goal", f"must be [x, y] or [x, y, yaw], got {len(goal)} values")
+    if v["min_inflation_radius"] > v["inflation_radius"]:
+        raise ParamError("min_inflation_radius", f"must be <= inflation_radius ({v['inflation_radius']:g} m), "
+                         f"got {v['min_inflation_radius']:g}")
     return PlannerConfig(map_yaml=v["map_yaml"], leader=v["leader"], planner=v["planner"], seed=v["seed"],
                          smooth=v["smooth"], inflation_radius=v["inflation_radius"],
                          allow_unknown=v["allow_unknown"], aco=aco if v["planner"] in ACO_PLANNERS else None,
-                         goal=goal)
+                         goal=goal, min_inflation_radius=v["min_inflation_radius"])
 
 
 _A = AcoParams
@@ -168,6 +178,9 @@ PLANNER = Schema("planner", [
           fleet="planner"),
     Param("inflation_radius", "double", 0.0, "obstacles grow by this before planning (formation footprint "
           "radius + AGV radius)", "m", min=0.0, max=1000.0, fleet="planner"),
+    Param("min_inflation_radius", "double", 0.0, "clearance fallback: a plan refused at inflation_radius "
+          "(START_OCCUPIED, GOAL_OCCUPIED, NO_VALID_PATH) is retried at smaller inflations down to this "
+          "(0: no fallback; at most inflation_radius)", "m", min=0.0, max=1000.0, fleet="planner"),
     Param("allow_unknown", "bool", False, "plan through unknown (-1) cells", fleet="planner"),
     Param("goal", "double[]", None, "goal [x, y] or [x, y, yaw] in the map frame; empty: wait for goal_pose",
           "m, m, rad", settable=True),
@@ -206,6 +219,22 @@ class FormationConfig:
     diagnostics_period: float
 
 
+@functools.lru_cache(maxsize=8)
+def _clearance_of(path: str) -> Callable[[np.ndarray], np.ndarray]:
+    grid = load_map(path).grid()
+    return functools.partial(clearance, grid)
+
+
+def _map_clearance(map_yaml: str) -> Callable[[np.ndarray], np.ndarray] | None:
+    """The clearance function of a map (loaded once per file), None for ''."""
+    if not map_yaml or map_yaml.lower() == "none":
+        return None
+    try:
+        return _clearance_of(str(resolve_map(map_yaml)))
+    except MapError as exc:
+        raise ParamError("map_yaml", str(exc)) from None
+
+
 def _formation_config(v: dict[str, Any]) -> FormationConfig:
     me, role, agents, leader = v["agent"], v["role"], list(v["agents"]), v["leader"]
     if not me:
@@ -218,7 +247,8 @@ def _formation_config(v: dict[str, Any]) -> FormationConfig:
     if slots.size != 2 * len(agents):
         raise ParamError("slots", f"must hold 2 finite numbers per agent ({2 * len(agents)}), got {slots.size}")
     graph = _core(lambda: CommGraph(tuple(agents), tuple(parse_edges(v["edges"])), leader), {}, "edges")
-    fgains = _core(lambda: FollowerGains(epsilon=v["epsilon"], feedforward=v["feedforward"]), {}, "epsilon")
+    fgains = _core(lambda: FollowerGains(epsilon=v["epsilon"], feedforward=v["feedforward"],
+                                         normalized=v["normalize_by_degree"]), {}, "epsilon")
     lgains = _core(lambda: LeaderGains(desired_speed_mps=v["desired_speed"], speed_gain_per_m=v["k"],
                                        speed_offset=v["speed_offset"], lookahead_m=v["lookahead"],
                                        xy_goal_tolerance=v["xy_goal_tolerance"], turn_slowdown=v["turn_slowdown"],
@@ -226,20 +256,34 @@ def _formation_config(v: dict[str, Any]) -> FormationConfig:
                    {"desired_speed_mps": "desired_speed", "speed_gain_per_m": "k", "speed_offset": "speed_offset",
                     "lookahead_m": "lookahead", "xy_goal_tolerance": "xy_goal_tolerance",
                     "turn_slowdown": "turn_slowdown", "turn_preview_m": "turn_preview"}, "desired_speed")
-    ugains = _core(lambda: UnicycleGains(mode=v["unicycle_mode"], lookahead_b_m=v["lookahead_b"]),
+    ugains = _core(lambda: UnicycleGains(mode=v["unicycle_mode"], lookahead_b_m=v["lookahead_b"],
+                                         scale_saturation=v["scale_saturation"]),
                    {"mode": "unicycle_mode", "lookahead_b_m": "lookahead_b"}, "unicycle_mode")
+    shape = _core(lambda: ShapeSettings(radius_m=v["radius"], margin_m=v["margin"], column_gap_m=v["column_gap"],
+                                        ramp_m=v["ramp"]),
+                  {"radius_m": "radius", "margin_m": "margin", "column_gap_m": "column_gap", "ramp_m": "ramp"},
+                  "margin")
+    extras = _core(lambda: LeaderExtras(feedback_gain_per_m=v["formation_feedback"],
+                                        feedback_deadband_m=v["feedback_deadband"],
+                                        rotate_min_angle_rad=v["rotate_min_angle"]),
+                   {"feedback_gain_per_m": "formation_feedback", "feedback_deadband_m": "feedback_deadband",
+                    "rotate_min_angle_rad": "rotate_min_angle"}, "formation_feedback")
+    clearance_fn = _map_clearance(v["map_yaml"]) if v["frame"] == "path" else None
     settings = _core(lambda: ControllerSettings(
         agent=me, role=role, graph=graph, slots=slots.reshape(-1, 2), dt_s=1.0 / v["rate_hz"], follower=fgains,
         leader=lgains, unicycle=ugains, limits=_limits(v), odom_timeout_s=v["odom_timeout_s"],
-        settle_tolerance_m=v["settle_tolerance"]),
+        settle_tolerance_m=v["settle_tolerance"], frame=v["frame"], shape=shape, clearance=clearance_fn,
+        extras=extras),
         {"epsilon": "epsilon", "odom_timeout_s": "odom_timeout_s", "settle_tolerance_m": "settle_tolerance",
-         "listens to nobody": "edges", "dt_s": "rate_hz"}, "edges")
+         "listens to nobody": "edges", "dt_s": "rate_hz", "slots": "slots", "overlap": "slots",
+         "leader's slot": "slots"}, "edges")
     return FormationConfig(controller=settings, path_topic=v["path_topic"], neighbour_wait_s=v["neighbour_wait_s"],
                            own_odom_wall_timeout_s=v["own_odom_wall_timeout_s"], marker_period=v["marker_period"],
                            diagnostics_period=v["diagnostics_period"])
 
 
 _L, _F, _U, _C = LeaderGains, FollowerGains, UnicycleGains, ControllerSettings
+_SH, _X = ShapeSettings, LeaderExtras
 FORMATION = Schema("formation", [
     Param("agent", "string", "", "this AGV's name; '' = the last token of the node's namespace"),
     Param("role", "string", "follower", "'leader' (tracks path_topic) or 'follower' (consensus law)",
@@ -255,6 +299,9 @@ FORMATION = Schema("formation", [
     Param("epsilon", "double", 0.1, "consensus gain per step (Eq. 27); epsilon * max in-degree < 1 (the core's "
           "default 0.05 is the paper's; the node's suits 20 Hz)", min=0.0, max=1.0, min_open=True,
           fleet="control", feeds="FollowerGains.epsilon"),
+    Param("normalize_by_degree", "bool", core_default(_F, "normalized"), "divide the Eq. 27 sum by the "
+          "follower's in-degree (every follower corrects at epsilon/dt; false: Eq. 27 as written)",
+          fleet="control", feeds="FollowerGains.normalized"),
     Param("feedforward", "bool", core_default(_F, "feedforward"), "add the reference neighbours' velocity to the "
           "follower command", fleet="control", feeds="FollowerGains.feedforward"),
     Param("k", "double", core_default(_L, "speed_gain_per_m"), "leader speed gain per metre of remaining path "
@@ -272,6 +319,9 @@ FORMATION = Schema("formation", [
     Param("lookahead_b", "double", core_default(_U, "lookahead_b_m"), "distance of the controlled point ahead of "
           "the axle, lookahead mode", "m", min=0.0, min_open=True, fleet="control",
           feeds="UnicycleGains.lookahead_b_m"),
+    Param("scale_saturation", "bool", core_default(_U, "scale_saturation"), "scale a (v, omega) request outside "
+          "the velocity box down as a whole instead of clipping each (the look-ahead point keeps its direction)",
+          fleet="control", feeds="UnicycleGains.scale_saturation"),
     *_limit_rows("control", " the formation law commands"),
     Param("turn_slowdown", "double", core_default(_L, "turn_slowdown"), "leader: divide the Eq. 28 speed by 1 + "
           "turn_slowdown * |heading change of the path within turn_preview| (0 = off, the paper's law)",
@@ -281,6 +331,30 @@ FORMATION = Schema("formation", [
     Param("xy_goal_tolerance", "double", core_default(_L, "xy_goal_tolerance"), "the leader stops within this "
           "distance of the path's end", "m", min=0.0, min_open=True, fleet="control",
           feeds="LeaderGains.xy_goal_tolerance"),
+    Param("map_yaml", "string", "", "the map (as the planner's map_yaml); the formation contracts where the "
+          "aisle along the path is narrow ('' = no map: it never contracts)"),
+    Param("frame", "string", core_default(_C, "frame"), "where the slots are: 'path' (along the leader's path, "
+          "contracting in narrow aisles) or 'leader' (turning rigidly with the leader's yaw, the paper's Eq. 27)",
+          choices=FRAMES, fleet="control", feeds="ControllerSettings.frame"),
+    Param("radius", "double", core_default(_SH, "radius_m"), "AGV disc radius (the fleet loader sets the "
+          "simulator's sim.radius)", "m", min=0.0, min_open=True, feeds="ShapeSettings.radius_m"),
+    Param("margin", "double", core_default(_SH, "margin_m"), "free distance kept between a disc and a shelf and "
+          "between two slots' discs; also the planner's inflation margin", "m", min=0.0, fleet="control",
+          feeds="ShapeSettings.margin_m"),
+    Param("column_gap", "double", core_default(_SH, "column_gap_m"), "free gap between two discs when the "
+          "formation falls into a column", "m", min=0.0, fleet="control", feeds="ShapeSettings.column_gap_m"),
+    Param("ramp", "double", core_default(_SH, "ramp_m"), "path length over which the formation contracts "
+          "before a narrow stretch and recovers after it", "m", min=0.0, min_open=True, fleet="control",
+          feeds="ShapeSettings.ramp_m"),
+    Param("formation_feedback", "double", core_default(_X, "feedback_gain_per_m"), "leader: divide its speed by "
+          "1 + formation_feedback * max(0, largest follower slot error - feedback_deadband) (0 = off; the "
+          "leader then hears no follower)", "1/m", min=0.0, fleet="control",
+          feeds="LeaderExtras.feedback_gain_per_m"),
+    Param("feedback_deadband", "double", core_default(_X, "feedback_deadband_m"), "leader: slot errors below this "
+          "do not slow it", "m", min=0.0, fleet="control", feeds="LeaderExtras.feedback_deadband_m"),
+    Param("rotate_min_angle", "double", core_default(_X, "rotate_min_angle_rad"), "leader: turn in place first "
+          "when the path's heading differs from its yaw by more than this", "rad", min=0.0, fleet="control",
+          feeds="LeaderExtras.rotate_min_angle_rad"),
     Param("settle_tolerance", "double", core_default(_C, "settle_tolerance_m"), "a follower this close to its "
           "slot while its reference neighbours stand still stops instead of correcting (no spinning on the "
           "spot, so its yaw stays a usable heading reference)", "m", min=0.0, fleet="control",

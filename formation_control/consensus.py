@@ -50,6 +50,7 @@ import numpy as np
 
 from agv_common.angles import wrap_angle
 from agv_common.errors import ParameterError
+from formation_control.arrival import leader_arrived
 from formation_control.graph import CommGraph
 
 __all__ = [
@@ -166,12 +167,23 @@ class FollowerGains:
     max_speed_mps : float, optional
         Cap on the magnitude of the planar velocity command, direction kept
         (default inf; the unicycle limits clip anyway).
+    normalized : bool, optional
+        Divide the Eq. 27 sum by the follower's in-degree ``d_i`` (default
+        True, beyond the paper; False: Eq. 27 as written). With the sum, a
+        follower hearing ``d_i`` neighbours corrects ``d_i`` times faster
+        than one hearing one: at 2 neighbours and ``eps / dt = 2 /s`` its
+        look-ahead point asks for yaw rates beyond the AGV's limit and the
+        yaw-acceleration limit turns that into a 0.5 Hz weave of +-0.4 m
+        (measured offline on the shipped fleet). Normalised, every
+        follower's error decays at ``eps / dt``; the fixed point (every
+        follower in its slot) is the same.
     """
 
     epsilon: float = 0.05
     feedforward: bool = True
     feedforward_rotation: bool = True
     max_speed_mps: float = np.inf
+    normalized: bool = True
 
     def __post_init__(self) -> None:
         object.__setattr__(self, "epsilon", _positive("epsilon", self.epsilon))
@@ -253,11 +265,12 @@ def follower_command(own_xy, own_slot, neighbour_odom, neighbour_slots, gains: F
                                                           heading_weights, (m,))
     if np.any(a < 0.0) or a.sum() <= 0.0:
         raise ParameterError(f"adjacency weights must be >= 0, not all 0, got {a.tolist()}")
+    gain = gains.epsilon / a.sum() if gains.normalized else gains.epsilon
     theta = formation_heading(odom[:, 2], w)
     rot = rotation(theta)
     r_ij = (p_j - p_i) @ rot.T
     disagreement = a @ (odom[:, :2] - x_i - r_ij)  # Eq. 27 sum, metres
-    u = gains.epsilon * disagreement  # Eq. 27: displacement per step
+    u = gain * disagreement  # Eq. 27: displacement per step (divided by d_i when normalized)
     vel = u / dt  # Eq. 26 as a velocity: x(k+1) = x(k) + u(k) over dt
     ff = np.zeros(2)
     if gains.feedforward:
@@ -499,7 +512,6 @@ def leader_command(position, path, progress_index: int, gains: LeaderGains) -> L
         s_proj = float(cum[k] + t[best] * seg_len[k])
     off_path = float(np.hypot(*(pos - proj)))
     distance = (total - s_proj) + off_path  # D(k) of Eq. 28
-    to_goal = float(np.hypot(*(pos - goal)))
     if n_seg == 0 or s_proj + gains.lookahead_m >= total:
         target = goal
     else:
@@ -507,7 +519,7 @@ def leader_command(position, path, progress_index: int, gains: LeaderGains) -> L
         j = int(np.searchsorted(cum, s_t, side="right") - 1)
         j = min(j, n_seg - 1)
         target = pts[j] + (s_t - cum[j]) / seg_len[j] * seg[j]
-    done = to_goal <= gains.xy_goal_tolerance and (total - s_proj) <= gains.lookahead_m
+    done = leader_arrived(pos, goal, gains.xy_goal_tolerance) and (total - s_proj) <= gains.lookahead_m
     direction = target - pos
     dist_t = float(np.hypot(*direction))
     if done or dist_t < 1e-12:

@@ -1,26 +1,40 @@
 """One AGV's formation controller as a pure state machine: odometry and path
 in; command, hold reason and arrival out.
 
-The formation node (:mod:`agv_ros.formation_node`) only converts messages
-and calls this class; every decision of the control loop lives here and is
-unit-tested with numbers:
+The formation node (:mod:`agv_ros.formation_node`) and the offline runner
+(:mod:`agv_fleet.offline`) only feed this class; every decision of the
+control loop lives here and is unit-tested with numbers. The whole pipeline
+of one step, in order:
 
-* **Leader** (Eq. 28, :func:`consensus.leader_command`): tracks the latest
-  valid path; holds (zero command, reason ``"no valid path yet"``) until
-  one exists; stops for good within ``xy_goal_tolerance`` of its end (until
-  a new path arrives). This is the one arrival definition of the control
-  loop.
-* **Follower** (Eqs. 26-27, :func:`consensus.follower_command`): the
-  consensus law over its graph neighbours' odometry, slots in the leader's
-  body frame, formation heading from the reference neighbours. Holds, in
-  this order of precedence, while a neighbour's latest odometry was invalid,
-  or while a neighbour's odometry is older than ``odom_timeout_s`` of sim
-  time (or never arrived). **Settle rule**: within ``settle_tolerance_m`` of
-  its slot while every reference neighbour stands still (``|v| <
-  settle_speed_mps``), it stops instead of correcting, so it does not spin
-  on the spot and its yaw stays a usable heading reference.
-* Both convert the planar request to ``(v, omega)`` inside the limits with
-  :func:`unicycle.unicycle_command`.
+1. **Where the slots are.** With ``frame="path"`` (default) the slots lie
+   along the leader's path and contract where the aisle is narrow
+   (:class:`formation_control.pathframe.PathFrame`): every node builds the
+   same frame from the latched path and the map. With ``frame="leader"``
+   they turn rigidly with the leader's yaw (the paper's Eq. 27).
+2. **Leader** (Eq. 28, :func:`consensus.leader_command`): holds until a path
+   exists; **turns in place** first when the path's heading differs from its
+   yaw by more than ``rotate_min_angle_rad`` (at a yaw rate its farthest
+   follower can follow, so the formation turns round rigidly instead of its
+   slots crossing); then tracks the path at the Eq. 28 speed times the
+   **formation feedback** factor ``1 / (1 + feedback_gain * max(0, e_max -
+   feedback_deadband))``, ``e_max`` the largest distance of a follower from
+   its slot (the leader hears every follower's odometry for this, beyond
+   the paper's graph), so it waits for a lagging formation. It stops for
+   good when :func:`formation_control.arrival.leader_arrived` holds at the
+   path's end (the path ends at the user's goal), the one arrival rule.
+3. **Follower** (Eqs. 26-27): the consensus law on the slot errors ``e_k =
+   x_k - D_k`` of itself and its graph neighbours, ``u_i = eps sum_j a_ij
+   (e_j - e_i)``, as a velocity ``u_i / dt`` plus the feed-forward (the
+   velocity of its own slot). The leader's arc length ``s_L`` comes from the
+   leader's odometry when the follower hears the leader, else from its
+   reference neighbours' positions on the path minus their slots. While the
+   leader turns in place at the start the slots turn rigidly with it.
+   Holds, in this order, while a neighbour's latest odometry was invalid or
+   older than ``odom_timeout_s`` (sim time). **Settle rule**: within
+   ``settle_tolerance_m`` of its slot while every reference neighbour stands
+   still, it stops instead of correcting (no spinning on the spot).
+4. Both convert the planar request to ``(v, omega)`` inside the limits with
+   :func:`unicycle.unicycle_command`.
 
 Lock-step readiness: :meth:`FormationController.ready` tells whether every
 neighbour's odometry of the current step has arrived.
@@ -29,23 +43,67 @@ neighbour's odometry of the current step has arrived.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 
 import numpy as np
 
+from agv_common.angles import wrap_angle
 from agv_common.errors import ParameterError
 from agv_common.limits import AgvLimits
 from formation_control import consensus
+from formation_control.arrival import leader_arrived
 from formation_control.graph import CommGraph
-from formation_control.unicycle import UnicycleGains, unicycle_command
+from formation_control.pathframe import PathFrame
+from formation_control.shape import FormationShape, ShapeSettings
+from formation_control.unicycle import UnicycleGains, limit_command, unicycle_command
 
-__all__ = ["ROLES", "ControllerError", "ControllerSettings", "FormationController", "Answer"]
+__all__ = ["FRAMES", "ROLES", "Answer", "ControllerError", "ControllerSettings", "FormationController",
+           "LeaderExtras"]
 
 ROLES = ("leader", "follower")
+FRAMES = ("path", "leader")
 
 
 class ControllerError(ParameterError):
     """The controller's settings are inconsistent (a ``ValueError``)."""
+
+
+def _check(name: str, value: float, *, positive: bool = False) -> float:
+    v = float(value)
+    if not (math.isfinite(v) and (v > 0.0 if positive else v >= 0.0)):
+        raise ControllerError(f"{name} must be finite and {'>' if positive else '>='} 0, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class LeaderExtras:
+    """The leader's behaviour beyond Eq. 28 (all documented in the module docstring).
+
+    Parameters
+    ----------
+    feedback_gain_per_m : float, optional
+        Formation feedback gain (default 2.0 1/m; 0 = off: the leader hears
+        no follower and drives as the paper's).
+    feedback_deadband_m : float, optional
+        Slot errors below this do not slow the leader (default 0.1 m).
+    rotate_min_angle_rad : float, optional
+        Turn in place first when the path's heading differs from the yaw by
+        more than this (default 0.6 rad; ``pi`` or more = never).
+    rotate_gain_per_s : float, optional
+        Yaw-rate gain of the turn in place (default 1.5 1/s).
+    """
+
+    feedback_gain_per_m: float = 2.0
+    feedback_deadband_m: float = 0.1
+    rotate_min_angle_rad: float = 0.6
+    rotate_gain_per_s: float = 1.5
+
+    def __post_init__(self) -> None:
+        for name in ("feedback_gain_per_m", "feedback_deadband_m", "rotate_min_angle_rad"):
+            object.__setattr__(self, name, _check(name, getattr(self, name)))
+        object.__setattr__(self, "rotate_gain_per_s", _check("rotate_gain_per_s", self.rotate_gain_per_s,
+                                                             positive=True))
 
 
 @dataclass(frozen=True, eq=False)
@@ -61,8 +119,7 @@ class ControllerSettings:
     graph : CommGraph
         The communication graph (receiver listens to sender).
     slots : array_like, shape (N, 2)
-        Every agent's slot in the leader's body frame, in ``graph.names``
-        order (metres).
+        Every agent's slot in the leader's frame (metres), ``graph.names`` order.
     dt_s : float
         Control period (s); the simulator's step.
     follower : FollowerGains
@@ -75,6 +132,16 @@ class ControllerSettings:
         See the settle rule in the module docstring (>= 0).
     settle_speed_mps : float, optional
         A reference neighbour slower than this stands still (default 0.02).
+    frame : {"path", "leader"}, optional
+        Where the slots are (default "path"; "leader": the paper's rigid
+        formation turning with the leader's yaw).
+    shape : ShapeSettings, optional
+        Radius and margins of the aisle adaptation (path frame).
+    clearance : callable, optional
+        ``points (M, 2) -> distance to the nearest obstacle (M,)``; None: no
+        map (the formation never contracts for width).
+    extras : LeaderExtras, optional
+        Formation feedback and the turn in place.
 
     Raises
     ------
@@ -96,10 +163,16 @@ class ControllerSettings:
     odom_timeout_s: float = 0.5
     settle_tolerance_m: float = 0.05
     settle_speed_mps: float = 0.02
+    frame: str = "path"
+    shape: ShapeSettings = field(default_factory=ShapeSettings)
+    clearance: Callable[[np.ndarray], np.ndarray] | None = None
+    extras: LeaderExtras = field(default_factory=LeaderExtras)
 
     def __post_init__(self) -> None:
         if self.role not in ROLES:
             raise ControllerError(f"role must be one of {ROLES}, got {self.role!r}")
+        if self.frame not in FRAMES:
+            raise ControllerError(f"frame must be one of {FRAMES}, got {self.frame!r}")
         agents = self.graph.names
         if self.agent not in agents:
             raise ControllerError(f"this AGV {self.agent!r} is not in the agents {list(agents)}")
@@ -111,15 +184,17 @@ class ControllerSettings:
             raise ControllerError(f"slots must hold 2 finite numbers per agent ({2 * len(agents)}), "
                                   f"got {slots.size}")
         object.__setattr__(self, "slots", slots)
-        for name, lo_open in (("dt_s", True), ("odom_timeout_s", True), ("settle_tolerance_m", False),
-                              ("settle_speed_mps", False)):
-            v = float(getattr(self, name))
-            if not (math.isfinite(v) and (v > 0 if lo_open else v >= 0)):
-                raise ControllerError(f"{name} must be finite and {'>' if lo_open else '>='} 0, got {v!r}")
-            object.__setattr__(self, name, v)
+        object.__setattr__(self, "dt_s", _check("dt_s", self.dt_s, positive=True))
+        object.__setattr__(self, "odom_timeout_s", _check("odom_timeout_s", self.odom_timeout_s, positive=True))
+        object.__setattr__(self, "settle_tolerance_m", _check("settle_tolerance_m", self.settle_tolerance_m))
+        object.__setattr__(self, "settle_speed_mps", _check("settle_speed_mps", self.settle_speed_mps))
         if self.role == "follower" and not self.graph.neighbours(self.agent):
             raise ControllerError(f"follower {self.agent!r} listens to nobody (no edge '{self.agent}<-...')")
         self.graph.check_gain(self.follower.epsilon)
+        try:  # the shape's own checks (leader slot (0, 0), discs that overlap)
+            FormationShape(slots, self.graph.leader_index, self.shape)
+        except ParameterError as exc:
+            raise ControllerError(str(exc)) from None
 
 
 @dataclass(frozen=True)
@@ -151,45 +226,83 @@ class FormationController:
     Attributes
     ----------
     neighbours : tuple of str
-        The AGVs it listens to, in the order of the ``j`` arguments.
+        The AGVs it listens to, in the order of the ``j`` arguments: a
+        follower's graph neighbours; the leader's followers when formation
+        feedback is on (else none).
     path : ndarray (P, 2) or None
         The leader's current path.
+    frame : PathFrame or None
+        The slots along that path.
     arrived : bool
         The leader stopped at the end of its path.
     error_m : float
-        A follower's distance from its slot at the last answer (nan before).
+        A follower's distance from its slot at the last answer (nan before);
+        the leader's: the largest follower error it saw.
     distance_to_goal_m : float
         The leader's remaining distance at the last answer (nan before).
     desired_xy : ndarray (2,) or None
         Where the AGV should be (its slot; the leader: where it is).
+    sigma : float
+        The shape at the last answer (2: the user's formation, 0: a column).
+    speed_factor : float
+        The leader's formation-feedback factor at the last answer (1: none).
+    rotating : bool
+        The leader turns in place toward the path's heading.
     """
 
     def __init__(self, settings: ControllerSettings) -> None:
         s = settings
         self.settings = s
-        idx = s.graph.index
-        self.neighbours: tuple[str, ...] = tuple(s.graph.neighbours(s.agent))
-        self.own_slot = s.slots[idx[s.agent]]
-        self.neighbour_slots = np.array([s.slots[idx[n]] for n in self.neighbours]).reshape(-1, 2)
-        self.heading_weights = s.graph.heading_weights(s.agent)
+        g = s.graph
+        idx = g.index
+        self.me = idx[s.agent]
+        self.leader_i = g.leader_index
+        self.shape = FormationShape(s.slots, self.leader_i, s.shape)
+        if s.role == "leader":
+            fb = s.extras.feedback_gain_per_m > 0.0
+            self.neighbours: tuple[str, ...] = tuple(n for n in g.names if n != s.agent) if fb else ()
+            self.heading_weights = np.zeros(len(self.neighbours))
+        else:
+            self.neighbours = tuple(g.neighbours(s.agent))
+            self.heading_weights = g.heading_weights(s.agent)
+        self.nb_index = np.array([idx[n] for n in self.neighbours], dtype=int)
+        self.own_slot = s.slots[self.me]
         self._reference = self.heading_weights > 0
+        self._hears_leader = s.role == "follower" and g.leader in self.neighbours
+        self._leader_j = self.neighbours.index(g.leader) if self._hears_leader else -1
         m = len(self.neighbours)
         self.nb_odom = np.full((m, 5), np.nan)  # [x, y, yaw, v, omega] per neighbour
         self.nb_t = np.full(m, -math.inf)
         self.nb_bad = np.zeros(m, dtype=bool)
         self.path: np.ndarray | None = None
+        self.frame: PathFrame | None = None
         self.progress = 0
         self.arrived = False
+        self.rotating = False
         self.error_m = math.nan
         self.distance_to_goal_m = math.nan
         self.desired_xy: np.ndarray | None = None
+        self.sigma = 2.0
+        self.speed_factor = 1.0
+        self._s_leader: float | None = None
+        self._rotation_checked = False
+        r_far = float(np.max(np.hypot(s.slots[:, 0], s.slots[:, 1])))
+        # the turn in place: the farthest slot moves at most half the top speed
+        self._rotate_omega = min(s.limits.max_omega_radps,
+                                 0.5 * s.limits.max_speed_mps / r_far if r_far > 0 else math.inf)
 
     # ------------------------------------------------------------ inputs
-    def set_path(self, points: np.ndarray) -> None:
-        """A new valid path (P, 2) for the leader: tracking starts again from its beginning."""
+    def set_path(self, points: np.ndarray, start_yaw: float | None = None) -> None:
+        """A new valid path (P, 2): tracking starts again from its beginning.
+        ``start_yaw``: the leader's yaw when it was planned (the first pose's
+        orientation; see :class:`PathFrame`)."""
         self.path = np.asarray(points, dtype=float)
+        self.frame = PathFrame(self.path, self.shape, self.settings.clearance, start_heading=start_yaw)
         self.progress = 0
         self.arrived = False
+        self.rotating = False
+        self._s_leader = None
+        self._rotation_checked = False
 
     def neighbour_odometry(self, j: int, pose: np.ndarray, vel: np.ndarray, t: float) -> None:
         """Neighbour ``j``'s valid odometry: pose (3,), body twist (2,), stamp (sim s)."""
@@ -205,50 +318,142 @@ class FormationController:
     def ready(self, t: float) -> bool:
         """Every neighbour's odometry of step ``t`` (or later) has arrived (lock-step)."""
         lo = t - 1e-6
-        return all(tj >= lo for tj in self.nb_t.tolist())  # plain Python: cheaper than np.all on 1-2 values
+        return all(tj >= lo for tj in self.nb_t.tolist())  # plain Python: cheaper than np.all on 1-8 values
 
     # ------------------------------------------------------------ the law
     def answer(self, pose: np.ndarray, vel: np.ndarray, t: float) -> Answer:
         """The command for own odometry ``pose`` (3,), ``vel`` (2,) at sim time ``t``."""
+        if self.settings.role == "leader":
+            return self._leader(pose, vel, t)
+        return self._follower(pose, vel, t)
+
+    def _leader(self, pose: np.ndarray, vel: np.ndarray, t: float) -> Answer:
         s = self.settings
-        reason = ""
-        arrived_now = False
-        desired = np.zeros(2)
-        if s.role == "leader":
-            if self.path is None:
-                reason = "no valid path yet"
-            elif self.arrived:
-                self.distance_to_goal_m = float(np.hypot(*(pose[:2] - self.path[-1])))
+        self.desired_xy = pose[:2]
+        if self.path is None:
+            return Answer(np.zeros(2), "no valid path yet")
+        if self.arrived:
+            self.distance_to_goal_m = float(np.hypot(*(pose[:2] - self.path[-1])))
+            return Answer(np.zeros(2))
+        fr = self.frame
+        s_l = fr.project(pose[:2], *self._window())
+        self._s_leader = s_l
+        self.sigma = fr.sigma(s_l)
+        if not self._rotation_checked:  # a new path: turn in place first if it points elsewhere
+            self._rotation_checked = True
+            self.rotating = abs(wrap_angle(fr.heading(s_l) - pose[2])) > s.extras.rotate_min_angle_rad
+        self.speed_factor = factor = self._feedback(pose, s_l, t)
+        if self.rotating:
+            err = float(wrap_angle(fr.heading(s_l) - pose[2]))
+            if abs(err) < 0.1:
+                self.rotating = False
             else:
-                lc = consensus.leader_command(pose, self.path, self.progress, s.leader)  # Eq. 28
-                self.progress = lc.progress_index
-                self.distance_to_goal_m = lc.distance_to_goal_m
-                if lc.done:
-                    self.arrived = arrived_now = True
-                else:
-                    desired = lc.velocity
-            self.desired_xy = pose[:2]
+                w = float(np.clip(s.extras.rotate_gain_per_s * err, -self._rotate_omega, self._rotate_omega))
+                cmd = limit_command(np.array([0.0, w * factor]), vel, s.dt_s, s.limits)
+                return Answer(cmd)
+        lc = consensus.leader_command(pose, self.path, self.progress, s.leader)  # Eq. 28
+        self.progress = lc.progress_index
+        self.distance_to_goal_m = lc.distance_to_goal_m
+        if lc.done:
+            self.arrived = True
+            return Answer(np.zeros(2), "", True)
+        cmd = unicycle_command(lc.velocity * factor, pose[2], vel, s.dt_s, s.limits, s.unicycle)
+        return Answer(cmd)
+
+    def _feedback(self, pose: np.ndarray, s_l: float, t: float) -> float:
+        """The leader's formation-feedback speed factor (1 without feedback)."""
+        ex = self.settings.extras
+        if not self.neighbours:
             self.error_m = 0.0
+            return 1.0
+        fresh = np.array([t - tj <= self.settings.odom_timeout_s for tj in self.nb_t.tolist()]) & ~self.nb_bad
+        if not fresh.any():
+            self.error_m = 0.0
+            return 1.0
+        desired = self._desired_all(pose, s_l)
+        err = np.hypot(*(self.nb_odom[fresh, :2] - desired[self.nb_index[fresh]]).T)
+        self.error_m = e_max = float(err.max())
+        return 1.0 / (1.0 + ex.feedback_gain_per_m * max(0.0, e_max - ex.feedback_deadband_m))
+
+    def _desired_all(self, leader_pose: np.ndarray, s_l: float) -> np.ndarray:
+        """Every agent's desired position for the leader's pose (leader's view)."""
+        rigid = self.frame.rigid_now(s_l, float(leader_pose[2]))
+        if self.settings.frame == "path" and not rigid:
+            return self.frame.desired(s_l, self.sigma)
+        slots = self.shape.slots_at(self.frame.rotate_sigma if rigid else self.sigma)
+        return leader_pose[:2] + slots @ consensus.rotation(leader_pose[2]).T
+
+    def _window(self) -> tuple[float, float]:
+        """Search window for the leader's arc length (global on the first call)."""
+        if self._s_leader is None:
+            return -math.inf, math.inf
+        return self._s_leader - 1.0, self._s_leader + 3.0
+
+    def _follower(self, pose: np.ndarray, vel: np.ndarray, t: float) -> Answer:
+        s = self.settings
+        reason = self._follower_hold(t)
+        if reason:
+            return Answer(np.zeros(2), reason)
+        if s.frame == "path" and self.frame is None:
+            return Answer(np.zeros(2), "no valid path yet")
+        ref_yaw = consensus.formation_heading(self.nb_odom[:, 2], self.heading_weights)
+        rigid = s.frame == "leader"
+        if not rigid:
+            s_l = self._leader_arc()
+            self.sigma = self.frame.sigma(s_l)
+            rigid = self.frame.rigid_now(s_l, ref_yaw)  # the leader turns round at the start
+            if rigid:
+                self.sigma = self.frame.rotate_sigma
+        if rigid:
+            slots = self.shape.slots_at(self.sigma)
+            fc = consensus.follower_command(pose[:2], slots[self.me], self.nb_odom, slots[self.nb_index],
+                                            s.follower, s.dt_s, heading_weights=self.heading_weights)  # Eqs. 26-27
+            desired, error = fc.velocity, fc.error
         else:
-            reason = self._follower_hold(t)
-            if not reason:
-                fc = consensus.follower_command(pose[:2], self.own_slot, self.nb_odom, self.neighbour_slots,
-                                                s.follower, s.dt_s, heading_weights=self.heading_weights)  # Eqs. 26-27
-                desired = fc.velocity
-                self.error_m = float(np.hypot(*fc.error))
-                if self.error_m < s.settle_tolerance_m and np.all(
-                        np.abs(self.nb_odom[self._reference, 3]) < s.settle_speed_mps):
-                    desired = np.zeros(2)  # settled beside standing neighbours: stop
-                self.desired_xy = pose[:2] + fc.error
-        if reason or (s.role == "leader" and self.arrived):
-            cmd = np.zeros(2)
+            desired, error = self._path_law(pose, s_l)
+        self.error_m = float(np.hypot(*error))
+        if self.error_m < s.settle_tolerance_m and np.all(np.abs(self.nb_odom[self._reference, 3]) < s.settle_speed_mps):
+            desired = np.zeros(2)  # settled beside standing neighbours: stop
+        self.desired_xy = pose[:2] + error
+        return Answer(unicycle_command(desired, pose[2], vel, s.dt_s, s.limits, s.unicycle))
+
+    def _leader_arc(self) -> float:
+        """The leader's arc length on the path, from what this follower hears."""
+        fr = self.frame
+        lo, hi = self._window()
+        if self._hears_leader:
+            s_l = fr.project(self.nb_odom[self._leader_j, :2], lo, hi)
         else:
-            cmd = unicycle_command(desired, pose[2], vel, s.dt_s, s.limits, s.unicycle)
-        return Answer(cmd, reason, arrived_now)
+            slots = self.shape.slots_at(self.sigma)
+            w = self.heading_weights
+            est = [fr.project(self.nb_odom[j, :2], lo + slots[k, 0], hi + slots[k, 0]) - slots[k, 0]
+                   for j, k in enumerate(self.nb_index.tolist()) if w[j] > 0]
+            s_l = float(np.mean(est))
+        self._s_leader = s_l
+        return s_l
+
+    def _path_law(self, pose: np.ndarray, s_l: float) -> tuple[np.ndarray, np.ndarray]:
+        """Eqs. 26-27 on the path-frame slot errors; returns (velocity, mean disagreement)."""
+        s = self.settings
+        fr = self.frame
+        desired = fr.desired(s_l, self.sigma)
+        e_i = pose[:2] - desired[self.me]
+        e_j = self.nb_odom[:, :2] - desired[self.nb_index]
+        disagreement = np.sum(e_j - e_i, axis=0)  # Eq. 27 sum with a_ij = 1: x_j - x_i - (D_j - D_i)
+        gain = s.follower.epsilon / len(self.neighbours) if s.follower.normalized else s.follower.epsilon
+        vel = gain * disagreement / s.dt_s  # Eq. 26 as a velocity (Eq. 27 sum / d_i when normalized)
+        if s.follower.feedforward:
+            w = self._reference
+            odo = self.nb_odom[w]
+            along = odo[:, 3] * np.cos(odo[:, 2] - fr.heading(s_l))  # reference speed along the path
+            vel = vel + fr.desired_rate(s_l)[self.me] * float(np.mean(along))
+        speed = float(np.hypot(*vel))
+        if speed > s.follower.max_speed_mps:
+            vel = vel * (s.follower.max_speed_mps / speed)
+        return vel, disagreement / len(self.neighbours)
 
     def _follower_hold(self, t: float) -> str:
         """Why a follower must hold at sim time ``t`` ("" if it need not): invalid first, then stale."""
-        # plain Python over the 1-3 neighbours (numpy reductions cost more than they save here)
         bad = [n for n, b in zip(self.neighbours, self.nb_bad.tolist(), strict=True) if b]
         if bad:
             return f"invalid odometry from {bad}"

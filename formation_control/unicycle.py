@@ -39,7 +39,7 @@ from agv_common.angles import wrap_angle
 from agv_common.errors import ParameterError
 from agv_common.limits import AgvLimits, apply_limits
 
-__all__ = ["UnicycleGains", "limit_command", "planar_to_unicycle", "unicycle_command"]
+__all__ = ["UnicycleGains", "limit_command", "planar_to_unicycle", "scale_into_box", "unicycle_command"]
 
 _MODES = ("lookahead", "heading")
 
@@ -60,12 +60,21 @@ class UnicycleGains:
     heading_min_speed_mps : float, optional
         Requests slower than this give (0, 0) in "heading" mode
         (default 0.01 m/s).
+    scale_saturation : bool, optional
+        A request outside the velocity box is scaled down as a whole, ``v``
+        and ``omega`` by one factor, before the limits clip it (default True,
+        beyond the paper). Clipping ``omega`` alone while ``v`` stays turns
+        the look-ahead point's motion away from the request: a follower that
+        starts 0.3 m beside its slot then overshoots and weaves (measured:
+        the shipped fleet's agv3 for its first 4 s). Scaled, the point moves
+        toward the request, only slower.
     """
 
     mode: str = "lookahead"
     lookahead_b_m: float = 0.2
     heading_gain_per_s: float = 2.0
     heading_min_speed_mps: float = 0.01
+    scale_saturation: bool = True
 
     def __post_init__(self) -> None:
         if self.mode not in _MODES:
@@ -181,4 +190,21 @@ def unicycle_command(desired_vxy, yaw_rad, previous_cmd, dt_s: float, limits: Ag
         ``[v_mps, omega_radps]`` inside the limits.
     """
     g = UnicycleGains() if gains is None else gains
-    return limit_command(planar_to_unicycle(desired_vxy, yaw_rad, g), previous_cmd, dt_s, limits)
+    raw = planar_to_unicycle(desired_vxy, yaw_rad, g)
+    if g.scale_saturation:
+        raw = scale_into_box(raw, limits)
+    return limit_command(raw, previous_cmd, dt_s, limits)
+
+
+def scale_into_box(cmd, limits: AgvLimits) -> np.ndarray:
+    """Scale each ``[v, omega]`` row by the one factor (<= 1) that brings it
+    inside the velocity box ``[min_v, max_v] x [-max_omega, max_omega]``
+    (its direction in the (v, omega) plane is kept)."""
+    c, single = _rows("cmd", cmd, 2)
+    v, w = c[:, 0], c[:, 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        fv = np.where(v > limits.max_v_mps, limits.max_v_mps / v,
+                      np.where(v < limits.min_v_mps, limits.min_v_mps / v, 1.0))
+        fw = np.where(np.abs(w) > limits.max_omega_radps, limits.max_omega_radps / np.abs(w), 1.0)
+    out = c * np.minimum(fv, fw)[:, None]
+    return out[0] if single else out

@@ -10,18 +10,23 @@ that takes flat cell indices of a free start and goal and raises
 when it finds no path (the planner modules return a
 :class:`~formation_planner.cellplan.CellPlan`). :func:`plan` does everything
 around it: checks the query (codes 203-206), times the call, optionally
-shortcuts the path and verifies that the result is collision-free before it
-is returned.
+shortcuts the path, verifies that the result is collision-free and, as Nav2's
+planners do, makes the path start at the exact start and end at the exact
+goal rather than at their cells' centres.
+
+:func:`plan_with_fallback` retries a refused query on less inflated grids
+(:func:`fallback_radii`), for a formation that fits a narrow aisle only
+with a smaller safety margin.
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable, Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import partial
 from types import MappingProxyType
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -30,17 +35,22 @@ from agv_common.errors import ErrorCode, PlanningError
 from agv_common.grid import GridMap
 from formation_planner import aco, apf, exact
 from formation_planner.cellplan import CellPlan, validate_cell_path
-from formation_planner.smoothing import shortcut
+from formation_planner.smoothing import segment_free, shortcut
 
 __all__ = [
     "ACO_PLANNERS",
     "CellPlan",
     "CellPlanner",
+    "FALLBACK_CODES",
+    "FallbackPlan",
     "PLANNER_REGISTRY",
     "PLANNERS",
     "PlanResult",
+    "attach_exact_ends",
     "check_query",
+    "fallback_radii",
     "plan",
+    "plan_with_fallback",
     "validate_cell_path",
 ]
 
@@ -82,10 +92,12 @@ ACO_PLANNERS = aco.VARIANTS
 class PlanResult:
     """A planning answer in world units, ready for JSON or a nav_msgs/Path.
 
-    ``path`` is an (k, 2) array of world points in metres from the start
-    cell's centre to the goal cell's centre; empty when ``ok`` is False.
-    ``length_m`` is the length of ``path`` (after smoothing, if asked);
-    ``grid_length_m`` the length of the 8-connected cell path before it.
+    ``path`` is an (k, 2) array of world points in metres from the exact
+    start to the exact goal (from the start cell's centre to the goal cell's
+    centre when :func:`plan` was called with ``exact_ends=False``); empty
+    when ``ok`` is False. ``length_m`` is the length of ``path`` (after
+    smoothing, if asked); ``grid_length_m`` the length of the 8-connected
+    cell path, centre to centre, before either.
     """
 
     planner: str
@@ -165,6 +177,57 @@ def _run_cell_planner(name: str, grid: GridMap, start: int, goal: int, params: A
     return runner(grid, start, goal, params, rng)
 
 
+def _polyline_length(pts: np.ndarray) -> float:
+    return float(np.sum(np.hypot(*np.diff(pts, axis=0).T))) if len(pts) > 1 else 0.0
+
+
+def attach_exact_ends(grid: GridMap, points: ArrayLike, start_xy: ArrayLike, goal_xy: ArrayLike) -> np.ndarray:
+    """A cell-centre polyline made to start at ``start_xy`` and end at ``goal_xy``.
+
+    The first point is replaced by the exact start when the straight segment
+    from the exact start to the second point is free on ``grid``
+    (:func:`~formation_planner.smoothing.segment_free`); otherwise the exact
+    start is put before the first point (the start cell's centre), a segment
+    inside the start's own free cell. The last point likewise becomes the
+    exact goal, or the exact goal follows the goal cell's centre. A point
+    that already equals its end is left alone, and consecutive equal points
+    are merged (start == goal gives one point).
+
+    Parameters
+    ----------
+    grid : GridMap
+        The grid the path was planned on.
+    points : array_like, shape (k, 2), k >= 1
+        World points from the start cell's centre to the goal cell's centre.
+    start_xy, goal_xy : sequence of float
+        The exact world start and goal, in the first and last point's cells.
+
+    Returns
+    -------
+    numpy.ndarray, shape (m, 2)
+    """
+    pts = [np.asarray(p, dtype=float) for p in np.asarray(points, dtype=float).reshape(-1, 2)]
+    if not pts:
+        return np.zeros((0, 2))
+    s = np.asarray(start_xy, dtype=float).reshape(2)
+    g = np.asarray(goal_xy, dtype=float).reshape(2)
+    if not np.array_equal(pts[0], s):
+        if len(pts) >= 2 and segment_free(grid, s, pts[1]):
+            pts[0] = s
+        else:
+            pts.insert(0, s)
+    if not np.array_equal(pts[-1], g):
+        if len(pts) >= 2 and segment_free(grid, pts[-2], g):
+            pts[-1] = g
+        else:
+            pts.append(g)
+    out = [pts[0]]
+    for p in pts[1:]:
+        if not np.array_equal(p, out[-1]):
+            out.append(p)
+    return np.array(out, dtype=float)
+
+
 def plan(
     grid: GridMap,
     start_xy: ArrayLike,
@@ -175,8 +238,20 @@ def plan(
     seed: int | None = 0,
     rng: np.random.Generator | None = None,
     smooth: bool = False,
+    exact_ends: bool = True,
 ) -> PlanResult:
     """Plan a path between two world points; never raises for bad queries.
+
+    The planner works on cells; the path it returns runs through cell
+    centres, and after smoothing (when asked) its first point becomes the
+    exact ``start_xy`` and its last point the exact ``goal_xy``, as Nav2's
+    planners return them: an end point is replaced when the straight
+    segment from its neighbour on the path to the exact point is free on
+    ``grid``, otherwise the exact point is added beside the cell centre (a
+    segment inside the start's or goal's own free cell).
+    :attr:`PlanResult.length_m` is the length of the returned points;
+    :attr:`PlanResult.grid_length_m` stays the centre-to-centre length of
+    the cell path (the figure to compare with an exact grid optimum).
 
     Parameters
     ----------
@@ -194,6 +269,9 @@ def plan(
         Random source for stochastic planners.
     smooth : bool
         Shorten the path by line-of-sight shortcuts (any-angle).
+    exact_ends : bool
+        Start and end the path at the exact query points (default); False
+        keeps the cell centres (benchmarks against a grid optimum).
 
     Returns
     -------
@@ -216,7 +294,12 @@ def plan(
         length = grid_len
         if smooth:
             pts = shortcut(grid, pts)
-            length = float(np.sum(np.hypot(*np.diff(pts, axis=0).T))) if len(pts) > 1 else 0.0
+            length = _polyline_length(pts)
+        if exact_ends:
+            ends = attach_exact_ends(grid, pts, start_xy, goal_xy)
+            if ends.shape != pts.shape or not np.array_equal(ends, pts):
+                pts = ends
+                length = _polyline_length(pts)
         return PlanResult(
             planner=planner,
             ok=True,
@@ -239,3 +322,174 @@ def plan(
             message=exc.reason,
             time_s=time.perf_counter() - t0,
         )
+
+
+def escape_cells(raw_grid: GridMap, grid: GridMap, xy: ArrayLike, max_m: float) -> np.ndarray | None:
+    """Cells from the cell of ``xy`` to the nearest cell free on the
+    inflated ``grid``, through cells free on ``raw_grid`` (breadth first,
+    8-connected, no corner cutting), as flat indices in order; None when no
+    such cell lies within ``max_m`` of path. ``[cell]`` when the cell of
+    ``xy`` is already free on ``grid``.
+
+    An AGV that starts (or a goal that lies) closer to a shelf than the
+    inflation is where it is: the path leaves (enters) the inflated zone by
+    the shortest way instead of the query being refused, as Nav2's planners
+    plan from a start inside the inflation (a cost there, not a wall).
+    """
+    x, y = (float(v) for v in np.asarray(xy, dtype=float)[:2])
+    if not raw_grid.contains_world(x, y):
+        return None
+    ix, iy = raw_grid.world_to_cell(x, y)
+    start = int(raw_grid.index(ix, iy))
+    if raw_grid.occupied[iy, ix]:
+        return None
+    free = ~grid.occupied.ravel()
+    if free[start]:
+        return np.array([start])
+    table = raw_grid.neighbour_table
+    parent = {start: -1}
+    frontier = [start]
+    steps = int(np.ceil(max_m / raw_grid.resolution)) + 1
+    for _ in range(steps):
+        nxt = []
+        for c in frontier:
+            for n in table[c].tolist():
+                if n < 0 or n in parent:
+                    continue
+                parent[n] = c
+                if free[n]:
+                    out = [n]
+                    while parent[out[-1]] >= 0:
+                        out.append(parent[out[-1]])
+                    return np.array(out[::-1])
+                nxt.append(n)
+        frontier = nxt
+    return None
+
+
+def _plan_escaping(raw_grid: GridMap, grid: GridMap, start_xy: ArrayLike, goal_xy: ArrayLike, radius: float,
+                   planner: str, **kw: Any) -> PlanResult:
+    """:func:`plan` on ``grid``, leaving (entering) the inflated zone around a
+    start (goal) that lies in it by :func:`escape_cells` (within ``radius`` +
+    one cell); refusals as :func:`plan`'s."""
+    limit = radius + raw_grid.resolution
+    out = escape_cells(raw_grid, grid, start_xy, limit)
+    back = escape_cells(raw_grid, grid, goal_xy, limit)
+    if out is None or back is None or (len(out) == 1 and len(back) == 1):
+        return plan(grid, start_xy, goal_xy, planner, **kw)  # nothing to escape (or no escape): plain
+    a = grid.cells_to_world(out[-1:])[0]
+    b = grid.cells_to_world(back[-1:])[0]
+    exact = kw.pop("exact_ends", True)
+    inner = plan(grid, a, b, planner, exact_ends=False, **kw)
+    if not inner.ok:
+        return inner
+    pts = np.vstack([raw_grid.cells_to_world(out[:-1]), inner.path, raw_grid.cells_to_world(back[:-1][::-1])])
+    if exact:
+        pts = attach_exact_ends(raw_grid, pts, start_xy, goal_xy)
+    length = _polyline_length(pts)
+    note = f"; {len(out) - 1} + {len(back) - 1} cells to leave/enter the {radius:g} m inflation at the start/goal"
+    return replace(inner, path=pts, length_m=length, message=inner.message + note)
+
+
+#: The refusals :func:`plan_with_fallback` retries at a smaller inflation.
+FALLBACK_CODES = frozenset({ErrorCode.START_OCCUPIED, ErrorCode.GOAL_OCCUPIED, ErrorCode.NO_VALID_PATH})
+
+
+class FallbackPlan(NamedTuple):
+    """What :func:`plan_with_fallback` returns.
+
+    ``result`` is the first successful :class:`PlanResult` (or the last
+    try's refusal), ``inflation_m`` the inflation radius it was planned at,
+    ``attempts`` every ``(radius, result)`` tried, in order.
+    """
+
+    result: PlanResult
+    inflation_m: float
+    attempts: tuple[tuple[float, PlanResult], ...]
+
+
+def fallback_radii(preferred: float, minimum: float = 0.0, tries: int = 3) -> tuple[float, ...]:
+    """The inflation radii to try, preferred first.
+
+    With ``0 < minimum < preferred``: ``preferred``, then ``tries`` smaller
+    radii that halve the excess over ``minimum`` (``minimum + e / 2``,
+    ``minimum + e / 4``, ...), the last exactly ``minimum``. Otherwise (no
+    fallback: ``minimum`` 0, or not below ``preferred``, or ``tries`` < 1)
+    just ``(preferred,)``.
+    """
+    p, m = float(preferred), float(minimum)
+    if not (0.0 < m < p) or tries < 1:
+        return (p,)
+    excess = p - m
+    return (p, *(m + excess / 2.0 ** k for k in range(1, tries)), m)
+
+
+def plan_with_fallback(
+    raw_grid: GridMap,
+    start_xy: ArrayLike,
+    goal_xy: ArrayLike,
+    radii: ArrayLike,
+    planner: str = "apf-aco",
+    *,
+    inflate: Callable[[float], GridMap] | None = None,
+    params: Any = None,
+    seed: int | None = 0,
+    smooth: bool = False,
+    exact_ends: bool = True,
+) -> FallbackPlan:
+    """:func:`plan` at each inflation radius in turn until one succeeds.
+
+    A try is followed by the next (smaller) radius only when it fails with
+    one of :data:`FALLBACK_CODES` (START_OCCUPIED, GOAL_OCCUPIED,
+    NO_VALID_PATH); any other refusal, and a refusal at the last radius, is
+    returned as it is. A radius whose inflated grid equals the previous
+    try's is not planned again: its answer is the previous one (the same
+    grid and seed give the same result).
+
+    Parameters
+    ----------
+    raw_grid : GridMap
+        The uninflated map.
+    start_xy, goal_xy : sequence of float
+        World (x, y) in metres.
+    radii : sequence of float
+        Inflation radii in metres, preferred first (:func:`fallback_radii`).
+    planner, params, seed, smooth, exact_ends
+        As for :func:`plan` (each try gets a fresh generator from ``seed``).
+    inflate : callable, optional
+        ``inflate(radius) -> GridMap``, e.g. a cache of inflated grids;
+        default ``raw_grid.clear_of`` (every point of a free cell at least
+        the radius from the obstacles and the map's edge).
+
+    Returns
+    -------
+    FallbackPlan
+        The result, the radius it was planned at, and every try.
+
+    Raises
+    ------
+    MapError
+        For a negative or non-finite radius (from :meth:`GridMap.inflate`).
+    ValueError
+        When ``radii`` is empty.
+    """
+    rs = [float(r) for r in np.asarray(radii, dtype=float).reshape(-1)]
+    if not rs:
+        raise ValueError("radii must name at least one inflation radius")
+    grow = inflate if inflate is not None else raw_grid.clear_of
+    attempts: list[tuple[float, PlanResult]] = []
+    prev_grid: GridMap | None = None
+    res: PlanResult | None = None
+    for r in rs:
+        grid = grow(r)
+        if res is not None and prev_grid is not None and np.array_equal(grid.occupied, prev_grid.occupied):
+            pass  # the same grid again: the same answer
+        else:
+            res = _plan_escaping(raw_grid, grid, start_xy, goal_xy, r, planner, params=params, seed=seed,
+                                 smooth=smooth, exact_ends=exact_ends)
+        prev_grid = grid
+        attempts.append((r, res))
+        if res.ok or res.error_code not in FALLBACK_CODES:
+            break
+    assert res is not None
+    return FallbackPlan(result=res, inflation_m=attempts[-1][0], attempts=tuple(attempts))

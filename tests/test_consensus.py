@@ -80,11 +80,14 @@ def test_single_call_is_eq27():
     own, slot = np.array([1.0, 2.0]), np.array([-2.0, 1.0])
     nb = np.array([_odom([0.0, 0.0, 0.0]), _odom([3.0, 0.0, 0.0])])
     nbs = np.array([[0.0, 0.0], [-2.0, -1.0]])
-    c = follower_command(own, slot, nb, nbs, FollowerGains(epsilon=0.1, feedforward=False), DT)
+    c = follower_command(own, slot, nb, nbs, FollowerGains(epsilon=0.1, feedforward=False, normalized=False), DT)
     r = nbs - slot
     expected = 0.1 * np.sum(nb[:, :2] - own - r, axis=0) / DT
     np.testing.assert_allclose(c.velocity, expected)
     np.testing.assert_allclose(c.error, np.sum(nb[:, :2] - own - r, axis=0) / 2)
+    # normalized (the default): the same sum divided by the in-degree (2 here)
+    cn = follower_command(own, slot, nb, nbs, FollowerGains(epsilon=0.1, feedforward=False), DT)
+    np.testing.assert_allclose(cn.velocity, expected / 2)
 
 
 def test_consensus_displacements_match_per_robot_law():
@@ -94,7 +97,7 @@ def test_consensus_displacements_match_per_robot_law():
     theta = 0.7
     u = consensus_displacements(g, x, SLOTS, theta, 0.2)
     assert np.all(u[0] == 0)
-    gains = FollowerGains(epsilon=0.2, feedforward=False)
+    gains = FollowerGains(epsilon=0.2, feedforward=False, normalized=False)  # Eq. 27 as written
     for f in g.followers:
         i = g.index[f]
         j = [g.index[n] for n in g.neighbours(f)]

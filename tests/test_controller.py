@@ -11,7 +11,7 @@ import pytest
 
 from agv_common.limits import AgvLimits
 from formation_control.consensus import FollowerGains, LeaderGains, follower_command, leader_command
-from formation_control.controller import ControllerError, ControllerSettings, FormationController
+from formation_control.controller import ControllerError, ControllerSettings, FormationController, LeaderExtras
 from formation_control.graph import CommGraph
 from formation_control.unicycle import UnicycleGains, unicycle_command
 
@@ -24,7 +24,8 @@ def _settings(name: str, **kw) -> ControllerSettings:
     role = "leader" if name == "agv1" else "follower"
     base = dict(agent=name, role=role, graph=GRAPH, slots=SLOTS, dt_s=DT, follower=FollowerGains(epsilon=0.1),
                 leader=LeaderGains(desired_speed_mps=0.6, lookahead_m=1.0), unicycle=UnicycleGains(),
-                limits=AgvLimits(), odom_timeout_s=0.5, settle_tolerance_m=0.05)
+                limits=AgvLimits(), odom_timeout_s=0.5, settle_tolerance_m=0.05,
+                frame="leader", extras=LeaderExtras(feedback_gain_per_m=0.0))  # the paper's law: tests below
     base.update(kw)
     return ControllerSettings(**base)
 
@@ -36,7 +37,7 @@ def test_follower_command_is_the_consensus_law_through_the_limits():
     c.neighbour_odometry(0, np.array([0.0, 0.0, 0.0]), np.array([0.5, 0.0]), 1.0)
     ans = c.answer(pose, vel, 1.0)
     assert ans.hold_reason == "" and not ans.arrived_now
-    fc = follower_command(pose[:2], SLOTS[1], c.nb_odom, SLOTS[[0]], FollowerGains(epsilon=0.1), DT,
+    fc = follower_command(pose[:2], SLOTS[1], c.nb_odom, SLOTS[[0]], FollowerGains(epsilon=0.1), DT,  # Eqs. 26-27
                           heading_weights=GRAPH.heading_weights("agv2"))
     want = unicycle_command(fc.velocity, pose[2], vel, DT, AgvLimits(), UnicycleGains())
     np.testing.assert_allclose(ans.cmd, want, rtol=0, atol=0)

@@ -86,7 +86,7 @@ INVALID = [
     (("sim", "dt"), "0.05", "sim.dt", "type double"),
     (("planner", "planner"), "dijkstra", "planner.planner", "unknown planner"),
     (("planner", "smooth"), 1, "planner.smooth", "type bool"),
-    (("planner", "inflation_radius"), 12.0, "agvs[0].start", "inflated"),
+    (("planner", "min_inflation_radius"), 12.0, "planner.min_inflation_radius", "inflation_radius"),
     (("control", "epsilon"), 0.6, "control.epsilon", "unstable gain"),
     (("map",), "no_such_map", "map", "no_such_map"),
     (("agvs",), [], "agvs", "non-empty"),

@@ -14,7 +14,7 @@ from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 
 from agv_common.grid import GridMap
-from agv_ros.conversions import odometry_msg, path_to_array, sec_to_time, yaw_to_quaternion
+from agv_ros.conversions import odometry_msg, path_to_array, quaternion_to_yaw, sec_to_time, yaw_to_quaternion
 from agv_ros.qos import LATCHED, STATE, STATUS
 from formation_planner.maps import load_map, write_nav2_map
 
@@ -46,7 +46,7 @@ ROWS = [
     "....................",
     "....................",
 ]
-START = (1.2, 1.7)  # inside cell (1, 1): the path must start at its centre (1.5, 1.5)
+START = (1.2, 1.7)  # inside cell (1, 1), off its centre: the path starts exactly here
 GOAL = (10.5, 17.5)
 
 
@@ -55,10 +55,10 @@ def test_map(tmp_path):
     return write_nav2_map(GridMap.from_rows(ROWS), tmp_path / "split.yaml")
 
 
-def _planner_args(map_yaml, goal=GOAL, planner="astar"):
+def _planner_args(map_yaml, goal=GOAL, planner="astar", inflation=INFLATION):
     return ["--ros-args", "-p", f"map_yaml:={map_yaml}", "-p", f"planner:={planner}",
-            "-p", f"inflation_radius:={INFLATION}", "-p", "smooth:=true", "-p", "use_sim_time:=true",
-            "-p", f"goal:=[{goal[0]}, {goal[1]}]"]
+            "-p", f"inflation_radius:={inflation}", "-p", "smooth:=true", "-p", "use_sim_time:=true",
+            "-p", "goal:=[" + ", ".join(str(v) for v in goal) + "]"]
 
 
 class Recorder:
@@ -85,8 +85,7 @@ def _values(status: DiagnosticStatus) -> dict[str, str]:
 def _assert_path_valid(path_msg: Path, grid: GridMap, start_xy, goal_xy) -> np.ndarray:
     assert path_msg.header.frame_id == "map"
     pts = path_to_array(path_msg)
-    ix, iy = grid.world_to_cell(*start_xy)
-    np.testing.assert_allclose(pts[0], grid.cell_to_world(ix, iy), atol=1e-9)
+    np.testing.assert_allclose(pts[0], start_xy, atol=1e-9)  # the exact start, not its cell's centre
     np.testing.assert_allclose(pts[-1], goal_xy, atol=1e-9)
     # every point along every segment (5 cm samples) lies in a free cell of the inflated grid
     for a, b in zip(pts[:-1], pts[1:], strict=True):
@@ -154,6 +153,57 @@ def test_latched_map_and_path_bad_goals_keep_last_path(ros_node, node_processes,
     goal_pub.publish(_goal(18.5, 2.5))
     assert spin_until(ex, lambda: len(paths.msgs) == 2, 10.0), proc.describe()
     _assert_path_valid(paths.msgs[1], inflated, START, (18.5, 2.5))
+    assert "Traceback" not in proc.output()
+
+
+def test_path_ends_at_the_exact_goal_with_its_yaw_and_falls_back_to_less_inflation(ros_node, node_processes,
+                                                                                     test_map):
+    """Off-centre goals are the path's last pose (with the goal's yaw when it
+    has one); at inflation 1 m the wall's one-cell gap is closed, so the goal
+    beyond it is planned at a smaller inflation (min_inflation_radius)."""
+    node, ex = ros_node
+    diags = Recorder(node, DiagnosticArray, "/diagnostics", STATUS)
+    paths = Recorder(node, Path, "/leader_path", LATCHED)
+    odom_pub = node.create_publisher(Odometry, "/agv1/odom", STATE)
+    goal_pub = node.create_publisher(PoseStamped, "/goal_pose", 10)
+    node.create_timer(0.1, lambda: odom_pub.publish(
+        odometry_msg(START[0], START[1], 0.0, 0.0, 0.0, sec_to_time(0.0), "agv1/base_link")))
+    far_goal = (10.3, 17.8, 1.0)  # in cell (10, 17), beyond the wall
+    proc = node_processes(MODULE, *_planner_args(test_map, goal=far_goal, inflation=1.0),
+                          "-p", "min_inflation_radius:=0.5")
+
+    def ok_values():
+        return [_values(s) for a in diags.msgs for s in a.status
+                if s.name.startswith("/planner") and s.level == DiagnosticStatus.OK]
+
+    def yaws(msg):
+        return np.array([quaternion_to_yaw(p.pose.orientation) for p in msg.poses])
+
+    assert spin_until(ex, lambda: paths.msgs and ok_values() or proc.proc.poll() is not None, 20.0), \
+        proc.describe()
+    vals = ok_values()[0]
+    assert (vals["inflation_m"], vals["preferred_inflation_m"]) == ("0.75", "1"), vals
+    raw = load_map(test_map).grid()
+    pts = _assert_path_valid(paths.msgs[0], raw.inflate(0.75), START, far_goal[:2])
+    np.testing.assert_allclose(yaws(paths.msgs[0])[-1], far_goal[2], atol=1e-9)
+    assert "planned with inflation 0.75 m (preferred 1 m failed: NO_VALID_PATH)" in proc.output()
+
+    # a goal_pose with a yaw: the last pose carries it; the others face along the path
+    goal_pub.publish(_goal(18.3, 2.6, q=yaw_to_quaternion(-2.0)))
+    assert spin_until(ex, lambda: len(paths.msgs) == 2 and len(ok_values()) == 2, 10.0), proc.describe()
+    pts = _assert_path_valid(paths.msgs[1], raw.inflate(1.0), START, (18.3, 2.6))
+    y = yaws(paths.msgs[1])
+    heads = np.arctan2(*np.diff(pts, axis=0).T[::-1])
+    np.testing.assert_allclose(y[-1], -2.0, atol=1e-9)
+    np.testing.assert_allclose(y[:-1], heads, atol=1e-6)
+    assert ok_values()[-1]["inflation_m"] == "1"  # the preferred inflation suffices here
+
+    # an identity orientation gives no yaw: the last pose faces along the last segment
+    goal_pub.publish(_goal(17.6, 4.4))
+    assert spin_until(ex, lambda: len(paths.msgs) == 3 and len(ok_values()) == 3, 10.0), proc.describe()
+    pts = _assert_path_valid(paths.msgs[2], raw.inflate(1.0), START, (17.6, 4.4))
+    heads = np.arctan2(*np.diff(pts, axis=0).T[::-1])
+    np.testing.assert_allclose(yaws(paths.msgs[2]), np.append(heads, heads[-1]), atol=1e-6)
     assert "Traceback" not in proc.output()
 
 

@@ -1,0 +1,159 @@
+"""Exact clearance: how far a world point is from the nearest obstacle.
+
+Every occupied cell of a :class:`~agv_common.grid.GridMap` is the *closed*
+square ``[x0 + ix*res, x0 + (ix+1)*res] x [y0 + iy*res, y0 + (iy+1)*res]``,
+and :func:`clearance` returns the exact Euclidean distance from a point to
+the union of those squares (and, optionally, to the map's outer edge) --
+unlike :attr:`GridMap.obstacle_distance`, which measures between cell
+*centres* and only at cell centres.
+
+Method
+------
+The nearest point of the occupied set always lies on a square of a
+*boundary* cell: an occupied cell with a free 4-neighbour (of the (up to)
+four cells around the nearest point, one is free and one occupied, and going
+round them some occupied cell has a free 4-neighbour). Their centres go into
+a :class:`scipy.spatial.cKDTree`. For a point ``p`` let ``c`` be the nearest
+boundary centre and ``s`` the distance from ``p`` to the square of ``c``.
+Every square is within ``h*sqrt(2)`` (``h = res/2``) of its centre, so a
+square nearer than ``s`` has its centre within ``s + h*sqrt(2)`` of ``p``:
+the exact distance is the minimum of the point-to-square distance over the
+centres in that ball. The tree of a grid is built once and cached while the
+grid lives (a GridMap's occupancy is read-only).
+
+numpy and scipy only.
+"""
+
+from __future__ import annotations
+
+import weakref
+
+import numpy as np
+from numpy.typing import ArrayLike
+from scipy.spatial import cKDTree
+
+from agv_common.errors import MapError
+from agv_common.grid import GridMap
+
+__all__ = ["clearance"]
+
+#: grid -> (tree of boundary-cell centres or None, centres (n, 2)); weak so a
+#: dropped grid frees its tree.
+_TREES: weakref.WeakKeyDictionary[GridMap, tuple[cKDTree | None, np.ndarray]] = weakref.WeakKeyDictionary()
+
+
+def _boundary_tree(grid: GridMap) -> tuple[cKDTree | None, np.ndarray]:
+    """KD-tree over the world centres of the occupied cells that have a free
+    4-neighbour (cells off the map do not count as free); ``None`` when there
+    are none."""
+    hit = _TREES.get(grid)
+    if hit is not None:
+        return hit
+    occ = grid.occupied
+    free = np.pad(~occ, 1, constant_values=False)
+    near_free = free[:-2, 1:-1] | free[2:, 1:-1] | free[1:-1, :-2] | free[1:-1, 2:]
+    iy, ix = np.nonzero(occ & near_free)
+    x, y = grid.cell_to_world(ix, iy)
+    centres = np.column_stack([np.atleast_1d(x), np.atleast_1d(y)]).astype(float)
+    tree = cKDTree(centres) if len(centres) else None
+    _TREES[grid] = (tree, centres)
+    return tree, centres
+
+
+def _square_distance(p: np.ndarray, c: np.ndarray, half: float) -> np.ndarray:
+    """Distance from points ``p`` (n, 2) to the closed axis-aligned squares of
+    half-side ``half`` centred at ``c`` (n, 2), pairwise by row."""
+    gap = np.maximum(np.abs(p - c) - half, 0.0)
+    return np.hypot(gap[:, 0], gap[:, 1])
+
+
+def clearance(grid: GridMap, points: ArrayLike, *, border_is_wall: bool = True) -> np.ndarray:
+    """Exact distance from world points to the nearest obstacle of a grid.
+
+    Parameters
+    ----------
+    grid : GridMap
+        The map; each occupied cell counts as a closed square of side
+        ``grid.resolution``.
+    points : array_like of float, shape (K, 2)
+        World points ``(x, y)`` in metres (K may be 0).
+    border_is_wall : bool, optional
+        When True (default) the map's outer edge (the rectangle
+        :attr:`GridMap.extent`) is an obstacle too.
+
+    Returns
+    -------
+    numpy.ndarray of float, shape (K,)
+        Distance in metres from each point to the nearest occupied square
+        and, when ``border_is_wall``, to the map edge. 0 for a point inside
+        (or on the edge of) an occupied cell and for a point off the map
+        (``x0 <= x < x1`` and ``y0 <= y < y1`` is on the map, as in
+        :meth:`GridMap.contains_world`); ``inf`` on a map with no occupied
+        cell when ``border_is_wall`` is False.
+
+    Raises
+    ------
+    MapError
+        If ``grid`` is not a GridMap, ``points`` is not a numeric array of
+        shape (K, 2), or a coordinate is not finite.
+
+    Notes
+    -----
+    Vectorised over the points with a KD-tree of the occupied cells that
+    border free space (see the module docstring); a 1000 x 1000 map with
+    10,000 points takes a fraction of a second.
+
+    Examples
+    --------
+    >>> g = GridMap.from_rows(["...", ".#.", "..."])
+    >>> clearance(g, [[0.5, 0.5], [1.5, 1.5], [0.0, 1.5]], border_is_wall=False).round(4).tolist()
+    [0.7071, 0.0, 1.0]
+    """
+    if not isinstance(grid, GridMap):
+        raise MapError(f"grid must be a GridMap, got {type(grid).__name__}")
+    try:
+        pts = np.asarray(points, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise MapError(f"points must be a numeric array of shape (K, 2): {exc}") from None
+    if pts.ndim != 2 or pts.shape[1] != 2:
+        raise MapError(f"points must have shape (K, 2), got {pts.shape}")
+    if not np.isfinite(pts).all():
+        bad = int(np.argmax(~np.isfinite(pts).all(axis=1)))
+        raise MapError(f"points must be finite; point {bad} is {pts[bad].tolist()}")
+
+    k = len(pts)
+    out = np.zeros(k, dtype=float)
+    if k == 0:
+        return out
+    res = grid.resolution
+    x0, x1, y0, y1 = grid.extent
+    x, y = pts[:, 0], pts[:, 1]
+    on_map = (x >= x0) & (x < x1) & (y >= y0) & (y < y1)
+    ix = np.clip(np.floor((x - x0) / res).astype(np.int64), 0, grid.width - 1)
+    iy = np.clip(np.floor((y - y0) / res).astype(np.int64), 0, grid.height - 1)
+    todo = on_map & ~grid.occupied[iy, ix]
+    if not todo.any():
+        return out
+    p = pts[todo]
+
+    best = np.full(len(p), np.inf)  # no obstacle: inf
+    tree, centres = _boundary_tree(grid)
+    if tree is not None:
+        half = 0.5 * res
+        _, nearest = tree.query(p)
+        first = _square_distance(p, centres[nearest], half)
+        # every square nearer than `first` has its centre inside this ball
+        radius = first + half * np.sqrt(2.0) * (1.0 + 1e-12) + 1e-12 * res
+        balls = tree.query_ball_point(p, radius)
+        counts = np.fromiter((len(b) for b in balls), dtype=np.int64, count=len(balls))
+        cand = np.fromiter((j for b in balls for j in b), dtype=np.int64, count=int(counts.sum()))
+        owner = np.repeat(np.arange(len(p)), counts)
+        dist = _square_distance(p[owner], centres[cand], half)
+        # the ball always holds the nearest centre, so no point has an empty list
+        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+        best = np.minimum(np.minimum.reduceat(dist, starts), first)
+    if border_is_wall:
+        edge = np.minimum.reduce([p[:, 0] - x0, x1 - p[:, 0], p[:, 1] - y0, y1 - p[:, 1]])
+        best = np.minimum(best, edge)
+    out[todo] = best
+    return out

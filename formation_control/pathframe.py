@@ -1,0 +1,285 @@
+"""The formation laid along the leader's path: where every slot is, for a
+leader at arc length ``s_L``, and how the shape adapts to the aisle.
+
+Why a path frame
+----------------
+The paper rotates the slots with the leader's yaw (``r_ij = R(theta_f)(p_j -
+p_i)``, Eq. 27): in a 90 degree corner a slot 2 m behind the leader swings
+across the corner, into the shelf on the inside, and slots on the two sides
+sweep through each other's places. Here a slot ``(x, y)`` means: ``x``
+metres of path behind (``x < 0``) or ahead of the leader, ``y`` metres to
+the left of the path there::
+
+    D_k(s_L) = P(s_L + x_k) + y_k N(s_L + x_k)
+
+with ``P(s)`` the reference curve at arc length ``s`` of the path (the
+polyline averaged over ``+-heading_window_m``, so a corner is rounded) and
+``N`` its left normal. On a straight leg this is the paper's formation
+exactly; in a corner every AGV follows the path's own curve. Beyond the
+path's ends the path is extended straight along its first and last
+headings, so the slots of a formation at the start or at the goal exist.
+
+The shape along the path
+------------------------
+``sigma`` (:mod:`formation_control.shape`) says how far the formation is
+contracted. The **clearance** ``c(s)`` of each path point (distance to the
+nearest shelf, :func:`agv_common.clearance.clearance`) bounds the lateral
+factor a slot there may have, ``lat * y_max + radius + margin <= c(s)``, and
+the path's curvature bounds ``sigma`` too: bent round a circle of that
+curvature, every two slots must stay ``2 r + margin / 2`` apart (on the
+inside of a turn the gap of slots one behind the other shrinks by ``1 -
+kappa y``) and no slot may lie inside ``curvature_factor / kappa`` of the
+circle's centre (its own curve would fold back). Each bound gives an allowed
+``sigma_a(s)``; the schedule is::
+
+    sigma(s_L) = min over s of [ sigma_a(s) + g * dist(s, [s_L + x_min, s_L + x_max]) ]
+
+with ``g = 2 / ramp_m`` (the stretch behind the path's start does not
+count: the followers start where the fleet file put them): the whole stretch of path the formation covers must
+allow ``sigma``, and the shape changes at most from full to column over
+``ramp_m`` of the leader's travel, before a narrow stretch and after it.
+``sigma`` is a function of ``s_L`` alone, computed from the path and the
+map, so every node that has the same path and map computes the same slots.
+
+Every error raises :class:`agv_common.errors.ParameterError`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from agv_common.errors import ParameterError
+from formation_control.shape import SIGMA_FULL, FormationShape
+
+__all__ = ["PathFrame"]
+
+ClearanceFn = Callable[[np.ndarray], np.ndarray]
+
+
+def _dedupe(path: ArrayLike) -> np.ndarray:
+    pts = np.asarray(path, dtype=float)
+    if pts.ndim != 2 or pts.shape[1] != 2 or pts.shape[0] == 0 or not np.all(np.isfinite(pts)):
+        raise ParameterError(f"path must be a finite, non-empty (K, 2) array, got shape {pts.shape}")
+    keep = np.ones(pts.shape[0], dtype=bool)
+    keep[1:] = np.any(np.diff(pts, axis=0) != 0.0, axis=1)
+    return pts[keep]
+
+
+class PathFrame:
+    """Slots along one path (see the module docstring).
+
+    Parameters
+    ----------
+    path : array_like, shape (K, 2)
+        The leader's path (repeated points are dropped).
+    shape : FormationShape
+    clearance : callable, optional
+        ``points (M, 2) -> (M,)`` distance to the nearest obstacle in metres;
+        None: no obstacle (the formation never contracts for width).
+    heading : float, optional
+        Heading of a one-point path (default 0).
+    start_heading : float, optional
+        The leader's yaw when the path was planned (the first pose's
+        orientation). Up to ``max_start_kink_rad`` away from the path's first
+        heading, the path behind its start goes on along this yaw, so the
+        followers that stand in their slots around the leader's start pose
+        are on the frame and fall in behind it (the corner at the start
+        contracts the formation like any other); beyond it
+        (:attr:`rigid_start`) the formation turns rigidly round the leader
+        first (:class:`formation_control.controller.FormationController`).
+    max_start_kink_rad : float, optional
+        See ``start_heading`` (default pi / 2).
+    heading_window_m : float, optional
+        Half-length of the chord that gives the path's heading (default:
+        ``max(1, y_max)``, so a corner is rounded over about the formation's
+        width).
+    curvature_factor : float, optional
+        A lateral offset at most this fraction of the radius of curvature
+        (default 0.8).
+    """
+
+    def __init__(self, path: ArrayLike, shape: FormationShape, clearance: ClearanceFn | None = None, *,
+                 heading: float = 0.0, start_heading: float | None = None, heading_window_m: float | None = None,
+                 curvature_factor: float = 0.8, max_start_kink_rad: float = 0.5 * math.pi) -> None:
+        self.shape = shape
+        pts = _dedupe(path)
+        self.points = pts
+        seg = np.diff(pts, axis=0)
+        seg_len = np.hypot(seg[:, 0], seg[:, 1])
+        self._cum = np.concatenate([[0.0], np.cumsum(seg_len)])
+        self.length_m = float(self._cum[-1])
+        if pts.shape[0] > 1:
+            self._u0 = seg[0] / seg_len[0]
+            self._u1 = seg[-1] / seg_len[-1]
+        else:
+            self._u0 = self._u1 = np.array([math.cos(heading), math.sin(heading)])
+        first = math.atan2(self._u0[1], self._u0[0])
+        #: turn between the leader's start yaw and the path's first heading
+        self.start_kink_rad = 0.0 if start_heading is None else abs(math.remainder(first - start_heading, 2 * math.pi))
+        #: the followers turn rigidly round the leader at the start (a turn above max_start_kink_rad)
+        self.rigid_start = self.start_kink_rad > max_start_kink_rad
+        if start_heading is not None and not self.rigid_start:
+            # behind the start the path goes on along the leader's start yaw: the
+            # followers stand where the user put them and fall in behind the leader
+            self._u0 = np.array([math.cos(start_heading), math.sin(start_heading)])
+        self._seg, self._seg_len = seg, seg_len
+        h = float(heading_window_m) if heading_window_m is not None else max(1.0, shape.y_max)
+        if not (math.isfinite(h) and h > 0.0):
+            raise ParameterError(f"heading_window_m must be finite and > 0, got {heading_window_m!r}")
+        self.heading_window_m = h
+        # samples over the path and its straight extensions
+        self.ds = float(np.clip(self.length_m / 2000.0, 0.05, 0.5))
+        back = max(0.0, -shape.x_min) + h + 1.0
+        front = max(0.0, shape.x_max) + h + 1.0
+        s = np.arange(-back, self.length_m + front + 0.5 * self.ds, self.ds)
+        self.s = s
+        # the reference curve: the polyline averaged over +-h of arc length (a
+        # corner is rounded, so the projection of an AGV cutting it moves on
+        # continuously instead of jumping from one leg to the next)
+        k = max(1, int(round(h / self.ds)))
+        raw = self.point(np.arange(-back - k * self.ds, self.length_m + front + (k + 0.5) * self.ds, self.ds))
+        raw = raw[: s.size + 2 * k]
+        c = np.vstack([np.zeros((1, 2)), np.cumsum(raw, axis=0)])
+        self.xy = (c[2 * k + 1:] - c[:-2 * k - 1]) / (2 * k + 1)
+        d = np.gradient(self.xy, axis=0)
+        self.theta = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+        self.clearance = (np.full(s.size, np.inf) if clearance is None
+                          else np.asarray(clearance(self.xy), dtype=float).reshape(s.size))
+        self.curvature = np.gradient(self.theta, self.ds)  # signed, 1/m (left turns > 0)
+        st = shape.settings
+        if shape.y_max > 0.0:
+            self.lateral_allowed = (self.clearance - st.radius_m - st.margin_m) / shape.y_max
+        else:
+            self.lateral_allowed = np.full(s.size, np.inf)
+        self.curvature_factor = float(curvature_factor)
+        self.sigma_allowed = np.minimum(shape.sigma_for_lateral(self.lateral_allowed),
+                                        self._turn_sigma(self.curvature))
+        # behind the start the followers stand where the user put them (the
+        # fleet file's starts are checked free): that stretch does not contract,
+        # unless the formation turns round the leader first: then it turns in
+        # the shape that fits the free disc around the start (rotate_sigma)
+        self.rotate_sigma = SIGMA_FULL
+        if self.rigid_start:
+            room = float(self.clearance[np.searchsorted(s, 0.0)]) if clearance is not None else math.inf
+            self.rotate_sigma = shape.sigma_for_reach(room)
+        self.sigma_allowed[s < 0.0] = self.rotate_sigma
+        self._schedule_s, self._schedule = self._build_schedule()
+
+    # ------------------------------------------------------------ geometry
+    def curve(self, s: ArrayLike) -> np.ndarray:
+        """The rounded reference curve (M, 2) at arc lengths ``s`` (M,)."""
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        return np.column_stack([np.interp(s, self.s, self.xy[:, 0]), np.interp(s, self.s, self.xy[:, 1])])
+
+    def point(self, s: ArrayLike) -> np.ndarray:
+        """``P(s)`` (M, 2) on the polyline itself, extended straight beyond both ends."""
+        s = np.atleast_1d(np.asarray(s, dtype=float))
+        pts, cum = self.points, self._cum
+        out = np.empty((s.size, 2))
+        before, after = s < 0.0, s > self.length_m
+        inside = ~(before | after)
+        out[before] = pts[0] + s[before, None] * self._u0
+        out[after] = pts[-1] + (s[after, None] - self.length_m) * self._u1
+        if pts.shape[0] > 1 and inside.any():
+            si = s[inside]
+            j = np.clip(np.searchsorted(cum, si, side="right") - 1, 0, pts.shape[0] - 2)
+            t = (si - cum[j]) / self._seg_len[j]
+            out[inside] = pts[j] + t[:, None] * self._seg[j]
+        elif inside.any():
+            out[inside] = pts[0]
+        return out
+
+    def heading(self, s: ArrayLike) -> np.ndarray:
+        """The path's (rounded) heading at ``s`` (unwrapped radians)."""
+        return np.interp(s, self.s, self.theta)
+
+    def project(self, xy: ArrayLike, lo: float = -math.inf, hi: float = math.inf) -> float:
+        """Arc length of the point of the (extended) path nearest ``xy``,
+        searched between ``lo`` and ``hi`` only."""
+        p = np.asarray(xy, dtype=float)[:2]
+        i0 = max(int(np.searchsorted(self.s, lo, side="left")) - 1, 0)
+        i1 = min(int(np.searchsorted(self.s, hi, side="right")) + 1, self.s.size)
+        if i1 - i0 < 2:
+            i0, i1 = max(min(i0, self.s.size - 2), 0), min(max(i1, 2), self.s.size)
+        a, b = self.xy[i0:i1 - 1], self.xy[i0 + 1:i1]
+        d = b - a
+        dd = np.einsum("ij,ij->i", d, d)
+        t = np.clip(np.einsum("ij,ij->i", p - a, d) / np.where(dd > 0, dd, 1.0), 0.0, 1.0)
+        foot = a + t[:, None] * d
+        k = int(np.argmin(np.einsum("ij,ij->i", foot - p, foot - p)))
+        s = float(self.s[i0 + k] + t[k] * self.ds)
+        return min(max(s, lo), hi)
+
+    def rigid_now(self, s_leader: float, heading_yaw: float) -> bool:
+        """The formation still turns rigidly round the leader at the start:
+        :attr:`rigid_start`, the leader within 0.3 m of the start and the
+        formation heading ``heading_yaw`` (the leader's yaw, as the followers
+        estimate it) more than 0.15 rad from the path's."""
+        return bool(self.rigid_start and s_leader < 0.3
+                    and abs(math.remainder(float(self.heading(s_leader)) - heading_yaw, 2 * math.pi)) > 0.15)
+
+    # ------------------------------------------------------------ shape schedule
+    def _turn_sigma(self, kappa: np.ndarray) -> np.ndarray:
+        """Largest ``sigma`` (on a grid of 0.05) at which the formation bent
+        round a circle of curvature ``kappa`` keeps every two slots ``2 r +
+        margin / 2`` apart and no slot inside ``curvature_factor / |kappa|``
+        of the centre (its own curve would fold back), per sample."""
+        sh = self.shape
+        out = np.full(kappa.size, SIGMA_FULL)
+        bent = np.flatnonzero(np.abs(kappa) > 1e-3)
+        if bent.size == 0 or sh.n < 2:
+            return out
+        st = sh.settings
+        keep = 2.0 * st.radius_m + 0.5 * st.margin_m
+        grid = np.linspace(0.0, SIGMA_FULL, 41)
+        slots = np.stack([sh.slots_at(g) for g in grid])  # (G, N, 2)
+        x, y = slots[None, :, :, 0], slots[None, :, :, 1]
+        iu, ju = np.triu_indices(sh.n, 1)
+        for c0 in range(0, bent.size, 256):
+            k = kappa[bent[c0:c0 + 256]][:, None, None]  # (C, 1, 1)
+            sk, ck = np.sin(k * x), np.cos(k * x)
+            px = sk / k - y * sk  # the slot at arc x, y to the left, on the circle
+            py = 2.0 * np.sin(0.5 * k * x) ** 2 / k + y * ck
+            d = np.hypot(px[..., iu] - px[..., ju], py[..., iu] - py[..., ju]).min(axis=-1)  # (C, G)
+            ok = (d >= keep - 1e-9) & (np.max(k * y, axis=-1) < self.curvature_factor)
+            best = np.where(ok, grid[None, :], -1.0).max(axis=1)
+            out[bent[c0:c0 + 256]] = np.maximum(best, 0.0)
+        return out
+
+    def _build_schedule(self) -> tuple[np.ndarray, np.ndarray]:
+        sh = self.shape
+        g = 2.0 / sh.settings.ramp_m
+        inside = (self.s >= -1e-9) & (self.s <= self.length_m + 1e-9)
+        s_l = self.s[inside]
+        out = np.empty(s_l.size)
+        sa = np.minimum(self.sigma_allowed, SIGMA_FULL)
+        chunk = max(1, 4_000_000 // max(self.s.size, 1))
+        for c0 in range(0, s_l.size, chunk):
+            sl = s_l[c0:c0 + chunk, None]
+            dist = np.maximum(0.0, np.maximum((sl + sh.x_min) - self.s[None, :], self.s[None, :] - (sl + sh.x_max)))
+            out[c0:c0 + chunk] = np.min(sa[None, :] + g * dist, axis=1)
+        return s_l, np.clip(out, 0.0, SIGMA_FULL)
+
+    def sigma(self, s_leader: float) -> float:
+        """The shape ``sigma`` for a leader at arc length ``s_leader``."""
+        return float(np.interp(s_leader, self._schedule_s, self._schedule))
+
+    def desired(self, s_leader: float, sigma: float | None = None) -> np.ndarray:
+        """Every agent's desired position (N, 2) for a leader at ``s_leader``:
+        ``D_k = P(s_L + x_k) + y_k N(s_L + x_k)`` with the slots of ``sigma``
+        (default: the schedule's)."""
+        sg = self.sigma(s_leader) if sigma is None else sigma
+        sl = self.shape.slots_at(sg)
+        sk = s_leader + sl[:, 0]
+        th = self.heading(sk)
+        normal = np.column_stack([-np.sin(th), np.cos(th)])
+        return self.curve(sk) + sl[:, 1:2] * normal
+
+    def desired_rate(self, s_leader: float, step_m: float = 0.05) -> np.ndarray:
+        """``dD_k / ds_L`` (N, 2): multiply by the leader's speed along the
+        path for each slot's velocity (the feed-forward)."""
+        return (self.desired(s_leader + step_m) - self.desired(s_leader - step_m)) / (2.0 * step_m)

@@ -1,0 +1,219 @@
+"""The formation's shape as one number: from the user's slots (the paper's
+formation) through a laterally contracted formation to a column on the path.
+
+Where an aisle is narrower than the formation, the slots change with one
+scalar ``sigma`` in ``[0, 2]`` (:class:`FormationShape`), in three phases
+chosen so that no two slots ever come closer than ``pair_distance_m``
+(both discs plus a margin) while ``sigma`` moves:
+
+* ``sigma`` in ``[1, 2]`` -- **contract**: every slot keeps its ``x``; the
+  lateral offsets shrink, ``y = lat * p_y`` with ``lat`` from 1 (``sigma =
+  2``, the user's formation) down to ``lat_safe``: the smallest factor at
+  which every pair of slots is still ``pair_distance_m`` apart (pairs whose
+  ``x`` differ by at least that distance never limit it).
+* ``sigma`` in ``[0.5, 1]`` -- **re-order**: at ``lat_safe``, the ``x`` of
+  every slot moves linearly to its place in the column. Column places keep
+  the order of the slots' ``x`` (ties broken by ``y``), so no two ``x``
+  swap and every pair stays apart (its ``x`` gap never changes sign and its
+  ``y`` gap stays at least ``lat_safe`` times the original).
+* ``sigma`` in ``[0, 0.5]`` -- **close**: the ``x`` are the column's
+  (spaced ``column_spacing_m``), the lateral offsets shrink to 0.
+
+The leader's slot is (0, 0) in every phase: slots ahead of the leader (``x >
+0``) stay ahead of it in the column, so nobody has to pass the leader.
+
+A fleet whose slots need no re-ordering (every pair already ``x``-separated)
+has ``lat_safe = 0`` and goes straight from contract to a column of its own
+``x``.
+
+:meth:`FormationShape.sigma_for_lateral` is the inverse the schedule along
+the path needs (:mod:`formation_control.pathframe`): the largest ``sigma``
+whose lateral extent fits a given width.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from agv_common.errors import ParameterError
+
+__all__ = ["FormationShape", "ShapeSettings", "footprint_radius"]
+
+SIGMA_FULL = 2.0
+SIGMA_ORDERED = 1.0
+SIGMA_COLUMN_X = 0.5
+
+
+def _nonneg(name: str, value: float, positive: bool = False) -> float:
+    v = float(value)
+    if not math.isfinite(v) or v < 0.0 or (positive and v == 0.0):
+        raise ParameterError(f"{name} must be a finite number {'>' if positive else '>='} 0, got {value!r}")
+    return v
+
+
+@dataclass(frozen=True)
+class ShapeSettings:
+    """Sizes that decide how the formation fits the aisles.
+
+    Parameters
+    ----------
+    radius_m : float, optional
+        AGV disc radius (default 0.3, the simulator's).
+    margin_m : float, optional
+        Free distance kept between a disc and a shelf, and added to two
+        discs between slots (default 0.3).
+    column_gap_m : float, optional
+        Free gap between two discs in the column (default 0.4): column
+        spacing ``2 radius + column_gap``.
+    ramp_m : float, optional
+        Path length over which the shape goes from the full formation to
+        the column (default 4.0); the change starts this far before a narrow
+        stretch and ends this far after it.
+    """
+
+    radius_m: float = 0.3
+    margin_m: float = 0.4
+    column_gap_m: float = 0.4
+    ramp_m: float = 4.0
+
+    def __post_init__(self) -> None:
+        object.__setattr__(self, "radius_m", _nonneg("radius_m", self.radius_m, positive=True))
+        object.__setattr__(self, "margin_m", _nonneg("margin_m", self.margin_m))
+        object.__setattr__(self, "column_gap_m", _nonneg("column_gap_m", self.column_gap_m))
+        object.__setattr__(self, "ramp_m", _nonneg("ramp_m", self.ramp_m, positive=True))
+
+    @property
+    def pair_distance_m(self) -> float:
+        """Smallest centre distance kept between two slots: ``2 r + margin``."""
+        return 2.0 * self.radius_m + self.margin_m
+
+    @property
+    def column_spacing_m(self) -> float:
+        """Centre distance of neighbours in the column: ``2 r + column_gap``."""
+        return 2.0 * self.radius_m + self.column_gap_m
+
+
+def footprint_radius(slots: ArrayLike, radius_m: float, margin_m: float) -> float:
+    """Radius of the disc around the leader that holds the whole formation:
+    farthest slot + AGV radius + margin (the planner's preferred inflation)."""
+    p = np.asarray(slots, dtype=float).reshape(-1, 2)
+    return float(np.max(np.hypot(p[:, 0], p[:, 1]), initial=0.0)) + float(radius_m) + float(margin_m)
+
+
+class FormationShape:
+    """The slots as a function of ``sigma`` (see the module docstring).
+
+    Parameters
+    ----------
+    slots : array_like, shape (N, 2)
+        Every agent's slot in the leader's frame (x forward, y left), metres.
+    leader_index : int
+        Row of the leader (its slot must be (0, 0)).
+    settings : ShapeSettings
+
+    Raises
+    ------
+    ParameterError
+        For slots that are not finite, a leader slot other than (0, 0), or
+        two slots closer than ``2 radius``.
+    """
+
+    def __init__(self, slots: ArrayLike, leader_index: int, settings: ShapeSettings | None = None) -> None:
+        self.settings = s = settings or ShapeSettings()
+        p = np.asarray(slots, dtype=float)
+        if p.ndim != 2 or p.shape[1] != 2 or not np.all(np.isfinite(p)):
+            raise ParameterError(f"slots must be a finite (N, 2) array, got shape {p.shape}")
+        n = p.shape[0]
+        if not 0 <= int(leader_index) < n:
+            raise ParameterError(f"leader_index {leader_index} outside 0..{n - 1}")
+        self.leader_index = li = int(leader_index)
+        if np.any(p[li] != 0.0):
+            raise ParameterError(f"the leader's slot must be (0, 0), got {p[li].tolist()}")
+        self.slots = p
+        d = np.hypot(*(p[:, None, :] - p[None, :, :]).transpose(2, 0, 1))
+        np.fill_diagonal(d, np.inf)
+        if n > 1 and d.min() < 2.0 * s.radius_m - 1e-9:
+            i, j = np.unravel_index(int(np.argmin(d)), d.shape)
+            raise ParameterError(f"slots {i} and {j} are {d[i, j]:.3f} m apart: the discs overlap "
+                                 f"(2 x radius {s.radius_m:g} m)")
+        self.y_max = float(np.max(np.abs(p[:, 1]))) if n else 0.0
+        # lat_safe: smallest lateral factor keeping every pair pair_distance apart
+        need = s.pair_distance_m
+        dx = np.abs(p[:, None, 0] - p[None, :, 0])
+        dy = np.abs(p[:, None, 1] - p[None, :, 1])
+        tight = (dx < need) & (dy > 0.0)
+        np.fill_diagonal(tight, False)
+        lat = np.sqrt(np.maximum(need ** 2 - dx ** 2, 0.0)) / np.where(dy > 0.0, dy, 1.0)
+        self.lat_safe = float(min(1.0, np.max(np.where(tight, lat, 0.0), initial=0.0)))
+        # column places: the order of x (ties by y), leader at 0, spacing column_spacing
+        order = np.lexsort((-p[:, 1], -p[:, 0]))  # x descending, then y descending
+        rank = np.empty(n, dtype=int)
+        rank[order] = np.arange(n)
+        self.column_x = -(rank - rank[li]).astype(float) * s.column_spacing_m
+        if self.lat_safe == 0.0:  # no pair needs re-ordering: the column keeps the slots' x
+            self.column_x = p[:, 0].copy()
+        xs = np.concatenate([p[:, 0], self.column_x])
+        self.x_min = float(xs.min())
+        self.x_max = float(xs.max())
+
+    @property
+    def n(self) -> int:
+        """Number of agents."""
+        return int(self.slots.shape[0])
+
+    def lateral(self, sigma: float) -> float:
+        """Lateral factor ``lat`` (0..1) of the shape ``sigma``."""
+        sg = min(max(float(sigma), 0.0), SIGMA_FULL)
+        ls = self.lat_safe
+        if sg >= SIGMA_ORDERED:
+            return ls + (sg - SIGMA_ORDERED) * (1.0 - ls)
+        if sg >= SIGMA_COLUMN_X:
+            return ls
+        return ls * sg / SIGMA_COLUMN_X
+
+    def slots_at(self, sigma: float) -> np.ndarray:
+        """Slots (N, 2) of the shape ``sigma`` (2: the user's, 0: the column)."""
+        sg = min(max(float(sigma), 0.0), SIGMA_FULL)
+        p = self.slots
+        if sg >= SIGMA_ORDERED:
+            x = p[:, 0]
+        elif sg >= SIGMA_COLUMN_X:
+            w = (SIGMA_ORDERED - sg) / (SIGMA_ORDERED - SIGMA_COLUMN_X)
+            x = p[:, 0] + w * (self.column_x - p[:, 0])
+        else:
+            x = self.column_x
+        return np.column_stack([x, self.lateral(sg) * p[:, 1]])
+
+    def reach(self, sigma: float) -> float:
+        """Distance of the farthest slot of the shape ``sigma`` from the leader."""
+        p = self.slots_at(sigma)
+        return float(np.max(np.hypot(p[:, 0], p[:, 1])))
+
+    def sigma_for_reach(self, room_m: float) -> float:
+        """Largest ``sigma`` (on a grid of 0.05) whose farthest disc, plus the
+        margin, stays within ``room_m`` of the leader: the shape that can turn
+        round the leader in a free disc of that radius (0 if none does)."""
+        extra = self.settings.radius_m + self.settings.margin_m
+        for sg in np.arange(SIGMA_FULL, -1e-9, -0.05):
+            if self.reach(float(sg)) + extra <= room_m:
+                return float(sg)
+        return 0.0
+
+    def sigma_for_lateral(self, lat_allowed: ArrayLike) -> np.ndarray:
+        """Largest ``sigma`` whose lateral factor is at most ``lat_allowed``
+        (element-wise; never inside the re-order phase, see the module docstring)."""
+        a = np.clip(np.asarray(lat_allowed, dtype=float), 0.0, 1.0)
+        if self.y_max == 0.0:
+            return np.full(a.shape, SIGMA_FULL)
+        ls = self.lat_safe
+        if ls >= 1.0:
+            contract = np.full(a.shape, SIGMA_ORDERED)
+        else:
+            contract = SIGMA_ORDERED + (a - ls) / (1.0 - ls)
+        close = SIGMA_COLUMN_X * a / ls if ls > 0.0 else np.full(a.shape, SIGMA_ORDERED)
+        out = np.where(a >= ls, np.maximum(contract, SIGMA_ORDERED), close)
+        return np.where(a >= 1.0, SIGMA_FULL, out)

@@ -1,0 +1,150 @@
+"""Tests of the exact clearance function (agv_common/clearance.py)."""
+
+import numpy as np
+import pytest
+
+from agv_common.clearance import clearance
+from agv_common.errors import MapError
+from agv_common.grid import GridMap
+
+
+def _brute_force(grid: GridMap, pts: np.ndarray, border_is_wall: bool) -> np.ndarray:
+    """Distance to every occupied square (and the edge), the slow way."""
+    res = grid.resolution
+    x0, x1, y0, y1 = grid.extent
+    iy, ix = np.nonzero(grid.occupied)
+    lo = np.column_stack([x0 + ix * res, y0 + iy * res])  # lower-left corners (n, 2)
+    hi = lo + res
+    out = np.empty(len(pts))
+    for k, p in enumerate(pts):
+        if not (x0 <= p[0] < x1 and y0 <= p[1] < y1):
+            out[k] = 0.0
+            continue
+        gap = np.maximum(np.maximum(lo - p, p - hi), 0.0)
+        d = np.hypot(gap[:, 0], gap[:, 1]).min() if len(lo) else np.inf
+        if border_is_wall:
+            d = min(d, p[0] - x0, x1 - p[0], p[1] - y0, y1 - p[1])
+        out[k] = d
+    return out
+
+
+@pytest.fixture
+def single():
+    # 7 x 7 cells of 0.5 m from (-1, 2); cell (ix=2, iy=3) occupied: the square [0, 0.5] x [3.5, 4]
+    occ = np.zeros((7, 7), bool)
+    occ[3, 2] = True
+    return GridMap(occ, resolution=0.5, origin=(-1.0, 2.0))
+
+
+def test_single_cell_side_and_corner(single):
+    pts = [
+        [0.5 + 0.3, 3.75],  # right of the square, level with it: 0.3
+        [0.25, 3.5 - 0.2],  # below it: 0.2
+        [-0.4, 3.6],  # left of it: 0.4
+        [0.5 + 0.3, 4.0 + 0.4],  # diagonal to the upper-right corner (0.5, 4.0): 0.5
+        [0.0 - 0.6, 3.5 - 0.8],  # diagonal to the lower-left corner (0, 3.5): 1.0
+    ]
+    d = clearance(single, pts, border_is_wall=False)
+    np.testing.assert_allclose(d, [0.3, 0.2, 0.4, 0.5, 1.0], rtol=0, atol=1e-12)
+
+
+def test_inside_and_on_the_edge_of_an_occupied_cell_is_zero(single):
+    pts = [[0.25, 3.75], [0.01, 3.99], [0.5, 3.7], [0.0, 3.5], [0.25, 4.0]]  # inside, inside, edge, corner, edge
+    np.testing.assert_array_equal(clearance(single, pts), np.zeros(5))
+
+
+def test_border_distance(single):
+    # the map spans x in [-1, 2.5), y in [2, 5.5)
+    pts = [[-0.9, 4.9], [2.4, 2.35], [1.5, 5.3], [1.9, 2.0]]
+    d = clearance(single, pts, border_is_wall=True)
+    # (-0.9, 4.9): wall 0.1 away, the cell farther; (2.4, 2.35): right edge 0.1; (1.5, 5.3): top 0.2
+    np.testing.assert_allclose(d, [0.1, 0.1, 0.2, 0.0], rtol=0, atol=1e-12)
+    # without the wall, the obstacle is what counts
+    d = clearance(single, [[-0.9, 4.9], [2.4, 2.35]], border_is_wall=False)
+    np.testing.assert_allclose(d, [np.hypot(0.9, 0.9), np.hypot(1.9, 1.15)], rtol=0, atol=1e-12)
+
+
+def test_off_the_map_is_zero(single):
+    pts = [[-1.01, 3.0], [2.5, 3.0], [0.0, 5.5], [100.0, -100.0], [0.0, 1.999]]
+    for wall in (True, False):
+        np.testing.assert_array_equal(clearance(single, pts, border_is_wall=wall), np.zeros(5))
+
+
+def test_empty_map_is_inf_without_the_wall():
+    g = GridMap(np.zeros((4, 6), bool), resolution=0.25, origin=(1.0, 1.0))
+    pts = [[1.1, 1.2], [2.0, 1.5]]
+    np.testing.assert_array_equal(clearance(g, pts, border_is_wall=False), [np.inf, np.inf])
+    np.testing.assert_allclose(clearance(g, pts), [0.1, 0.5], rtol=0, atol=1e-12)
+
+
+def test_full_map_is_zero():
+    g = GridMap(np.ones((3, 3), bool))
+    np.testing.assert_array_equal(clearance(g, [[0.5, 0.5], [1.5, 1.5]], border_is_wall=False), [0.0, 0.0])
+
+
+def test_interior_cells_are_not_needed():
+    # a 5 x 5 block: the nearest point to (x, 2.5) left of it is on its west face
+    occ = np.zeros((9, 15), bool)
+    occ[2:7, 5:10] = True
+    g = GridMap(occ)
+    d = clearance(g, [[1.0, 4.5], [12.25, 4.5], [7.5, 4.5], [3.0, 0.0 + 1.0]], border_is_wall=False)
+    np.testing.assert_allclose(d, [4.0, 2.25, 0.0, np.hypot(2.0, 1.0)], rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+@pytest.mark.parametrize("wall", [True, False])
+def test_agrees_with_brute_force_on_a_random_map(seed, wall):
+    rng = np.random.default_rng(seed)
+    occ = rng.random((23, 31)) < (0.05, 0.2, 0.5)[seed]
+    g = GridMap(occ, resolution=0.3, origin=(-2.0, 1.5))
+    x0, x1, y0, y1 = g.extent
+    pts = rng.uniform([x0 - 0.5, y0 - 0.5], [x1 + 0.5, y1 + 0.5], (600, 2))
+    # and points exactly on cell corners and edges
+    cx = x0 + rng.integers(0, g.width + 1, 100) * g.resolution
+    cy = y0 + rng.integers(0, g.height + 1, 100) * g.resolution
+    pts = np.vstack([pts, np.column_stack([cx, cy]), np.column_stack([cx, cy + 0.1])])
+    np.testing.assert_allclose(clearance(g, pts, border_is_wall=wall), _brute_force(g, pts, wall),
+                               rtol=0, atol=1e-9)
+
+
+def test_large_map_subset_against_brute_force():
+    rng = np.random.default_rng(5)
+    occ = np.zeros((1000, 1000), bool)
+    for _ in range(200):
+        x, y = rng.integers(0, 1000, 2)
+        w, h = rng.integers(2, 50, 2)
+        occ[y:y + h, x:x + w] = True
+    g = GridMap(occ, resolution=0.05, origin=(0.0, 0.0))
+    pts = rng.uniform(0.0, 50.0, (10_000, 2))
+    d = clearance(g, pts)
+    assert d.shape == (10_000,) and np.isfinite(d).all() and (d >= 0).all()
+    sub = pts[::100]
+    np.testing.assert_allclose(d[::100], _brute_force(g, sub, True), rtol=0, atol=1e-9)
+
+
+def test_no_points_and_shape():
+    g = GridMap(np.zeros((2, 2), bool))
+    out = clearance(g, np.zeros((0, 2)))
+    assert out.shape == (0,) and out.dtype == float
+    assert clearance(g, [[1.0, 1.0]]).shape == (1,)
+
+
+@pytest.mark.parametrize("bad", [
+    [1.0, 2.0],  # 1-D
+    [[1.0, 2.0, 3.0]],  # (1, 3)
+    np.zeros((2, 2, 2)),
+    [[0.5, np.nan]],
+    [[np.inf, 0.5]],
+    [["a", "b"]],
+    [[1.0, 2.0], [3.0]],  # ragged
+])
+def test_bad_points_raise_map_error(bad):
+    g = GridMap(np.zeros((2, 2), bool))
+    with pytest.raises(MapError):
+        clearance(g, bad)
+    assert issubclass(MapError, ValueError)
+
+
+def test_bad_grid_raises_map_error():
+    with pytest.raises(MapError):
+        clearance(np.zeros((2, 2), bool), [[0.5, 0.5]])

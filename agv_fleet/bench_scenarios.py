@@ -56,16 +56,30 @@ contact; and their kinds), the followers' formation error (RMS, max,
 oscillation of :func:`formation_control.metrics.error_figures`, against the
 slots of the possibly contracted shape), the smallest AGV-AGV centre
 distance, the smallest AGV disc-to-shelf distance, time to goal (formation
-arrived) and its ratio to plan length / ``control.desired_speed``, and the
-smallest shape factor sigma (2 the user's formation, 0 a column).
+arrived) and its ratio to plan length / ``control.desired_speed``, the
+smallest shape factor sigma (2 the user's formation, 0 a column), and how
+far the leader must turn at the start (``start_turn_deg``: its yaw against
+the path's direction over the first metre; the yaw is drawn uniformly, so
+half the scenarios start facing more than 90 degrees away from the path).
 
 ``--ros K`` runs the first K scenarios again through the real node processes
 (:func:`agv_fleet.demo.run_demo`, lock-step; each fleet written to
-``<out>/ros/<index>/fleet.yaml``) and prints both runs side by side. The two
-differ by definition in two figures, so the offline side is recomputed to
-the demo's definitions: the formation RMS there is against the user's
-slots (the demo's monitor does not know the contracted shape) and the time
-is the leader's arrival after the path was received.
+``<out>/ros/<index>/fleet.yaml``) and prints both runs side by side:
+reached, collisions, path length, formation RMS and max (both sides against
+:func:`formation_control.arrival.desired_positions`, the demo's
+``ERROR_DEFINITION``), and the times of the leader's and the formation's
+arrival (ROS: counted from the sim time the path reached the monitor, the
+leader holds until then; offline the path exists at t = 0). A scenario whose
+offline plan was refused gets one minute of wall time there (the simulator
+holds sim time at 0 until a path exists), enough to see the planner node
+refuse too. A ROS run counts as passed like an offline one (arrived, no
+collision).
+
+A plan refusal's reason says whether start and goal share an 8-connected
+region of free cells of the map itself (``goal_connected``): if they do,
+the refusal comes from the planner's clearance (the smallest inflation is
+AGV radius + ``control.margin``, and a cell only counts as clear when all of
+it is that far from every wall), not from the map.
 
 Exit status: 0 when every scenario (and every ROS run) passed, 1 otherwise,
 2 for bad arguments.
@@ -424,15 +438,14 @@ def _num(v) -> float | None:
     return round(f, 4) if math.isfinite(f) else None
 
 
-def _user_slot_errors(pose: np.ndarray, slots: np.ndarray, li: int) -> np.ndarray:
-    """|x_i - (x_L + R(yaw_L) p_i)| (T, N) against the user's slots (the demo's figure)."""
-    lead = pose[:, li, :]
-    c, s = np.cos(lead[:, 2]), np.sin(lead[:, 2])
-    dx = lead[:, None, 0] + c[:, None] * slots[None, :, 0] - s[:, None] * slots[None, :, 1]
-    dy = lead[:, None, 1] + s[:, None] * slots[None, :, 0] + c[:, None] * slots[None, :, 1]
-    e = np.hypot(pose[:, :, 0] - dx, pose[:, :, 1] - dy)
-    e[:, li] = 0.0
-    return e
+def _start_turn(path: np.ndarray, yaw: float, ahead_m: float = 1.0) -> float:
+    """|angle| between the leader's start yaw and the path's direction over its first ``ahead_m``."""
+    p = np.asarray(path, dtype=float)
+    if len(p) < 2:
+        return math.nan
+    s = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(p, axis=0).T))])
+    d = p[min(int(np.searchsorted(s, ahead_m)), len(p) - 1)] - p[0]
+    return abs(math.remainder(math.atan2(d[1], d[0]) - yaw, math.tau))
 
 
 def _reason(row: dict) -> str:
@@ -440,7 +453,9 @@ def _reason(row: dict) -> str:
     if row.get("crash"):
         return f"crashed: {row['crash']}"
     if not row["plan_ok"]:
-        return f"plan refused: {row['plan_error']}: {row['plan_message']}"
+        conn = {True: " (start and goal share a free region of the map)",
+                False: " (the goal is walled off on the map itself)"}.get(row.get("goal_connected"), "")
+        return f"plan refused: {row['plan_error']}: {row['plan_message']}{conn}"
     if row["collisions"]:
         c = row["first_collision"]
         who = c["agv"] + (f"/{c['other']}" if c["other"] else "")
@@ -507,10 +522,12 @@ def run_scenario(seed: int, index: int, map_name: str, turn_slowdown: float = DE
     speed = float(fleet.control.get("desired_speed", FORMATION["desired_speed"].default))
     tol = float(fleet.control.get("xy_goal_tolerance", FORMATION["xy_goal_tolerance"].default))
     goal = np.asarray(fleet.leader.goal[:2], dtype=float)
+    row["goal_connected"] = _connected(fleet.map_yaml, fleet.leader.start[:2], goal)
     row.update(plan_ok=bool(plan.ok), plan_error=plan.error, plan_message=plan.message,
                path_length_m=_num(plan.length_m) if plan.ok else None,
                reached=bool(run.reached), collisions=len(run.collisions),
                collision_kinds=sorted({c.kind for c in run.collisions}))
+    row["start_turn_deg"] = _num(math.degrees(_start_turn(plan.path, fleet.leader.start[2]))) if plan.ok else None
     row["first_collision"] = None
     if run.collisions:
         c = min(run.collisions, key=lambda c: c.t_s)
@@ -519,15 +536,12 @@ def run_scenario(seed: int, index: int, map_name: str, turn_slowdown: float = DE
                                   "t_s": round(c.t_s, 2), "x_m": round(c.x_m, 3), "y_m": round(c.y_m, 3)}
     if run.t.size:
         fig = error_figures(run.t, run.pose, run.desired, li)
-        user = _user_slot_errors(run.pose, np.array([a.slot for a in fleet.agvs]), li)
-        foll = [i for i in range(len(names)) if i != li]
         d_goal = np.hypot(*(run.pose[:, li, :2] - goal).T)
         at = np.flatnonzero(d_goal <= tol)
         final = run.errors[-1]
         worst = int(np.argmax(final))
         row.update(
             rms_m=_num(fig["rms_m"]), max_m=_num(fig["max_m"]), oscillation_m=_num(fig["oscillation_m"]),
-            rms_user_slots_m=_num(np.sqrt(np.mean(user[:, foll] ** 2))),
             min_agv_distance_m=_num(agv_distance(run)),
             min_wall_clearance_m=_num(wall_clearance(run, _grid_of(fleet.map_yaml))),
             sigma_min=_num(np.min(run.sigma)),
@@ -548,10 +562,23 @@ def run_scenario(seed: int, index: int, map_name: str, turn_slowdown: float = DE
         row["_plot"] = {"track": run.pose[::k, :, :2].astype(np.float32), "path": np.asarray(plan.path),
                         "collisions": np.array([[c.x_m, c.y_m] for c in run.collisions]).reshape(-1, 2),
                         "goal": goal, "map_yaml": fleet.map_yaml}
-    elif keep_track:
-        row["_plot"] = {"track": np.zeros((0, len(names), 2)), "path": np.zeros((0, 2)),
+    elif keep_track:  # nothing driven: show the starts
+        starts = np.array([a.start[:2] for a in fleet.agvs], dtype=np.float32)[None]
+        row["_plot"] = {"track": starts, "path": np.zeros((0, 2)),
                         "collisions": np.zeros((0, 2)), "goal": goal, "map_yaml": fleet.map_yaml}
     return row
+
+
+def _connected(map_yaml: str, a, b) -> bool:
+    """Whether points ``a`` and ``b`` lie in one 8-connected region of free
+    cells of the map (no inflation): a plan refusal between them is then the
+    planner's clearance rule, not the map."""
+    from scipy import ndimage
+
+    g = _grid_of(map_yaml)
+    lab, _ = ndimage.label(~g.occupied, structure=np.ones((3, 3), dtype=bool))
+    (ax, ay), (bx, by) = g.world_to_cell(*a), g.world_to_cell(*b)
+    return bool(lab[ay, ax] and lab[ay, ax] == lab[by, bx])
 
 
 @functools.cache
@@ -613,22 +640,29 @@ def run_ros(rows: list[dict], k: int, out: pathlib.Path, stream=sys.stderr) -> l
             print(f"ros: scenario {row['index']} ({row['map']}, {row['shape']} of {row['n_agvs']}) ...",
                   file=stream, flush=True)
         t0 = time.monotonic()
+        # a refused plan holds sim time at 0 (hold_until_path): a minute of wall time shows it
+        wall = 900.0 if row.get("plan_ok") else 60.0
         try:
-            s = run_demo(path, d, timeout_s=600.0, wall_timeout_s=900.0, stream=None)
+            s = run_demo(path, d, timeout_s=600.0, wall_timeout_s=wall, stream=None)
             err = None
         except Exception as exc:  # noqa: BLE001 - reported in the comparison
             s, err = {}, f"{type(exc).__name__}: {exc}"
-        off_t = row.get("t_leader_s")
+        path_t = s.get("path_received_sim_s")
+        driven = path_t is not None  # before a path the monitor's error is the distance to the leader
+        formation_t = (s["sim_time_s"] - path_t) if driven and s.get("goal_reached") else None
         cmp = {
             "index": row["index"],
             "offline": {"reached": row.get("reached"), "collisions": row.get("collisions"),
-                        "rms_user_slots_m": row.get("rms_user_slots_m"), "leader_time_s": off_t,
-                        "path_length_m": row.get("path_length_m")},
+                        "path_length_m": row.get("path_length_m"), "rms_m": row.get("rms_m"),
+                        "max_m": row.get("max_m"), "leader_time_s": row.get("t_leader_s"),
+                        "formation_time_s": row.get("t_reached_s")},
             "ros": {"reached": s.get("goal_reached"), "collisions": s.get("collisions"),
-                    "rms_user_slots_m": s.get("formation_rms_error_m"),
+                    "path_length_m": s.get("path_length_m"),
+                    "rms_m": s.get("formation_rms_error_m") if driven else None,
+                    "max_m": s.get("formation_max_error_m") if driven else None,
                     "leader_time_s": s.get("time_to_goal_after_path_s"),
-                    "path_length_m": s.get("path_length_m"), "end_reason": s.get("end_reason", err),
-                    "wall_s": round(time.monotonic() - t0, 1)},
+                    "formation_time_s": _num(formation_t),
+                    "end_reason": s.get("end_reason", err), "wall_s": round(time.monotonic() - t0, 1)},
         }
         cmp["passed"] = bool(s.get("goal_reached") and s.get("collisions") == 0)
         cmp["differences"] = _differences(cmp["offline"], cmp["ros"])
@@ -642,8 +676,8 @@ def _differences(off: dict, ros: dict) -> list[str]:
         out.append(f"reached offline {off['reached']} vs ROS {ros['reached']} ({ros['end_reason']})")
     if off["collisions"] != ros["collisions"]:
         out.append(f"collisions offline {off['collisions']} vs ROS {ros['collisions']}")
-    for key, what, tol in (("path_length_m", "path length", 0.01), ("rms_user_slots_m", "rms", 0.02),
-                           ("leader_time_s", "leader time", 0.5)):
+    for key, what, tol in (("path_length_m", "path length", 0.01), ("rms_m", "rms", 0.02), ("max_m", "max", 0.05),
+                           ("leader_time_s", "leader time", 0.5), ("formation_time_s", "formation time", 0.5)):
         a, b = off[key], ros[key]
         if a is None or b is None:
             if (a is None) != (b is None):
@@ -706,7 +740,7 @@ def print_report(rows: list[dict], summary: dict, all_rows: bool) -> None:
     """The printed tables (bench output)."""
     hdr = (f"{'idx':>4} {'map':<18} {'n':>2} {'shape':<7} {'graph':<6} {'pert':<4} {'plan':<5} {'reach':<5} "
            f"{'coll':>4} {'rms':>6} {'max':>6} {'osc':>6} {'agv_d':>6} {'wall_d':>6} {'sig_mn':>6} "
-           f"{'t_goal':>7} {'ratio':>5}")
+           f"{'t_goal':>7} {'ratio':>5} {'turn0':>5}")
     shown = rows if all_rows else [r for r in rows if not r.get("passed")]
     print(hdr)
     print("-" * len(hdr))
@@ -717,7 +751,8 @@ def print_report(rows: list[dict], summary: dict, all_rows: bool) -> None:
               f"{r.get('collisions', 0):>4} {_fmt(r.get('rms_m'))} {_fmt(r.get('max_m'))} "
               f"{_fmt(r.get('oscillation_m'))} {_fmt(r.get('min_agv_distance_m'))} "
               f"{_fmt(r.get('min_wall_clearance_m'))} {_fmt(r.get('sigma_min'))} "
-              f"{_fmt(r.get('t_reached_s'), '.1f', 7)} {_fmt(r.get('t_ratio'), '.2f', 5)}")
+              f"{_fmt(r.get('t_reached_s'), '.1f', 7)} {_fmt(r.get('t_ratio'), '.2f', 5)} "
+              f"{_fmt(r.get('start_turn_deg'), '.0f', 5)}")
     s = summary
     print(f"\nscenarios {s['scenarios']}: reached {s['reached']} ({s['reached_pct']} %), passed {s['passed']}, "
           f"collisions {s['collisions']} (in {s['scenarios_with_collisions']} scenarios), "
@@ -735,14 +770,16 @@ def print_report(rows: list[dict], summary: dict, all_rows: bool) -> None:
         for f in s["failures"]:
             print(f"  #{f['index']}: {f['reason']}")
     if s["ros"]:
-        print("\noffline vs ROS (lock-step node processes; rms against the user's slots, time = leader arrival "
-              "after the path):")
-        print(f"{'idx':>4} {'reached':>13} {'collisions':>11} {'rms off/ros':>15} {'t_leader off/ros':>18}")
+        print("\noffline / ROS (lock-step node processes; times after the path; ROS end reason last):")
+        print(f"{'idx':>4} {'reached':>13} {'collisions':>11} {'rms_m':>13} {'max_m':>13} {'t_leader_s':>15} "
+              f"{'t_formation_s':>15}  end")
         for c in s["ros"]:
             o, q = c["offline"], c["ros"]
             print(f"{c['index']:>4} {str(o['reached']):>6}/{str(q['reached']):<6} {str(o['collisions']):>5}/"
-                  f"{str(q['collisions']):<5} {_fmt(o['rms_user_slots_m'], '.3f')}/{_fmt(q['rms_user_slots_m'], '.3f')}"
-                  f"  {_fmt(o['leader_time_s'], '.1f', 8)}/{_fmt(q['leader_time_s'], '.1f', 8)}")
+                  f"{str(q['collisions']):<5} {_fmt(o['rms_m'], '.3f')}/{_fmt(q['rms_m'], '.3f')} "
+                  f"{_fmt(o['max_m'], '.3f')}/{_fmt(q['max_m'], '.3f')} "
+                  f"{_fmt(o['leader_time_s'], '.1f', 7)}/{_fmt(q['leader_time_s'], '.1f', 7)} "
+                  f"{_fmt(o['formation_time_s'], '.1f', 7)}/{_fmt(q['formation_time_s'], '.1f', 7)}  {q['end_reason']}")
             for d in c["differences"] or ["no difference beyond rounding"]:
                 print(f"       {d}")
 

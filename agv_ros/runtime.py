@@ -120,13 +120,20 @@ def shutdown_executor(executor, nodes: Iterable[object] = (), timeout_sec: float
     timeout_sec : float
         Longest wait for in-flight callbacks (default 1 s).
     """
+    nodes = [n for n in nodes if n is not None]
     try:
         if executor is not None:
             executor.shutdown(timeout_sec=timeout_sec)
     finally:
         for node in nodes:
-            if node is None:
-                continue
+            if executor is not None:
+                # unregister the node's callbacks first: the EventsExecutor aborts the
+                # process ("Destroying callback manager with callbacks remaining") when it
+                # is freed while a destroyed node's subscriptions are still registered
+                try:
+                    executor.remove_node(node)
+                except Exception:  # noqa: BLE001 -- best effort on the way out
+                    pass
             close = getattr(node, "close", None)
             if callable(close):
                 close()

@@ -28,7 +28,8 @@ of one step, in order:
    velocity of its own slot). The leader's arc length ``s_L`` comes from the
    leader's odometry when the follower hears the leader, else from its
    reference neighbours' positions on the path minus their slots. While the
-   leader turns in place at the start the slots turn rigidly with it.
+   leader turns round at the start, and while the follower has no path, the
+   slots turn rigidly with the leader's yaw (Eq. 27 as the paper writes it).
    Holds, in this order, while a neighbour's latest odometry was invalid or
    older than ``odom_timeout_s`` (sim time). **Settle rule**: within
    ``settle_tolerance_m`` of its slot while every reference neighbour stands
@@ -394,10 +395,8 @@ class FormationController:
         reason = self._follower_hold(t)
         if reason:
             return Answer(np.zeros(2), reason)
-        if s.frame == "path" and self.frame is None:
-            return Answer(np.zeros(2), "no valid path yet")
         ref_yaw = consensus.formation_heading(self.nb_odom[:, 2], self.heading_weights)
-        rigid = s.frame == "leader"
+        rigid = s.frame == "leader" or self.frame is None  # no path (yet): the slots turn with the leader
         if not rigid:
             s_l = self._leader_arc()
             self.sigma = self.frame.sigma(s_l)

@@ -5,10 +5,12 @@ runner and every benchmark.
   position for the leader's actual pose
   (:func:`formation_control.arrival.desired_positions`).
 * **Oscillation** (:func:`oscillation_m`): the part of the error vector
-  faster than ``cutoff_hz`` (0.3 Hz): the error minus its centred moving
-  average over ``1 / cutoff_hz`` seconds; per follower ``2 sqrt(2)`` times
-  the RMS of that residual (the peak-to-peak amplitude of a sine with that
-  RMS), and the largest over the followers. A follower that weaves by
+  faster than ``cutoff_hz`` (0.3 Hz): each component, mirrored at its end
+  (so the window wraps without a jump), high-pass filtered by zeroing its
+  Fourier coefficients below the cutoff; per
+  follower ``2 sqrt(2)`` times the RMS of that residual's magnitude (the
+  peak-to-peak amplitude of a sine with that RMS), and the largest over the
+  followers. A follower that weaves by
   +-0.25 m at 0.7 Hz scores about 0.5 m; a smooth lag at a corner (slower
   than 0.3 Hz) scores little.
 """
@@ -46,18 +48,18 @@ def oscillation_m(t: ArrayLike, error_xy: ArrayLike, cutoff_hz: float = OSCILLAT
     if tt.size < 3 or e.ndim != 3 or e.shape[1] == 0:
         return 0.0
     dt = float(np.median(np.diff(tt)))
-    w = max(3, int(round(1.0 / (cutoff_hz * dt))) | 1)  # odd window
-    if e.shape[0] < w:
+    n = e.shape[0]
+    if n * dt * cutoff_hz < 1.0:  # shorter than one period of the cutoff
         return 0.0
-    kernel = np.ones(w) / w
-    half = w // 2
+    freq = np.fft.rfftfreq(2 * n, dt)
     worst = 0.0
     for f in range(e.shape[1]):
         res = []
         for c in range(2):
             x = e[:, f, c]
-            smooth = np.convolve(x, kernel, mode="valid")
-            res.append(x[half:half + smooth.size] - smooth)
+            spec = np.fft.rfft(np.concatenate([x, x[::-1]]))  # mirrored: no jump where the window wraps
+            spec[freq < cutoff_hz] = 0.0
+            res.append(np.fft.irfft(spec, 2 * n)[:n])
         r = np.hypot(res[0], res[1])
         worst = max(worst, 2.0 * math.sqrt(2.0) * float(np.sqrt(np.mean(r ** 2))))
     return worst

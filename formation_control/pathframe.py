@@ -167,6 +167,8 @@ class PathFrame:
             room = float(self.clearance[np.searchsorted(s, 0.0)]) if clearance is not None else math.inf
             self.rotate_sigma = shape.sigma_for_reach(room)
         self.sigma_allowed[s < 0.0] = self.rotate_sigma
+        # beyond the goal no slot ever goes (the leader stops at the end)
+        self.sigma_allowed[s > self.length_m + max(shape.x_max, 0.0) + 1e-9] = SIGMA_FULL
         self._schedule_s, self._schedule = self._build_schedule()
 
     # ------------------------------------------------------------ geometry

@@ -193,7 +193,9 @@ def test_node_deaths_mid_run(ros_node, node_processes, tmp_path):
     assert spin_until(ex, lambda: any(s.name == "agv_sim" and _kv(s, "dead") == "agv3" for s in watch.diags), 10.0)
     t_dead = watch.t()
     assert spin_until(ex, lambda: watch.t() > t_dead + 2.0, 10.0)  # the others are not held up
-    assert watch.odom["agv1"][-1][2][0] > 0.2 and watch.odom["agv2"][-1][2][0] > 0.1
+    # the lock-step holds nobody up (sim time went on); the leader only slows down for the
+    # formation it waits for (formation feedback: agv3 stands still, ever farther from its slot)
+    assert 0.0 < watch.odom["agv1"][-1][2][0] < 0.5 and watch.odom["agv2"][-1][2][0] > 0.0
     # restarted: the simulator waits for it again and it closes the gap to its slot
     procs["agv3/formation"] = _start(node_processes, specs, "agv3/formation")
     assert spin_until(ex, lambda: watch.diag("agv_sim: agent", "agv3 answers again"), 60.0), why()

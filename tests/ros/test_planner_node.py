@@ -35,7 +35,7 @@ ROWS = [
     "....................",
     "....................",
     "....................",
-    "######.#############",
+    "######...###########",
     "....................",
     "....................",
     "....................",
@@ -121,7 +121,7 @@ def test_latched_map_and_path_bad_goals_keep_last_path(ros_node, node_processes,
     assert (m.info.width, m.info.height, m.header.frame_id) == (20, 20, "map")
     loaded = load_map(test_map)
     np.testing.assert_array_equal(np.asarray(m.data, dtype=np.int8).reshape(20, 20), loaded.values)
-    inflated = loaded.grid().inflate(INFLATION)
+    inflated = loaded.grid().clear_of(INFLATION)
     good = _assert_path_valid(paths.msgs[0], inflated, START, GOAL)
     np.testing.assert_allclose(float(ok["length_m"]), np.sum(np.hypot(*np.diff(good, axis=0).T)), rtol=1e-5)
 
@@ -159,8 +159,8 @@ def test_latched_map_and_path_bad_goals_keep_last_path(ros_node, node_processes,
 def test_path_ends_at_the_exact_goal_with_its_yaw_and_falls_back_to_less_inflation(ros_node, node_processes,
                                                                                      test_map):
     """Off-centre goals are the path's last pose (with the goal's yaw when it
-    has one); at inflation 1 m the wall's one-cell gap is closed, so the goal
-    beyond it is planned at a smaller inflation (min_inflation_radius)."""
+    has one); at inflation 1.5 m the wall's three-cell gap is closed, so the
+    goal beyond it is planned at a smaller inflation (min_inflation_radius)."""
     node, ex = ros_node
     diags = Recorder(node, DiagnosticArray, "/diagnostics", STATUS)
     paths = Recorder(node, Path, "/leader_path", LATCHED)
@@ -169,7 +169,7 @@ def test_path_ends_at_the_exact_goal_with_its_yaw_and_falls_back_to_less_inflati
     node.create_timer(0.1, lambda: odom_pub.publish(
         odometry_msg(START[0], START[1], 0.0, 0.0, 0.0, sec_to_time(0.0), "agv1/base_link")))
     far_goal = (10.3, 17.8, 1.0)  # in cell (10, 17), beyond the wall
-    proc = node_processes(MODULE, *_planner_args(test_map, goal=far_goal, inflation=1.0),
+    proc = node_processes(MODULE, *_planner_args(test_map, goal=far_goal, inflation=1.5),
                           "-p", "min_inflation_radius:=0.5")
 
     def ok_values():
@@ -182,28 +182,31 @@ def test_path_ends_at_the_exact_goal_with_its_yaw_and_falls_back_to_less_inflati
     assert spin_until(ex, lambda: paths.msgs and ok_values() or proc.proc.poll() is not None, 20.0), \
         proc.describe()
     vals = ok_values()[0]
-    assert (vals["inflation_m"], vals["preferred_inflation_m"]) == ("0.75", "1"), vals
+    assert (vals["inflation_m"], vals["preferred_inflation_m"]) == ("1", "1.5"), vals
     raw = load_map(test_map).grid()
-    pts = _assert_path_valid(paths.msgs[0], raw.inflate(0.75), START, far_goal[:2])
+    # the start lies within 1.5 m of the map's edge: the path leaves that zone by the shortest way,
+    # so it is checked on the map itself
+    pts = _assert_path_valid(paths.msgs[0], raw, START, far_goal[:2])
     np.testing.assert_allclose(yaws(paths.msgs[0])[-1], far_goal[2], atol=1e-9)
-    assert "planned with inflation 0.75 m (preferred 1 m failed: NO_VALID_PATH)" in proc.output()
+    assert "planned with inflation 1 m (preferred 1.5 m failed: NO_VALID_PATH)" in proc.output()
 
     # a goal_pose with a yaw: the last pose carries it; the others face along the path
     goal_pub.publish(_goal(18.3, 2.6, q=yaw_to_quaternion(-2.0)))
     assert spin_until(ex, lambda: len(paths.msgs) == 2 and len(ok_values()) == 2, 10.0), proc.describe()
-    pts = _assert_path_valid(paths.msgs[1], raw.inflate(1.0), START, (18.3, 2.6))
+    pts = _assert_path_valid(paths.msgs[1], raw, START, (18.3, 2.6))
     y = yaws(paths.msgs[1])
     heads = np.arctan2(*np.diff(pts, axis=0).T[::-1])
     np.testing.assert_allclose(y[-1], -2.0, atol=1e-9)
-    np.testing.assert_allclose(y[:-1], heads, atol=1e-6)
-    assert ok_values()[-1]["inflation_m"] == "1"  # the preferred inflation suffices here
+    np.testing.assert_allclose(y[0], 0.0, atol=1e-9)  # the first pose: the leader's yaw when planned
+    np.testing.assert_allclose(y[1:-1], heads[1:], atol=1e-6)
+    assert ok_values()[-1]["inflation_m"] == "1.5"  # the preferred inflation suffices here
 
     # an identity orientation gives no yaw: the last pose faces along the last segment
     goal_pub.publish(_goal(17.6, 4.4))
     assert spin_until(ex, lambda: len(paths.msgs) == 3 and len(ok_values()) == 3, 10.0), proc.describe()
-    pts = _assert_path_valid(paths.msgs[2], raw.inflate(1.0), START, (17.6, 4.4))
+    pts = _assert_path_valid(paths.msgs[2], raw, START, (17.6, 4.4))
     heads = np.arctan2(*np.diff(pts, axis=0).T[::-1])
-    np.testing.assert_allclose(yaws(paths.msgs[2]), np.append(heads, heads[-1]), atol=1e-6)
+    np.testing.assert_allclose(yaws(paths.msgs[2])[1:], np.append(heads, heads[-1])[1:], atol=1e-6)
     assert "Traceback" not in proc.output()
 
 

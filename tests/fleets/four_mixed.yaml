@@ -1,0 +1,31 @@
+# a follower's slot lies off the map at the leader's start pose
+# refused: slot around the leader's start pose
+map: warehouse
+planner: {planner: apf-aco, seed: 0, ants: 30, iterations: 50, smooth: true, inflation_radius: 2.0}
+control: {rate_hz: 20.0, epsilon: 0.1, desired_speed: 0.8, k: 0.2, lookahead: 1.0,
+  turn_slowdown: 4.0, turn_preview: 3.0, max_v: 1.0, max_omega: 1.5, xy_goal_tolerance: 0.25,
+  odom_timeout_s: 0.5}
+sim: {mode: lockstep, dt: 0.05, radius: 0.3, max_v: 1.0, min_v: -0.3, max_omega: 1.5,
+  max_accel: 1.0, max_alpha: 3.0, cmd_timeout: 0.5, lockstep_timeout: 0.5, wait_for_agents: 20.0,
+  hold_until_path: /leader_path}
+agvs:
+- name: lead
+  role: leader
+  start: [2.0, 47.7, 0.0]
+  goal: [46.3, 4.2]
+- name: f1
+  role: follower
+  start: [1.0, 47.7, 0.0]
+  slot: [-1.0, 0.0]
+- name: f2
+  role: follower
+  start: [0.5, 46.5, 0.0]
+  slot: [-2.0, 0.0]
+- name: f3
+  role: follower
+  start: [2.0, 46.5, 0.0]
+  slot: [0.0, -1.2]
+graph:
+  f1: [lead]
+  f2: [f1]
+  f3: [lead]

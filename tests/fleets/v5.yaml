@@ -1,0 +1,30 @@
+# a five-AGV V, 4 m wide, wider than the 5 m aisles with margins; before issue 10: followers hit shelves
+map: warehouse
+planner: {planner: apf-aco, seed: 0, ants: 30, iterations: 50, smooth: true}
+control: {rate_hz: 20.0, epsilon: 0.1, desired_speed: 0.8, k: 0.2, lookahead: 1.0,
+  turn_slowdown: 4.0, turn_preview: 3.0, max_v: 1.0, max_omega: 1.5, xy_goal_tolerance: 0.25,
+  odom_timeout_s: 0.5}
+sim: {mode: lockstep, dt: 0.05, radius: 0.3, max_v: 1.0, min_v: -0.3, max_omega: 1.5,
+  max_accel: 1.0, max_alpha: 3.0, cmd_timeout: 0.5, lockstep_timeout: 0.5, wait_for_agents: 20.0,
+  hold_until_path: /leader_path}
+agvs:
+- name: agv1
+  role: leader
+  start: [3.0, 3.0, 1.5708]
+  goal: [44.6, 46.1]
+- name: agv2
+  role: follower
+  start: [2.0, 2.0, 1.5708]
+  slot: [-1.0, 1.0]
+- name: agv3
+  role: follower
+  start: [4.0, 2.0, 1.5708]
+  slot: [-1.0, -1.0]
+- name: agv4
+  role: follower
+  start: [1.0, 1.0, 1.5708]
+  slot: [-2.0, 2.0]
+- name: agv5
+  role: follower
+  start: [5.0, 1.0, 1.5708]
+  slot: [-2.0, -2.0]

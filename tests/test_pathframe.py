@@ -1,0 +1,143 @@
+"""The formation's shape (formation_control.shape), the slots along the path
+(formation_control.pathframe), the arrival rule and the oscillation figure,
+with numbers."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from agv_common.errors import ParameterError
+from agv_common.limits import AgvLimits
+from formation_control.arrival import formation_arrived, leader_arrived
+from formation_control.metrics import error_figures, oscillation_m
+from formation_control.pathframe import PathFrame
+from formation_control.shape import FormationShape, ShapeSettings, footprint_radius
+from formation_control.unicycle import scale_into_box
+
+WEDGE = np.array([[0.0, 0.0], [-0.9, 0.5], [-1.1, -0.7]])
+ABREAST = np.array([[0.0, 0.0], [0.0, 1.5], [0.0, -1.5]])
+V5 = np.array([[0.0, 0.0], [-1.0, 1.0], [-1.0, -1.0], [-2.0, 2.0], [-2.0, -2.0]])
+SQUARE = np.array([[0.0, 0.0], [0.0, -1.2], [-1.2, 0.0], [-1.2, -1.2]])
+
+
+def _pair_min(p: np.ndarray) -> float:
+    d = np.hypot(*(p[:, None, :] - p[None, :, :]).transpose(2, 0, 1))
+    np.fill_diagonal(d, np.inf)
+    return float(d.min())
+
+
+@pytest.mark.parametrize("slots", [WEDGE, ABREAST, V5, SQUARE], ids=["wedge", "abreast", "v5", "square"])
+def test_shape_never_brings_two_slots_closer_than_the_pair_distance(slots):
+    sh = FormationShape(slots, 0)
+    need = sh.settings.pair_distance_m
+    start = min(need, _pair_min(slots))  # a formation tighter than that stays as tight as the user made it
+    sig = np.linspace(2.0, 0.0, 401)
+    dmin = min(_pair_min(sh.slots_at(s)) for s in sig)
+    assert dmin >= start - 1e-9
+    np.testing.assert_allclose(sh.slots_at(2.0), slots)
+    col = sh.slots_at(0.0)
+    np.testing.assert_allclose(col[:, 1], 0.0)  # a column on the path
+    assert np.all(col[0] == 0.0)  # the leader never moves
+    # the column keeps the order of the slots' x: nobody passes anybody
+    order = np.lexsort((-slots[:, 1], -slots[:, 0]))
+    assert np.all(np.diff(col[order, 0]) < 0)
+
+
+def test_shape_numbers_for_the_wedge():
+    sh = FormationShape(WEDGE, 0, ShapeSettings(radius_m=0.3, margin_m=0.4))
+    # pairs closer than 1.0 m in x need lat * |dy| >= sqrt(1.0^2 - dx^2): the leader and agv2
+    # (dx 0.9, dy 0.5) bind, agv2 and agv3 (dx 0.2, dy 1.2) less so
+    np.testing.assert_allclose(sh.lat_safe, max(math.sqrt(1.0 - 0.81) / 0.5, math.sqrt(1.0 - 0.04) / 1.2))
+    np.testing.assert_allclose(sh.column_x, [0.0, -1.0, -2.0])
+    np.testing.assert_allclose(sh.slots_at(1.5)[:, 1], WEDGE[:, 1] * (sh.lat_safe + 0.5 * (1 - sh.lat_safe)))
+    # inverse: the largest sigma whose lateral factor fits
+    for a in (1.0, 0.95, sh.lat_safe + 0.01, 0.3, 0.0):
+        sg = float(sh.sigma_for_lateral(a))
+        assert sh.lateral(sg) <= a + 1e-12
+    assert float(sh.sigma_for_lateral(1.3)) == 2.0
+    np.testing.assert_allclose(footprint_radius(WEDGE, 0.3, 0.4), math.hypot(1.1, 0.7) + 0.7)
+
+
+def test_shape_refuses_bad_slots():
+    with pytest.raises(ParameterError, match="leader's slot"):
+        FormationShape([[0.5, 0.0], [-1.0, 0.0]], 0)
+    with pytest.raises(ParameterError, match="overlap"):
+        FormationShape([[0.0, 0.0], [-0.5, 0.0]], 0)
+
+
+def test_straight_path_gives_the_papers_formation():
+    path = np.array([[0.0, 0.0], [30.0, 0.0]])
+    fr = PathFrame(path, FormationShape(WEDGE, 0))
+    d = fr.desired(10.0)
+    np.testing.assert_allclose(d, WEDGE + [10.0, 0.0], atol=1e-9)
+    np.testing.assert_allclose(fr.sigma(10.0), 2.0)
+    np.testing.assert_allclose(fr.project([12.3, 0.4]), 12.3, atol=1e-9)
+    np.testing.assert_allclose(fr.desired_rate(10.0), np.tile([1.0, 0.0], (3, 1)), atol=1e-9)
+
+
+def test_narrow_corridor_contracts_and_recovers():
+    # a corridor 20 m long and 2.4 m wide between x = 20 and x = 40: clearance 1.2 m on its centre line
+    path = np.array([[0.0, 0.0], [60.0, 0.0]])
+
+    def clearance(p):
+        return np.where((p[:, 0] > 20.0) & (p[:, 0] < 40.0), 1.2, 5.0)
+
+    sh = FormationShape(V5, 0)
+    fr = PathFrame(path, sh, clearance)
+    assert fr.sigma(5.0) == 2.0 and fr.sigma(55.0) == 2.0  # the user's V before and after
+    inside = fr.sigma(30.0)
+    lat = sh.lateral(inside)
+    # every slot inside the corridor keeps radius + margin from its walls
+    assert lat * sh.y_max + 0.3 + 0.4 <= 1.2 + 1e-9
+    # the change is spread over the ramp: at most 2 / ramp per metre of the leader's travel
+    s = np.linspace(0, 60, 601)
+    sig = np.array([fr.sigma(v) for v in s])
+    assert np.max(np.abs(np.diff(sig))) <= 2.0 / sh.settings.ramp_m * 0.1 + 1e-9
+    # already contracted before the tail... and still contracted while the tail is inside
+    assert fr.sigma(20.0) <= inside + 1e-9  # the leader enters: already contracted
+    assert fr.sigma(39.5 - sh.x_min) <= inside + 1e-9  # the last slot (x_min behind) is still inside
+
+
+def test_the_start_extends_along_the_leaders_yaw():
+    path = np.array([[0.0, 0.0], [10.0, 10.0]])  # first heading 45 deg
+    fr = PathFrame(path, FormationShape(WEDGE, 0), start_heading=0.0)  # the leader faces +x
+    assert not fr.rigid_start
+    np.testing.assert_allclose(fr.point([-1.0]), [[-1.0, 0.0]])  # behind the start: along its yaw
+    back = PathFrame(path, FormationShape(WEDGE, 0), start_heading=math.pi)  # faces away: turn round first
+    assert back.rigid_start and back.rigid_now(0.0, math.pi) and not back.rigid_now(0.0, math.pi / 4)
+
+
+def test_arrival_rule():
+    assert leader_arrived([1.0, 1.0], [1.2, 1.0], 0.25) and not leader_arrived([1.0, 1.0], [1.3, 1.0], 0.25)
+    pos = np.array([[0.0, 0.0], [-1.0, 0.1]])
+    des = np.array([[9.0, 9.0], [-1.0, 0.0]])  # the leader's row is ignored
+    still = np.zeros((2, 2))
+    assert formation_arrived(pos, still, des, 0, [0.1, 0.0], 0.25)
+    assert not formation_arrived(pos, still + [[0.0, 0.1], [0.0, 0.0]], des, 0, [0.1, 0.0], 0.25)  # turning
+    assert not formation_arrived(pos + [[0.0, 0.0], [0.0, 0.3]], still, des, 0, [0.1, 0.0], 0.25)
+
+
+def test_oscillation_figure_reads_a_weave_and_ignores_a_slow_drift():
+    t = np.arange(0.0, 60.0, 0.05)
+    weave = np.zeros((t.size, 1, 2))
+    weave[:, 0, 1] = 0.25 * np.sin(2 * np.pi * 0.7 * t)  # +-0.25 m at 0.7 Hz
+    np.testing.assert_allclose(oscillation_m(t, weave), 0.5, rtol=0.05)
+    drift = np.zeros((t.size, 1, 2))
+    drift[:, 0, 0] = 0.3 * np.sin(2 * np.pi * 0.02 * t)  # a slow lag, 0.02 Hz
+    assert oscillation_m(t, drift) < 0.01
+    pos = np.zeros((t.size, 2, 2))
+    pos[:, 1] = weave[:, 0]
+    fig = error_figures(t, pos, np.zeros_like(pos), 0)
+    np.testing.assert_allclose(fig["max_m"], 0.25, rtol=1e-3)
+    np.testing.assert_allclose(fig["rms_m"], 0.25 / math.sqrt(2), rtol=1e-2)
+
+
+def test_scale_into_box_keeps_the_direction():
+    lim = AgvLimits(max_v_mps=1.0, min_v_mps=-0.3, max_omega_radps=1.5)
+    out = scale_into_box([0.5, 3.0], lim)
+    np.testing.assert_allclose(out, [0.25, 1.5])
+    np.testing.assert_allclose(scale_into_box([-0.6, 0.3], lim), [-0.3, 0.15])
+    np.testing.assert_allclose(scale_into_box([[0.2, 0.1]], lim), [[0.2, 0.1]])

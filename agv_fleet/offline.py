@@ -146,8 +146,11 @@ def run_offline(fleet: Fleet, *, t_max_s: float = 600.0, settle_s: float = 30.0,
     for name in names:
         values = {**formation_parameters(fleet, name), "agent": name}
         ctls.append(FormationController(FORMATION.configure(FORMATION.resolve(values)).controller))
+    goal = fleet.leader.goal
+    seg = res.path[-1] - res.path[-2] if len(res.path) > 1 else np.zeros(2)
+    end_yaw = float(goal[2]) if len(goal) == 3 else float(np.arctan2(seg[1], seg[0]))  # as the path's last pose
     for c in ctls:
-        c.set_path(res.path, float(fleet.leader.start[2]))
+        c.set_path(res.path, float(fleet.leader.start[2]), end_yaw)
     lead = ctls[li]
     frame, shape, mode = lead.frame, lead.shape, lead.settings.frame
     nb_idx = [np.array([names.index(m) for m in c.neighbours], dtype=int) for c in ctls]

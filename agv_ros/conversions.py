@@ -28,6 +28,7 @@ __all__ = [
     "clock_msg",
     "yaw_to_quaternion",
     "quaternion_to_yaw",
+    "path_end_yaw",
     "path_start_yaw",
     "pose_stamped_to_xy_yaw",
     "path_to_array",
@@ -133,6 +134,13 @@ def path_start_yaw(msg: Path) -> float:
     if not msg.poses:
         raise MessageError("path is empty")
     return quaternion_to_yaw(msg.poses[0].pose.orientation)
+
+
+def path_end_yaw(msg: Path) -> float:
+    """The yaw of a path's last pose (the goal's yaw, or the last segment's heading)."""
+    if not msg.poses:
+        raise MessageError("path is empty")
+    return quaternion_to_yaw(msg.poses[-1].pose.orientation)
 
 
 def array_to_path(points, stamp: Time, frame_id: str = "map", *, end_yaw: float | None = None,

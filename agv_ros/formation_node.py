@@ -66,6 +66,7 @@ from agv_ros.conversions import (
     diagnostic_array,
     formation_markers,
     odometry_to_arrays,
+    path_end_yaw,
     path_start_yaw,
     path_to_array,
     sec_to_time,
@@ -294,13 +295,13 @@ class FormationNode(Node):
     def _on_path(self, msg: Path) -> None:
         try:
             pts = path_to_array(msg)
-            start_yaw = path_start_yaw(msg)
+            start_yaw, end_yaw = path_start_yaw(msg), path_end_yaw(msg)
         except MessageError as exc:
             self.n_bad_path += 1
             self._warn_once("path", f"dropped path on {self.path_topic}: {exc} [{self.n_bad_path} bad]; "
                             + ("keeping the last good path" if self.ctl.path is not None else "holding"), 0.0)
             return
-        self.ctl.set_path(pts, start_yaw)
+        self.ctl.set_path(pts, start_yaw, end_yaw)
         fr = self.ctl.frame
         self.get_logger().info(f"new path: {len(pts)} points to ({pts[-1, 0]:.2f}, {pts[-1, 1]:.2f}); "
                                f"formation shape from {fr.sigma_allowed.min():.2f} to 2 along it"

@@ -251,10 +251,12 @@ def _formation_config(v: dict[str, Any]) -> FormationConfig:
                                          normalized=v["normalize_by_degree"]), {}, "epsilon")
     lgains = _core(lambda: LeaderGains(desired_speed_mps=v["desired_speed"], speed_gain_per_m=v["k"],
                                        speed_offset=v["speed_offset"], lookahead_m=v["lookahead"],
-                                       xy_goal_tolerance=v["xy_goal_tolerance"], turn_slowdown=v["turn_slowdown"],
+                                       xy_goal_tolerance=v["xy_goal_tolerance"],
+                                       yaw_goal_tolerance=v["yaw_goal_tolerance"], turn_slowdown=v["turn_slowdown"],
                                        turn_preview_m=v["turn_preview"]),
                    {"desired_speed_mps": "desired_speed", "speed_gain_per_m": "k", "speed_offset": "speed_offset",
                     "lookahead_m": "lookahead", "xy_goal_tolerance": "xy_goal_tolerance",
+                    "yaw_goal_tolerance": "yaw_goal_tolerance",
                     "turn_slowdown": "turn_slowdown", "turn_preview_m": "turn_preview"}, "desired_speed")
     ugains = _core(lambda: UnicycleGains(mode=v["unicycle_mode"], lookahead_b_m=v["lookahead_b"],
                                          scale_saturation=v["scale_saturation"]),
@@ -331,6 +333,9 @@ FORMATION = Schema("formation", [
     Param("xy_goal_tolerance", "double", core_default(_L, "xy_goal_tolerance"), "the leader stops within this "
           "distance of the path's end", "m", min=0.0, min_open=True, fleet="control",
           feeds="LeaderGains.xy_goal_tolerance"),
+    Param("yaw_goal_tolerance", "double", core_default(_L, "yaw_goal_tolerance"), "at the path's end the leader "
+          "turns in place until its yaw is this close to the last pose's (the goal's yaw)", "rad", min=0.0,
+          min_open=True, fleet="control", feeds="LeaderGains.yaw_goal_tolerance"),
     Param("map_yaml", "string", "", "the map (as the planner's map_yaml); the formation contracts where the "
           "aisle along the path is narrow ('' = no map: it never contracts)"),
     Param("frame", "string", core_default(_C, "frame"), "where the slots are: 'path' (along the leader's path, "

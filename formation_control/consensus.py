@@ -369,6 +369,10 @@ class LeaderGains:
     xy_goal_tolerance : float, optional
         Goal reached when the leader is this close to the path's last point
         (metres, Nav2's name; default 0.25).
+    yaw_goal_tolerance : float, optional
+        At the goal the leader turns in place until its yaw is this close to
+        the path's last pose (radians, Nav2's name; default 0.25); used by
+        :class:`formation_control.controller.FormationController`.
     search_window_m : float, optional
         How far past the current progress (arc length) the projection onto
         the path may jump in one call (default inf; a finite window keeps a
@@ -390,13 +394,14 @@ class LeaderGains:
     speed_offset: float = 0.0
     lookahead_m: float = 10.0
     xy_goal_tolerance: float = 0.25
+    yaw_goal_tolerance: float = 0.25
     search_window_m: float = np.inf
     turn_slowdown: float = 0.0
     turn_preview_m: float = 3.0
 
     def __post_init__(self) -> None:
         for name in ("desired_speed_mps", "speed_gain_per_m", "lookahead_m",
-                     "xy_goal_tolerance"):
+                     "xy_goal_tolerance", "yaw_goal_tolerance"):
             object.__setattr__(self, name, _positive(name, getattr(self, name)))
         m = float(self.speed_offset)
         if not np.isfinite(m):

@@ -19,9 +19,10 @@ of one step, in order:
    **formation feedback** factor ``1 / (1 + feedback_gain * max(0, e_max -
    feedback_deadband))``, ``e_max`` the largest distance of a follower from
    its slot (the leader hears every follower's odometry for this, beyond
-   the paper's graph), so it waits for a lagging formation. It stops for
-   good when :func:`formation_control.arrival.leader_arrived` holds at the
-   path's end (the path ends at the user's goal), the one arrival rule.
+   the paper's graph), so it waits for a lagging formation. At the path's
+   end (the path ends at the user's goal) it turns in place to the last
+   pose's yaw (within ``yaw_goal_tolerance``) and stops for good:
+   :func:`formation_control.arrival.leader_arrived`, the one arrival rule.
 3. **Follower** (Eqs. 26-27): the consensus law on the slot errors ``e_k =
    x_k - D_k`` of itself and its graph neighbours, ``u_i = eps sum_j a_ij
    (e_j - e_i)``, as a velocity ``u_i / dt`` plus the feed-forward (the
@@ -276,6 +277,7 @@ class FormationController:
         self.nb_t = np.full(m, -math.inf)
         self.nb_bad = np.zeros(m, dtype=bool)
         self.path: np.ndarray | None = None
+        self.end_yaw: float | None = None
         self.frame: PathFrame | None = None
         self.progress = 0
         self.arrived = False
@@ -293,11 +295,13 @@ class FormationController:
                                  0.5 * s.limits.max_speed_mps / r_far if r_far > 0 else math.inf)
 
     # ------------------------------------------------------------ inputs
-    def set_path(self, points: np.ndarray, start_yaw: float | None = None) -> None:
+    def set_path(self, points: np.ndarray, start_yaw: float | None = None, end_yaw: float | None = None) -> None:
         """A new valid path (P, 2): tracking starts again from its beginning.
         ``start_yaw``: the leader's yaw when it was planned (the first pose's
-        orientation; see :class:`PathFrame`)."""
+        orientation; see :class:`PathFrame`); ``end_yaw``: the yaw the leader
+        turns to at the end (the last pose's orientation, the goal's yaw)."""
         self.path = np.asarray(points, dtype=float)
+        self.end_yaw = None if end_yaw is None else float(end_yaw)
         self.frame = PathFrame(self.path, self.shape, self.settings.clearance, start_heading=start_yaw)
         self.progress = 0
         self.arrived = False
@@ -356,6 +360,10 @@ class FormationController:
         self.progress = lc.progress_index
         self.distance_to_goal_m = lc.distance_to_goal_m
         if lc.done:
+            err = 0.0 if self.end_yaw is None else float(wrap_angle(self.end_yaw - pose[2]))
+            if abs(err) > s.leader.yaw_goal_tolerance:  # at the goal: turn to its yaw (Nav2's last step)
+                w = float(np.clip(s.extras.rotate_gain_per_s * err, -self._rotate_omega, self._rotate_omega))
+                return Answer(limit_command(np.array([0.0, w]), vel, s.dt_s, s.limits))
             self.arrived = True
             return Answer(np.zeros(2), "", True)
         cmd = unicycle_command(lc.velocity * factor, pose[2], vel, s.dt_s, s.limits, s.unicycle)

@@ -71,6 +71,15 @@ def test_off_centre_goal_is_reached_within_tolerance(tmp_path):
     assert np.hypot(*(run.pose[-1, 0, :2] - goal)) <= 0.25
 
 
+def test_goal_yaw_is_the_leaders_last_turn(tmp_path):
+    m = _map(tmp_path, OPEN)
+    goal = (17.6, 6.2, 2.0)  # arrive facing 2 rad (the last leg runs along +x)
+    run = run_offline(_fleet(m, (3.2, 5.3, 0.0), goal, WEDGE))
+    _check(run, m)
+    assert abs(np.angle(np.exp(1j * (run.pose[-1, 0, 2] - goal[2])))) <= 0.25
+    assert np.hypot(*(run.pose[-1, 0, :2] - goal[:2])) <= 0.25
+
+
 def test_formation_wider_than_the_aisle_passes_it(tmp_path):
     # a 3 m wide aisle (x 12..22) between two shelf blocks; the V is 4 m wide
     block = "." * 11 + "#" * 11 + "." * 22

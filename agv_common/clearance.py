@@ -35,7 +35,7 @@ from scipy.spatial import cKDTree
 from agv_common.errors import MapError
 from agv_common.grid import GridMap
 
-__all__ = ["clearance"]
+__all__ = ["clearance", "planning_grid"]
 
 #: grid -> (tree of boundary-cell centres or None, centres (n, 2)); weak so a
 #: dropped grid frees its tree.
@@ -157,3 +157,33 @@ def clearance(grid: GridMap, points: ArrayLike, *, border_is_wall: bool = True) 
         best = np.minimum(best, edge)
     out[todo] = best
     return out
+
+
+def planning_grid(grid: GridMap, radius_m: float) -> GridMap:
+    """The planner's grid for a clearance ``radius_m``: a free cell stays free
+    when its centre lies at least ``radius_m`` from every occupied cell (as a
+    square) and from the map's edge (exact, :func:`clearance` at every free
+    cell's centre).
+
+    Paths run through cell centres, so a path of moves between neighbouring
+    free cells keeps ``radius_m`` at its vertices; on a map whose cells are
+    as wide as the aisle (a 2 m door of one 2 m cell) the door stays open
+    for an AGV that fits through its middle, which a whole-cell rule
+    (:meth:`GridMap.clear_of`) would close.
+
+    Raises
+    ------
+    MapError
+        If ``radius_m`` is negative or not finite.
+    """
+    r = float(radius_m)
+    if not np.isfinite(r) or r < 0.0:
+        raise MapError(f"clearance radius must be a finite number >= 0, got {radius_m!r}")
+    if r == 0.0:
+        return GridMap(grid.occupied, grid.resolution, grid.origin)
+    free = np.flatnonzero(~grid.occupied.ravel())
+    blocked = grid.occupied.copy()
+    if free.size:
+        c = clearance(grid, grid.cells_to_world(free))
+        blocked.ravel()[free[c < r - 1e-9]] = True
+    return GridMap(blocked, grid.resolution, grid.origin)

@@ -22,7 +22,7 @@ file a user would write:
   ``column`` (in file behind the leader), ``v`` (two hollow arms at 45
   degrees behind the leader), ``square`` (a grid of ``ceil(sqrt(n))``
   columns, the leader in the middle of the front row), ``random`` (slots
-  uniform in a box 3 m behind and 3 m either side of the leader, at least
+  uniform in the box x in [-3, 0] m, y in [-3, 3] m of the leader, at least
   the spacing apart, and close enough to the leader for the start rule
   below);
 * a graph from :data:`GRAPHS` (followers in slot order): ``star`` (everyone
@@ -81,6 +81,22 @@ the refusal comes from the planner's clearance (the smallest inflation is
 AGV radius + ``control.margin``, and a cell only counts as clear when all of
 it is that far from every wall), not from the map.
 
+Output
+------
+A table (every scenario up to 50, else the failing ones; ``--all-rows``),
+summary lines (scenarios, reached %, collisions, plans refused), the
+breakdown per map, shape and graph, the worst cases, and each failure's
+reason in one line (plan refused: error and message; collision: kind, AGVs,
+time and place of the first; not reached: the leader's distance to its goal
+and the worst slot error at the end). A progress line goes to stderr every
+``--progress`` scenarios. ``--json`` prints one JSON object instead (keys
+``scenarios``, ``reached``, ``collisions``, ``passed``, ``per_map``,
+``per_shape``, ``per_graph``, ``worst``, ``failures``, ``ros``, ``rows``,
+...). ``--out DIR`` writes ``summary.json`` (the same object),
+``failures/<index>.yaml`` (the fleet file of every failing scenario, its
+reason in a comment) and ``trajectories.png`` (up to 24 panels, failures
+first: map, planned path, every AGV's track, collisions as red x).
+
 Exit status: 0 when every scenario (and every ROS run) passed, 1 otherwise,
 2 for bad arguments.
 """
@@ -110,9 +126,14 @@ __all__ = [
     "Scenario",
     "formation_slots",
     "main",
+    "plot_grid",
+    "print_report",
     "random_fleet",
+    "run_ros",
     "run_scenario",
+    "run_suite",
     "scenario",
+    "summarise",
 ]
 
 #: Formation shapes of :func:`formation_slots`.
@@ -383,8 +404,9 @@ def random_fleet(rng: np.random.Generator, map_name: str, *, turn_slowdown: floa
     shape : str, optional
         Force one of :data:`SHAPES` (default: drawn).
     n_agvs : int, optional
-        Force the number of AGVs (default: drawn in 3..9); a formation that
-        does not fit the map is then refused instead of shrunk.
+        Force the number of AGVs (default: drawn in 3..9). A formation too
+        large for the map is then only packed tighter (spacing down to
+        1.0 m), never given fewer AGVs; RuntimeError if it still does not fit.
 
     Returns
     -------
@@ -502,7 +524,8 @@ def run_scenario(seed: int, index: int, map_name: str, turn_slowdown: float = DE
     try:
         sc = scenario(seed, index, map_name, turn_slowdown)
     except Exception as exc:  # noqa: BLE001 - a generator failure is a result too
-        row.update(crash=f"generator: {type(exc).__name__}: {exc}", passed=False, wall_s=time.perf_counter() - t0)
+        row.update(crash=f"generator: {type(exc).__name__}: {exc}", passed=False,
+                   wall_s=round(time.perf_counter() - t0, 2))
         row["reason"] = _reason(row)
         return row
     row.update(sc.meta)

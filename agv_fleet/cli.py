@@ -29,6 +29,7 @@ _BENCHES = {
     "sim": ("agv_fleet.bench_sim", "kinematic step cost for 1..300 AGVs"),
     "planners": ("agv_fleet.bench_planners", "planner quality/speed vs exact optimum on Moving AI maps"),
     "fleet": ("agv_fleet.bench_fleet", "control-loop latency and fleet scale over ROS 2"),
+    "ablation": ("agv_fleet.bench_ablation", "fleet files offline with each control addition switched on in turn"),
     "scenarios": ("agv_fleet.bench_scenarios", "random fleets on shipped maps: reached, collisions, errors"),
 }
 

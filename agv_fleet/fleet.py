@@ -51,6 +51,7 @@ from dataclasses import dataclass, field
 
 import yaml
 
+from agv_common.clearance import planning_grid
 from agv_common.errors import MapError
 from agv_common.schema import Param, ParamError
 from agv_fleet.processes import child_env
@@ -368,7 +369,7 @@ def _check_inflated(grid, lead: AgvSpec, i_lead: int, inflation: float) -> None:
     when the planner can leave or enter it, :func:`escape_cells`)."""
     if inflation <= 0.0:
         return
-    cleared = grid.clear_of(inflation)
+    cleared = planning_grid(grid, inflation)
     for what, xy in (("start", lead.start), ("goal", lead.goal)):
         if escape_cells(grid, cleared, xy, inflation + grid.resolution) is None:
             raise _err(f"agvs[{i_lead}].{what}", f"{what} ({xy[0]:g}, {xy[1]:g}) has no free cell within "

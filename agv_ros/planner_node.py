@@ -43,6 +43,7 @@ from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rclpy.node import Node
 
 from agv_common.errors import ErrorCode, MapError, ParameterError, PlanningError
+from agv_common.clearance import planning_grid
 from agv_common.grid import GridMap
 from agv_ros.conversions import (
     MessageError,
@@ -114,7 +115,7 @@ class PlannerNode(Node):
         """The map inflated by ``radius`` m, computed once per radius."""
         grid = self._inflated.get(radius)
         if grid is None:
-            grid = self._inflated[radius] = self._raw_grid.clear_of(radius)
+            grid = self._inflated[radius] = planning_grid(self._raw_grid, radius)
         return grid
 
     def _fallback_note(self) -> str:

@@ -289,6 +289,7 @@ class FormationController:
         self.speed_factor = 1.0
         self._s_leader: float | None = None
         self._rotation_checked = False
+        self._turned = False
         r_far = float(np.max(np.hypot(s.slots[:, 0], s.slots[:, 1])))
         # the turn in place: the farthest slot moves at most half the top speed
         self._rotate_omega = min(s.limits.max_omega_radps,
@@ -308,6 +309,7 @@ class FormationController:
         self.rotating = False
         self._s_leader = None
         self._rotation_checked = False
+        self._turned = False
 
     def neighbour_odometry(self, j: int, pose: np.ndarray, vel: np.ndarray, t: float) -> None:
         """Neighbour ``j``'s valid odometry: pose (3,), body twist (2,), stamp (sim s)."""
@@ -403,19 +405,25 @@ class FormationController:
         reason = self._follower_hold(t)
         if reason:
             return Answer(np.zeros(2), reason)
-        ref_yaw = consensus.formation_heading(self.nb_odom[:, 2], self.heading_weights)
         rigid = s.frame == "leader" or self.frame is None  # no path (yet): the slots turn with the leader
+        turning = False
         if not rigid:
             s_l = self._leader_arc()
             self.sigma = self.frame.sigma(s_l)
-            rigid = self.frame.rigid_now(s_l, ref_yaw)  # the leader turns round at the start
-            if rigid:
-                self.sigma = self.frame.rotate_sigma
+            if not self._turned:  # the leader turns round at the start (once per path)
+                heading = self._start_heading()
+                turning = self.frame.rigid_now(0.0 if not self._hears_leader else s_l, heading)
+                self._turned = not turning
         if rigid:
             slots = self.shape.slots_at(self.sigma)
             fc = consensus.follower_command(pose[:2], slots[self.me], self.nb_odom, slots[self.nb_index],
                                             s.follower, s.dt_s, heading_weights=self.heading_weights)  # Eqs. 26-27
             desired, error = fc.velocity, fc.error
+        elif turning:
+            self.sigma = self.frame.rotate_sigma
+            slots = self.shape.slots_at(self.sigma)
+            around = self.frame.points[0] + slots @ consensus.rotation(heading).T  # round the leader's start
+            desired, error = self._consensus(pose, around, np.zeros(2))
         else:
             desired, error = self._path_law(pose, s_l)
         self.error_m = float(np.hypot(*error))
@@ -439,25 +447,52 @@ class FormationController:
         self._s_leader = s_l
         return s_l
 
-    def _path_law(self, pose: np.ndarray, s_l: float) -> tuple[np.ndarray, np.ndarray]:
-        """Eqs. 26-27 on the path-frame slot errors; returns (velocity, mean disagreement)."""
+    def _start_heading(self) -> float:
+        """The formation heading while it may still turn round the leader at
+        the start: the leader's yaw when this follower hears the leader; else
+        the bearing of its reference neighbours from the path's start (where
+        the leader turns) minus their slots' bearing (their own yaws point
+        along their arcs, not the formation's heading)."""
+        if self._hears_leader:
+            return float(self.nb_odom[self._leader_j, 2])
+        slots = self.shape.slots_at(self.frame.rotate_sigma)
+        p0 = self.frame.points[0]
+        ang, w = [], []
+        for j, k in enumerate(self.nb_index.tolist()):
+            if self.heading_weights[j] > 0 and np.hypot(*slots[k]) > 0.3:
+                d = self.nb_odom[j, :2] - p0
+                ang.append(math.atan2(d[1], d[0]) - math.atan2(slots[k, 1], slots[k, 0]))
+                w.append(1.0)
+        if not ang:
+            return consensus.formation_heading(self.nb_odom[:, 2], self.heading_weights)
+        return consensus.formation_heading(np.array(ang), np.array(w))
+
+    def _consensus(self, pose: np.ndarray, desired: np.ndarray, feedforward: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray]:
+        """Eqs. 26-27 on the slot errors ``x_k - D_k`` of itself and its
+        neighbours (``desired`` (N, 2) every agent's slot position); returns
+        (velocity, mean disagreement)."""
         s = self.settings
-        fr = self.frame
-        desired = fr.desired(s_l, self.sigma)
         e_i = pose[:2] - desired[self.me]
         e_j = self.nb_odom[:, :2] - desired[self.nb_index]
         disagreement = np.sum(e_j - e_i, axis=0)  # Eq. 27 sum with a_ij = 1: x_j - x_i - (D_j - D_i)
         gain = s.follower.epsilon / len(self.neighbours) if s.follower.normalized else s.follower.epsilon
-        vel = gain * disagreement / s.dt_s  # Eq. 26 as a velocity (Eq. 27 sum / d_i when normalized)
-        if s.follower.feedforward:
-            w = self._reference
-            odo = self.nb_odom[w]
-            along = odo[:, 3] * np.cos(odo[:, 2] - fr.heading(s_l))  # reference speed along the path
-            vel = vel + fr.desired_rate(s_l)[self.me] * float(np.mean(along))
+        vel = gain * disagreement / s.dt_s + feedforward  # Eq. 26 as a velocity (Eq. 27 sum / d_i when normalized)
         speed = float(np.hypot(*vel))
         if speed > s.follower.max_speed_mps:
             vel = vel * (s.follower.max_speed_mps / speed)
         return vel, disagreement / len(self.neighbours)
+
+    def _path_law(self, pose: np.ndarray, s_l: float) -> tuple[np.ndarray, np.ndarray]:
+        """Eqs. 26-27 on the path-frame slot errors; returns (velocity, mean disagreement)."""
+        s = self.settings
+        fr = self.frame
+        ff = np.zeros(2)
+        if s.follower.feedforward:
+            odo = self.nb_odom[self._reference]
+            along = odo[:, 3] * np.cos(odo[:, 2] - fr.heading(s_l))  # reference speed along the path
+            ff = fr.desired_rate(s_l)[self.me] * float(np.mean(along))
+        return self._consensus(pose, fr.desired(s_l, self.sigma), ff)
 
     def _follower_hold(self, t: float) -> str:
         """Why a follower must hold at sim time ``t`` ("" if it need not): invalid first, then stale."""

@@ -34,7 +34,9 @@ circle's centre (its own curve would fold back). Each bound gives an allowed
 
     sigma(s_L) = min over s of [ sigma_a(s) + g * dist(s, [s_L + x_min, s_L + x_max]) ]
 
-with ``g = 2 / ramp_m`` (the stretch behind the path's start does not
+with ``g = 2 / ramp`` (``ramp`` is ``ramp_m``, or twice the longest move of
+a slot along the path when the formation re-orders into its column, if that
+is longer; the stretch behind the path's start does not
 count: the followers start where the fleet file put them): the whole stretch of path the formation covers must
 allow ``sigma``, and the shape changes at most from full to column over
 ``ramp_m`` of the leader's travel, before a narrow stretch and after it.
@@ -169,6 +171,9 @@ class PathFrame:
         self.sigma_allowed[s < 0.0] = self.rotate_sigma
         # beyond the goal no slot ever goes (the leader stops at the end)
         self.sigma_allowed[s > self.length_m + max(shape.x_max, 0.0) + 1e-9] = SIGMA_FULL
+        #: path length over which the shape goes from full to column: ``ramp_m``, or
+        #: twice the longest move along the path of the re-ordering when that is longer
+        self.ramp_m = max(st.ramp_m, 2.0 * float(np.max(np.abs(shape.column_x - shape.slots[:, 0]), initial=0.0)))
         self._schedule_s, self._schedule = self._build_schedule()
 
     # ------------------------------------------------------------ geometry
@@ -254,7 +259,7 @@ class PathFrame:
 
     def _build_schedule(self) -> tuple[np.ndarray, np.ndarray]:
         sh = self.shape
-        g = 2.0 / sh.settings.ramp_m
+        g = 2.0 / self.ramp_m
         inside = (self.s >= -1e-9) & (self.s <= self.length_m + 1e-9)
         s_l = self.s[inside]
         out = np.empty(s_l.size)

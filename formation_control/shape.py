@@ -13,14 +13,16 @@ chosen so that no two slots ever come closer than ``pair_distance_m``
   ``x`` differ by at least that distance never limit it).
 * ``sigma`` in ``[0.5, 1]`` -- **re-order**: at ``lat_safe``, the ``x`` of
   every slot moves linearly to its place in the column. Column places keep
-  the order of the slots' ``x`` (ties broken by ``y``), so no two ``x``
+  the order of the slots' ``x`` (ties broken by ``y``, the leader first), so no two ``x``
   swap and every pair stays apart (its ``x`` gap never changes sign and its
   ``y`` gap stays at least ``lat_safe`` times the original).
 * ``sigma`` in ``[0, 0.5]`` -- **close**: the ``x`` are the column's
   (spaced ``column_spacing_m``), the lateral offsets shrink to 0.
 
 The leader's slot is (0, 0) in every phase: slots ahead of the leader (``x >
-0``) stay ahead of it in the column, so nobody has to pass the leader.
+0``) stay ahead of it in the column, so nobody has to pass the leader; slots
+beside it (``x = 0``) fall in behind it (they keep their lateral offset, at
+least the pair distance from the leader, while they drop back).
 
 A fleet whose slots need no re-ordering (every pair already ``x``-separated)
 has ``lat_safe = 0`` and goes straight from contract to a column of its own
@@ -150,7 +152,9 @@ class FormationShape:
         lat = np.sqrt(np.maximum(need ** 2 - dx ** 2, 0.0)) / np.where(dy > 0.0, dy, 1.0)
         self.lat_safe = float(min(1.0, np.max(np.where(tight, lat, 0.0), initial=0.0)))
         # column places: the order of x (ties by y), leader at 0, spacing column_spacing
-        order = np.lexsort((-p[:, 1], -p[:, 0]))  # x descending, then y descending
+        not_leader = np.ones(n)
+        not_leader[li] = 0.0
+        order = np.lexsort((-p[:, 1], not_leader, -p[:, 0]))  # x descending; at the leader's x the leader first
         rank = np.empty(n, dtype=int)
         rank[order] = np.arange(n)
         self.column_x = -(rank - rank[li]).astype(float) * s.column_spacing_m

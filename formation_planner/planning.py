@@ -21,6 +21,7 @@ with a smaller safety margin.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field, replace
@@ -32,6 +33,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from agv_common.errors import ErrorCode, PlanningError
+from agv_common.clearance import clearance, planning_grid
 from agv_common.grid import GridMap
 from formation_planner import aco, apf, exact
 from formation_planner.cellplan import CellPlan, validate_cell_path
@@ -239,6 +241,7 @@ def plan(
     rng: np.random.Generator | None = None,
     smooth: bool = False,
     exact_ends: bool = True,
+    visible: Callable[[np.ndarray, np.ndarray], bool] | None = None,
 ) -> PlanResult:
     """Plan a path between two world points; never raises for bad queries.
 
@@ -269,6 +272,9 @@ def plan(
         Random source for stochastic planners.
     smooth : bool
         Shorten the path by line-of-sight shortcuts (any-angle).
+    visible : callable, optional
+        ``visible(p0, p1) -> bool``: a further test of every shortcut when
+        ``smooth`` (:func:`formation_planner.smoothing.shortcut`).
     exact_ends : bool
         Start and end the path at the exact query points (default); False
         keeps the cell centres (benchmarks against a grid optimum).
@@ -293,7 +299,7 @@ def plan(
         grid_len = grid.path_length_cells(cp.cells) * grid.resolution
         length = grid_len
         if smooth:
-            pts = shortcut(grid, pts)
+            pts = shortcut(grid, pts, visible)
             length = _polyline_length(pts)
         if exact_ends:
             ends = attach_exact_ends(grid, pts, start_xy, goal_xy)
@@ -367,11 +373,21 @@ def escape_cells(raw_grid: GridMap, grid: GridMap, xy: ArrayLike, max_m: float) 
     return None
 
 
+def _keeps_clearance(raw_grid: GridMap, radius: float, p0: np.ndarray, p1: np.ndarray) -> bool:
+    """Every point of the segment (sampled every quarter cell) is at least
+    ``radius`` from the obstacles and the map's edge."""
+    n = max(2, int(np.ceil(np.hypot(*(p1 - p0)) / (0.25 * raw_grid.resolution))) + 1)
+    pts = p0 + np.linspace(0.0, 1.0, n)[:, None] * (p1 - p0)
+    return bool(np.min(clearance(raw_grid, pts)) >= radius - 1e-9)
+
+
 def _plan_escaping(raw_grid: GridMap, grid: GridMap, start_xy: ArrayLike, goal_xy: ArrayLike, radius: float,
                    planner: str, **kw: Any) -> PlanResult:
     """:func:`plan` on ``grid``, leaving (entering) the inflated zone around a
     start (goal) that lies in it by :func:`escape_cells` (within ``radius`` +
     one cell); refusals as :func:`plan`'s."""
+    if radius > 0.0:  # a shortcut keeps the clearance all along, not only at cell centres
+        kw["visible"] = functools.partial(_keeps_clearance, raw_grid, radius)
     limit = radius + raw_grid.resolution
     out = escape_cells(raw_grid, grid, start_xy, limit)
     back = escape_cells(raw_grid, grid, goal_xy, limit)
@@ -476,7 +492,7 @@ def plan_with_fallback(
     rs = [float(r) for r in np.asarray(radii, dtype=float).reshape(-1)]
     if not rs:
         raise ValueError("radii must name at least one inflation radius")
-    grow = inflate if inflate is not None else raw_grid.clear_of
+    grow = inflate if inflate is not None else (lambda r: planning_grid(raw_grid, r))
     attempts: list[tuple[float, PlanResult]] = []
     prev_grid: GridMap | None = None
     res: PlanResult | None = None

@@ -92,7 +92,7 @@ def segment_free(grid: GridMap, p0, p1) -> bool:
     return not bool(grid.occupied[iy, ix].any())
 
 
-def shortcut(grid: GridMap, points) -> np.ndarray:
+def shortcut(grid: GridMap, points, visible=None) -> np.ndarray:
     """Greedy line-of-sight shortcutting of a world polyline.
 
     From each kept point, jump to the farthest later point that the
@@ -111,6 +111,9 @@ def shortcut(grid: GridMap, points) -> np.ndarray:
         The (inflated) map.
     points : array_like, shape (k, 2)
         World points in metres, e.g. ``grid.cells_to_world(plan.cells)``.
+    visible : callable, optional
+        ``visible(p0, p1) -> bool``, a further test every shortcut must pass
+        (e.g. a clearance kept along the segment, not only at cell centres).
 
     Returns
     -------
@@ -129,7 +132,7 @@ def shortcut(grid: GridMap, points) -> np.ndarray:
     while i < k - 1:
         nxt = i + 1
         for j in range(k - 1, i + 1, -1):
-            if segment_free(grid, pts[i], pts[j]):
+            if segment_free(grid, pts[i], pts[j]) and (visible is None or visible(pts[i], pts[j])):
                 nxt = j
                 break
         keep.append(nxt)

@@ -41,8 +41,9 @@ def test_shape_never_brings_two_slots_closer_than_the_pair_distance(slots):
     col = sh.slots_at(0.0)
     np.testing.assert_allclose(col[:, 1], 0.0)  # a column on the path
     assert np.all(col[0] == 0.0)  # the leader never moves
-    # the column keeps the order of the slots' x: nobody passes anybody
-    order = np.lexsort((-slots[:, 1], -slots[:, 0]))
+    # the column keeps the order of the slots' x (at the leader's x the leader first): nobody passes anybody
+    not_leader = np.r_[0.0, np.ones(len(slots) - 1)]
+    order = np.lexsort((-slots[:, 1], not_leader, -slots[:, 0]))
     assert np.all(np.diff(col[order, 0]) < 0)
 
 

@@ -13,6 +13,7 @@ from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterType, ParameterValue
 from rcl_interfaces.srv import SetParameters
 
+from agv_common.clearance import planning_grid
 from agv_common.grid import GridMap
 from agv_ros.conversions import odometry_msg, path_to_array, quaternion_to_yaw, sec_to_time, yaw_to_quaternion
 from agv_ros.qos import LATCHED, STATE, STATUS
@@ -121,7 +122,7 @@ def test_latched_map_and_path_bad_goals_keep_last_path(ros_node, node_processes,
     assert (m.info.width, m.info.height, m.header.frame_id) == (20, 20, "map")
     loaded = load_map(test_map)
     np.testing.assert_array_equal(np.asarray(m.data, dtype=np.int8).reshape(20, 20), loaded.values)
-    inflated = loaded.grid().clear_of(INFLATION)
+    inflated = planning_grid(loaded.grid(), INFLATION)
     good = _assert_path_valid(paths.msgs[0], inflated, START, GOAL)
     np.testing.assert_allclose(float(ok["length_m"]), np.sum(np.hypot(*np.diff(good, axis=0).T)), rtol=1e-5)
 

@@ -70,12 +70,11 @@ def _load(path: pathlib.Path, control: dict):
 
 def run_config(job: tuple[str, str, dict]) -> dict:
     """One (fleet file, configuration) run; returns its figures."""
+    from agv_fleet.fleet import FleetError
     from agv_fleet.offline import agv_distance, plan_for_fleet, run_offline, wall_clearance
     from formation_control.arrival import desired_positions
     from formation_control.metrics import error_figures
     from formation_planner.maps import load_map
-
-    from agv_fleet.fleet import FleetError
 
     path, name, control = job
     p = pathlib.Path(path)
@@ -88,7 +87,8 @@ def run_config(job: tuple[str, str, dict]) -> dict:
     run = run_offline(fleet, path_plan=res)
     row = {"fleet": p.stem, "config": name, "plan_ok": res.ok, "reached": run.reached,
            "collisions": len(run.collisions),
-           "collision_kinds": sorted({c.kind for c in run.collisions}), "sim_time_s": float(run.t[-1]) if len(run.t) else 0.0}
+           "collision_kinds": sorted({c.kind for c in run.collisions}),
+           "sim_time_s": float(run.t[-1]) if len(run.t) else 0.0}
     if not res.ok or not len(run.t):
         return row
     fig = error_figures(run.t, run.pose, run.desired, run.leader_index)

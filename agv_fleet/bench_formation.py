@@ -114,7 +114,8 @@ def _corners(path: np.ndarray, min_turn_rad: float = np.radians(10.0)) -> np.nda
 
 def run_scenario(sc: Scenario, follower_gains: FollowerGains | None = None) -> dict:
     """Simulate one scenario; returns time series and metrics."""
-    fg = FollowerGains(epsilon=0.05, normalized=False) if follower_gains is None else follower_gains  # Eq. 27 as written
+    # Eq. 27 as written (the sum over neighbours, not normalised by the in-degree)
+    fg = FollowerGains(epsilon=0.05, normalized=False) if follower_gains is None else follower_gains
     graph = CommGraph(sc.names, sc.edges, sc.names[0])
     graph.check_gain(fg.epsilon)
     n = graph.n

@@ -42,8 +42,8 @@ from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rclpy.node import Node
 
-from agv_common.errors import ErrorCode, MapError, ParameterError, PlanningError
 from agv_common.clearance import planning_grid
+from agv_common.errors import ErrorCode, MapError, ParameterError, PlanningError
 from agv_common.grid import GridMap
 from agv_ros.conversions import (
     MessageError,

@@ -54,7 +54,6 @@ from agv_common.angles import wrap_angle
 from agv_common.errors import ParameterError
 from agv_common.limits import AgvLimits
 from formation_control import consensus
-from formation_control.arrival import leader_arrived
 from formation_control.graph import CommGraph
 from formation_control.pathframe import PathFrame
 from formation_control.shape import FormationShape, ShapeSettings
@@ -427,7 +426,8 @@ class FormationController:
         else:
             desired, error = self._path_law(pose, s_l)
         self.error_m = float(np.hypot(*error))
-        if self.error_m < s.settle_tolerance_m and np.all(np.abs(self.nb_odom[self._reference, 3]) < s.settle_speed_mps):
+        still = np.all(np.abs(self.nb_odom[self._reference, 3]) < s.settle_speed_mps)
+        if self.error_m < s.settle_tolerance_m and still:
             desired = np.zeros(2)  # settled beside standing neighbours: stop
         self.desired_xy = pose[:2] + error
         return Answer(unicycle_command(desired, pose[2], vel, s.dt_s, s.limits, s.unicycle))

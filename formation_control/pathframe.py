@@ -14,7 +14,11 @@ the left of the path there::
 
 with ``P(s)`` the reference curve at arc length ``s`` of the path (the
 polyline averaged over ``+-heading_window_m``, so a corner is rounded) and
-``N`` its left normal. On a straight leg this is the paper's formation
+``N`` its left normal. A slot whose ``s_L + x_k`` is still behind the
+path's start runs on the straight line from the follower's start slot (the
+user's formation round the leader's start pose) to where it joins the path,
+as the leader covers the first ``|x_k|`` metres; it is not sent along the
+path's extension behind the start, where a wall may be. On a straight leg this is the paper's formation
 exactly; in a corner every AGV follows the path's own curve. Beyond the
 path's ends the path is extended straight along its first and last
 headings, so the slots of a formation at the start or at the goal exist.
@@ -175,6 +179,8 @@ class PathFrame:
         #: twice the longest move along the path of the re-ordering when that is longer
         self.ramp_m = max(st.ramp_m, 2.0 * float(np.max(np.abs(shape.column_x - shape.slots[:, 0]), initial=0.0)))
         self._schedule_s, self._schedule = self._build_schedule()
+        #: every slot of the user's formation round the leader's start (s_L = 0)
+        self._start_slots = self._on_curve(shape.slots.copy())
 
     # ------------------------------------------------------------ geometry
     def curve(self, s: ArrayLike) -> np.ndarray:
@@ -281,10 +287,24 @@ class PathFrame:
         (default: the schedule's)."""
         sg = self.sigma(s_leader) if sigma is None else sigma
         sl = self.shape.slots_at(sg)
-        sk = s_leader + sl[:, 0]
-        th = self.heading(sk)
+        x = sl[:, 0].copy()
+        sl[:, 0] += s_leader
+        out = self._on_curve(sl)
+        waiting = (sl[:, 0] < 0.0) & (x < 0.0)
+        if not self.rigid_start and waiting.any():
+            # a slot not yet on the path (behind its start) runs straight from the
+            # follower's start slot to where it joins the path, as the leader drives
+            # on (not along the path's extension behind the start: a wall may be there)
+            join = self._on_curve(np.column_stack([np.zeros(int(waiting.sum())), sl[waiting, 1]]))
+            f = np.clip(s_leader / -x[waiting], 0.0, 1.0)[:, None]
+            out[waiting] = self._start_slots[waiting] + f * (join - self._start_slots[waiting])
+        return out
+
+    def _on_curve(self, sk_y: np.ndarray) -> np.ndarray:
+        """Points ``P(s) + y N(s)`` for rows ``[s, y]``."""
+        th = self.heading(sk_y[:, 0])
         normal = np.column_stack([-np.sin(th), np.cos(th)])
-        return self.curve(sk) + sl[:, 1:2] * normal
+        return self.curve(sk_y[:, 0]) + sk_y[:, 1:2] * normal
 
     def desired_rate(self, s_leader: float, step_m: float = 0.05) -> np.ndarray:
         """``dD_k / ds_L`` (N, 2): multiply by the leader's speed along the

@@ -32,8 +32,8 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike
 
-from agv_common.errors import ErrorCode, PlanningError
 from agv_common.clearance import clearance, planning_grid
+from agv_common.errors import ErrorCode, PlanningError
 from agv_common.grid import GridMap
 from formation_planner import aco, apf, exact
 from formation_planner.cellplan import CellPlan, validate_cell_path

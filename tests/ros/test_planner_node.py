@@ -160,7 +160,8 @@ def test_latched_map_and_path_bad_goals_keep_last_path(ros_node, node_processes,
 def test_path_ends_at_the_exact_goal_with_its_yaw_and_falls_back_to_less_inflation(ros_node, node_processes,
                                                                                      test_map):
     """Off-centre goals are the path's last pose (with the goal's yaw when it
-    has one); at inflation 1.5 m the wall's three-cell gap is closed, so the
+    has one); at inflation 2 m the wall's three-cell gap is closed (its middle
+    cell's centre is 1.5 m from the wall), so the
     goal beyond it is planned at a smaller inflation (min_inflation_radius)."""
     node, ex = ros_node
     diags = Recorder(node, DiagnosticArray, "/diagnostics", STATUS)
@@ -170,7 +171,7 @@ def test_path_ends_at_the_exact_goal_with_its_yaw_and_falls_back_to_less_inflati
     node.create_timer(0.1, lambda: odom_pub.publish(
         odometry_msg(START[0], START[1], 0.0, 0.0, 0.0, sec_to_time(0.0), "agv1/base_link")))
     far_goal = (10.3, 17.8, 1.0)  # in cell (10, 17), beyond the wall
-    proc = node_processes(MODULE, *_planner_args(test_map, goal=far_goal, inflation=1.5),
+    proc = node_processes(MODULE, *_planner_args(test_map, goal=far_goal, inflation=2.0),
                           "-p", "min_inflation_radius:=0.5")
 
     def ok_values():
@@ -183,13 +184,13 @@ def test_path_ends_at_the_exact_goal_with_its_yaw_and_falls_back_to_less_inflati
     assert spin_until(ex, lambda: paths.msgs and ok_values() or proc.proc.poll() is not None, 20.0), \
         proc.describe()
     vals = ok_values()[0]
-    assert (vals["inflation_m"], vals["preferred_inflation_m"]) == ("1", "1.5"), vals
+    assert (vals["inflation_m"], vals["preferred_inflation_m"]) == ("1.25", "2"), vals
     raw = load_map(test_map).grid()
-    # the start lies within 1.5 m of the map's edge: the path leaves that zone by the shortest way,
+    # the start lies within 2 m of the map's edge: the path leaves that zone by the shortest way,
     # so it is checked on the map itself
     pts = _assert_path_valid(paths.msgs[0], raw, START, far_goal[:2])
     np.testing.assert_allclose(yaws(paths.msgs[0])[-1], far_goal[2], atol=1e-9)
-    assert "planned with inflation 1 m (preferred 1.5 m failed: NO_VALID_PATH)" in proc.output()
+    assert "planned with inflation 1.25 m (preferred 2 m failed: NO_VALID_PATH)" in proc.output()
 
     # a goal_pose with a yaw: the last pose carries it; the others face along the path
     goal_pub.publish(_goal(18.3, 2.6, q=yaw_to_quaternion(-2.0)))
@@ -200,7 +201,7 @@ def test_path_ends_at_the_exact_goal_with_its_yaw_and_falls_back_to_less_inflati
     np.testing.assert_allclose(y[-1], -2.0, atol=1e-9)
     np.testing.assert_allclose(y[0], 0.0, atol=1e-9)  # the first pose: the leader's yaw when planned
     np.testing.assert_allclose(y[1:-1], heads[1:], atol=1e-6)
-    assert ok_values()[-1]["inflation_m"] == "1.5"  # the preferred inflation suffices here
+    assert ok_values()[-1]["inflation_m"] == "2"  # the preferred inflation suffices here
 
     # an identity orientation gives no yaw: the last pose faces along the last segment
     goal_pub.publish(_goal(17.6, 4.4))

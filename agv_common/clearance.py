@@ -168,8 +168,8 @@ def planning_grid(grid: GridMap, radius_m: float) -> GridMap:
     Paths run through cell centres, so a path of moves between neighbouring
     free cells keeps ``radius_m`` at its vertices; on a map whose cells are
     as wide as the aisle (a 2 m door of one 2 m cell) the door stays open
-    for an AGV that fits through its middle, which a whole-cell rule
-    (:meth:`GridMap.clear_of`) would close.
+    for an AGV that fits through its middle, which a whole-cell rule (every
+    point of the cell at least ``radius_m`` away) would close.
 
     Raises
     ------

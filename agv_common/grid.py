@@ -207,36 +207,6 @@ class GridMap:
         grown = self.obstacle_distance <= r + 1e-9
         return GridMap(grown, self.resolution, self.origin)
 
-    def clear_of(self, radius_m: float) -> GridMap:
-        """A new grid whose free cells lie wholly at least ``radius_m`` from
-        every occupied cell and from the map's edge (the planner's grid; the
-        simulator stops a disc that leaves the map as one that hits a wall).
-
-        Unlike :meth:`inflate` (cell centres against cell centres), this
-        measures from every point of a free cell to the occupied cells as
-        squares, so any path inside the free cells keeps ``radius_m`` of
-        clearance: an AGV disc of radius ``r`` on it keeps ``radius_m - r``.
-        Exact on the grid: a cell at offset ``(dx, dy)`` cells from an
-        occupied one is ``res * hypot(max(0, |dx| - 1), max(0, |dy| - 1))``
-        away, computed as a 3 x 3 dilation followed by a Euclidean distance
-        transform.
-
-        Raises
-        ------
-        MapError
-            If ``radius_m`` is negative or not finite.
-        """
-        r = float(radius_m)
-        if not np.isfinite(r) or r < 0.0:
-            raise MapError(f"clearance radius must be a finite number >= 0, got {radius_m!r}")
-        if r == 0.0:
-            return GridMap(self.occupied, self.resolution, self.origin)
-        occ = np.pad(self.occupied, 1, constant_values=True)  # the map's edge is a wall
-        grown = ndimage.binary_dilation(occ, structure=np.ones((3, 3), dtype=bool))
-        dist = ndimage.distance_transform_edt(~grown) * self.resolution
-        blocked = (dist < r - 1e-9)[1:-1, 1:-1] | self.occupied
-        return GridMap(blocked, self.resolution, self.origin)
-
     def path_length_cells(self, idx) -> float:
         """Length in cells of a path given as flat indices (consecutive cells
         must be 8-neighbours)."""

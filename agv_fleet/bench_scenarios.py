@@ -154,7 +154,18 @@ START_MARGIN_M = 0.4
 GOAL_CLEARANCE_M = 0.7
 GOAL_MIN_DISTANCE_M = 15.0
 PERTURB_M = 0.2
-DEFAULT_TURN_SLOWDOWN = 4.0
+
+
+def _shipped_turn_slowdown() -> float:
+    import yaml
+
+    from agv_fleet.demo import DEFAULT_FLEET
+
+    return float(yaml.safe_load(DEFAULT_FLEET.read_text(encoding="utf-8"))["control"]["turn_slowdown"])
+
+
+#: The shipped fleet's control.turn_slowdown (read from agv_fleet/fleets/warehouse.yaml).
+DEFAULT_TURN_SLOWDOWN = _shipped_turn_slowdown()
 
 
 # ------------------------------------------------------------- generator
@@ -400,7 +411,7 @@ def random_fleet(rng: np.random.Generator, map_name: str, *, turn_slowdown: floa
         A shipped map name (``"warehouse"``, ``"movingai-warehouse"``,
         ``"movingai-room"``) or a map file path.
     turn_slowdown : float, optional
-        ``control.turn_slowdown`` of the fleet (default 4, the shipped one).
+        ``control.turn_slowdown`` of the fleet (default: the shipped fleet's).
     shape : str, optional
         Force one of :data:`SHAPES` (default: drawn).
     n_agvs : int, optional

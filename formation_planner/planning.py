@@ -474,7 +474,7 @@ def plan_with_fallback(
         As for :func:`plan` (each try gets a fresh generator from ``seed``).
     inflate : callable, optional
         ``inflate(radius) -> GridMap``, e.g. a cache of inflated grids;
-        default ``raw_grid.clear_of`` (every point of a free cell at least
+        default :func:`agv_common.clearance.planning_grid` (a free cell's centre at least
         the radius from the obstacles and the map's edge).
 
     Returns

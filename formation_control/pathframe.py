@@ -65,6 +65,10 @@ __all__ = ["PathFrame"]
 
 ClearanceFn = Callable[[np.ndarray], np.ndarray]
 
+#: A follower not yet on the path moves to where it joins it over this much of
+#: the leader's travel before its turn (one after the other, not all at once).
+JOIN_M = 1.0
+
 
 def _dedupe(path: ArrayLike) -> np.ndarray:
     pts = np.asarray(path, dtype=float)
@@ -296,7 +300,10 @@ class PathFrame:
             # follower's start slot to where it joins the path, as the leader drives
             # on (not along the path's extension behind the start: a wall may be there)
             join = self._on_curve(np.column_stack([np.zeros(int(waiting.sum())), sl[waiting, 1]]))
-            f = np.clip(s_leader / -x[waiting], 0.0, 1.0)[:, None]
+            # each moves only over the last JOIN_M of the leader's travel before its turn,
+            # so followers one behind the other join one after the other
+            lead_in = np.minimum(-x[waiting], JOIN_M)
+            f = np.clip((s_leader + x[waiting] + lead_in) / lead_in, 0.0, 1.0)[:, None]
             out[waiting] = self._start_slots[waiting] + f * (join - self._start_slots[waiting])
         return out
 

@@ -355,6 +355,17 @@ def test_fuzzed_twists_through_the_sim_node(ros_context, ros_node, small_map):
 
     try:
         run()
+        # hypothesis may stop short of 300 Twists (40 examples of 6-10): top up with
+        # extreme values from a seeded generator, the same checks every step
+        rng = np.random.default_rng(7)
+        extremes = np.array([0.0, 1e300, -1e300, math.inf, -math.inf, math.nan, 1.0, -1.0, 0.5, 2.0])
+        while fed["n"] < 300:
+            f = rng.choice(extremes, size=6)
+            prev = odoms[-1]
+            _send(ex, odoms, pub, _raw_twist(f))
+            fed["n"] += 1
+            fed["refused"] += not all(math.isfinite(v) for v in f)
+            _check_odom_step(prev, odoms[-1], cmap)
         # hand-picked: full speed into the box wall (x = 3) must stop short of it
         for _ in range(80):
             prev = odoms[-1]

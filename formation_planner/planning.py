@@ -403,8 +403,8 @@ def _plan_escaping(raw_grid: GridMap, grid: GridMap, start_xy: ArrayLike, goal_x
     if exact:
         pts = attach_exact_ends(raw_grid, pts, start_xy, goal_xy)
     length = _polyline_length(pts)
-    note = f"; {len(out) - 1} + {len(back) - 1} cells to leave/enter the {radius:g} m inflation at the start/goal"
-    return replace(inner, path=pts, length_m=length, message=inner.message + note)
+    note = f"{len(out) - 1} + {len(back) - 1} cells to leave/enter the {radius:g} m inflation at the start/goal"
+    return replace(inner, path=pts, length_m=length, message=f"path of {length:.4f} m ({note})")
 
 
 #: The refusals :func:`plan_with_fallback` retries at a smaller inflation.

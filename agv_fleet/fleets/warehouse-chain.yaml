@@ -19,12 +19,9 @@
 # followers stay on the map for final headings between about -70 and -30 deg
 # (agv3's slot ends at about (48.0, 0.75), agv2's at (48.9, 1.6)).
 #
-# inflation_radius 2.0 m: the formation's footprint radius (about 1.3 m: the
-# farthest slot plus the 0.3 m AGV radius) plus margin for the pure-pursuit
-# corner cutting (1 m look-ahead) and the followers' lag in turns. In an
-# offline replica of the loop (same cores, same step), 1.6 m and 2.0 m
-# gave no collision with the closest disc-to-shelf approach 0.51 m and
-# 0.70 m; 1.2 m made agv3 hit a shelf corner.
+# The planner's clearance comes from the formation (agv_fleet.fleet.clearances);
+# the slots lie along the leader's path (control.frame: path), as in
+# warehouse.yaml.
 #
 # Graph: agv2 listens to the leader, agv3 to the leader and agv2 (a_31 =
 # a_32 = 1), so both take the formation heading from the leader's yaw. With
@@ -32,13 +29,12 @@
 # heading from agv2's yaw) the formation is kept too, with larger errors at
 # turns: BENCHMARKS.md has both.
 #
-# turn_slowdown 4: the leader divides its Eq. 28 speed by 1 + 4 |dtheta| for
-# a turn dtheta within 3 m ahead (curvature regulation, beyond the paper), so
-# the slots that swing around it in a corner stay reachable.
+# The leader slows when a follower lags its slot (formation feedback), so no
+# turn_slowdown is needed (0 here; 4 is an option).
 map: warehouse
-planner: {planner: apf-aco, seed: 0, ants: 30, iterations: 50, smooth: true, inflation_radius: 2.0}
+planner: {planner: apf-aco, seed: 0, ants: 30, iterations: 50, smooth: true}
 control: {rate_hz: 20.0, epsilon: 0.1, desired_speed: 0.8, k: 0.2, lookahead: 1.0,
-          turn_slowdown: 4.0, turn_preview: 3.0,
+          turn_slowdown: 0.0, turn_preview: 3.0,
           max_v: 1.0, max_omega: 1.5, xy_goal_tolerance: 0.25, odom_timeout_s: 0.5}
 sim: {mode: lockstep, dt: 0.05, radius: 0.3, max_v: 1.0, min_v: -0.3, max_omega: 1.5,
       max_accel: 1.0, max_alpha: 3.0, cmd_timeout: 0.5, lockstep_timeout: 0.5, wait_for_agents: 20.0,

@@ -304,12 +304,14 @@ def _point(rng: np.random.Generator, grid, min_clearance: float, far_from=None, 
     return None
 
 
-def _base_sections(turn_slowdown: float) -> dict:
+def _base_sections(turn_slowdown: float, safety: bool = True) -> dict:
     doc = yaml.safe_load(BASE_FLEET.read_text(encoding="utf-8"))
     planner = dict(doc.get("planner") or {})
     planner.pop("inflation_radius", None)
     control = dict(doc.get("control") or {})
     control["turn_slowdown"] = float(turn_slowdown)
+    if not safety:
+        control["safety"] = False
     return {"planner": planner, "control": control, "sim": dict(doc.get("sim") or {})}
 
 
@@ -331,13 +333,13 @@ def _slots(shape: str, n: int, spacing: float, rng: np.random.Generator, room: f
 
 
 def _draw(rng: np.random.Generator, map_name: str, turn_slowdown: float, shape: str | None,
-          n_agvs: int | None) -> tuple[dict, dict]:
+          n_agvs: int | None, safety: bool = True) -> tuple[dict, dict]:
     """One fleet document and its description (shape, graph, ...), validated."""
     from agv_fleet.fleet import FleetError, parse_fleet
 
     grid = _grid(map_name)
     room = _room_m(map_name)
-    base = _base_sections(turn_slowdown)
+    base = _base_sections(turn_slowdown, safety)
     last = ""
     shp = shape if shape is not None else str(rng.choice(SHAPES))
     n = n_agvs if n_agvs is not None else int(rng.integers(N_MIN, N_MAX + 1))
@@ -455,10 +457,12 @@ class Scenario:
     meta: dict = field(default_factory=dict)
 
 
-def scenario(seed: int, index: int, map_name: str, turn_slowdown: float = DEFAULT_TURN_SLOWDOWN) -> Scenario:
+def scenario(seed: int, index: int, map_name: str, turn_slowdown: float = DEFAULT_TURN_SLOWDOWN,
+             safety: bool = True) -> Scenario:
     """Scenario ``index`` of the suite with ``seed`` on ``map_name``
-    (``numpy.random.default_rng([seed, index])``)."""
-    doc, meta = _draw(np.random.default_rng([seed, index]), map_name, turn_slowdown, None, None)
+    (``numpy.random.default_rng([seed, index])``); ``safety`` False sets
+    ``control.safety: false`` (the same fleet otherwise)."""
+    doc, meta = _draw(np.random.default_rng([seed, index]), map_name, turn_slowdown, None, None, safety)
     return Scenario(index, seed, doc, meta)
 
 
@@ -504,7 +508,7 @@ def _reason(row: dict) -> str:
 
 
 def run_scenario(seed: int, index: int, map_name: str, turn_slowdown: float = DEFAULT_TURN_SLOWDOWN,
-                 t_max_s: float = 600.0, keep_track: bool = True) -> dict:
+                 t_max_s: float = 600.0, keep_track: bool = True, safety: bool = True) -> dict:
     """Generate and run one scenario offline; never raises.
 
     Parameters
@@ -518,6 +522,8 @@ def run_scenario(seed: int, index: int, map_name: str, turn_slowdown: float = DE
     keep_track : bool, optional
         Add the plot data under ``"_plot"`` (tracks every 0.5 s, the path,
         collision points).
+    safety : bool, optional
+        The AGVs' safety layer on (default) or off.
 
     Returns
     -------
@@ -533,7 +539,7 @@ def run_scenario(seed: int, index: int, map_name: str, turn_slowdown: float = DE
     t0 = time.perf_counter()
     row: dict = {"index": index, "seed": seed, "map": map_name}
     try:
-        sc = scenario(seed, index, map_name, turn_slowdown)
+        sc = scenario(seed, index, map_name, turn_slowdown, safety)
     except Exception as exc:  # noqa: BLE001 - a generator failure is a result too
         row.update(crash=f"generator: {type(exc).__name__}: {exc}", passed=False,
                    wall_s=round(time.perf_counter() - t0, 2))
@@ -560,13 +566,16 @@ def run_scenario(seed: int, index: int, map_name: str, turn_slowdown: float = DE
     row.update(plan_ok=bool(plan.ok), plan_error=plan.error, plan_message=plan.message,
                path_length_m=_num(plan.length_m) if plan.ok else None,
                reached=bool(run.reached), collisions=len(run.collisions),
-               collision_kinds=sorted({c.kind for c in run.collisions}))
+               collision_kinds=sorted({c.kind for c in run.collisions}),
+               safety_steps=int(run.safety_steps.sum()) if run.safety_steps.size else 0,
+               stalls=int(run.stalls.sum()) if run.stalls.size else 0)
     row["start_turn_deg"] = _num(math.degrees(_start_turn(plan.path, fleet.leader.start[2]))) if plan.ok else None
     row["first_collision"] = None
     if run.collisions:
         c = min(run.collisions, key=lambda c: c.t_s)
         row["first_collision"] = {"kind": c.kind, "agv": names[c.agv],
-                                  "other": names[c.other] if c.other is not None else None,
+                                  "other": (names + [a.name for a in fleet.parked])[c.other]
+                                  if c.other is not None else None,
                                   "t_s": round(c.t_s, 2), "x_m": round(c.x_m, 3), "y_m": round(c.y_m, 3)}
     if run.t.size:
         fig = error_figures(run.t, run.pose, run.desired, li)
@@ -627,13 +636,14 @@ def _job(args: tuple) -> dict:
 
 
 def run_suite(count: int, seed: int, maps: Sequence[str], turn_slowdown: float, jobs: int = 2,
-              progress_every: int = 5, stream=sys.stderr, t_max_s: float = 600.0) -> list[dict]:
+              progress_every: int = 5, stream=sys.stderr, t_max_s: float = 600.0,
+              safety: bool = True) -> list[dict]:
     """Run scenarios ``0 .. count-1`` offline; rows sorted by index.
 
     A progress line goes to ``stream`` every ``progress_every`` scenarios and
     after the last (None: silent).
     """
-    tasks = [(seed, i, maps[i % len(maps)], turn_slowdown, t_max_s) for i in range(count)]
+    tasks = [(seed, i, maps[i % len(maps)], turn_slowdown, t_max_s, True, safety) for i in range(count)]
     t0 = time.monotonic()
     rows: list[dict] = []
 
@@ -876,6 +886,8 @@ def main(argv: list[str] | None = None) -> int:
                    help=f"maps scenario i cycles through (maps[i %% len]; default {' '.join(MAPS)})")
     p.add_argument("--turn-slowdown", type=float, default=DEFAULT_TURN_SLOWDOWN,
                    help=f"control.turn_slowdown of every fleet (default {DEFAULT_TURN_SLOWDOWN:g}, the shipped one)")
+    p.add_argument("--safety", choices=("on", "off"), default="on",
+                   help="the AGVs' safety layer (control.safety; default on)")
     p.add_argument("--t-max", type=float, default=600.0, metavar="SIM_SECONDS",
                    help="sim-time limit of each offline run (default 600, the demo's)")
     p.add_argument("--jobs", type=int, default=2, help="worker processes (default 2; 1 runs in this process)")
@@ -899,11 +911,12 @@ def main(argv: list[str] | None = None) -> int:
             p.error(f"--maps {m}: {exc}")
     t0 = time.monotonic()
     rows = run_suite(args.count, args.seed, args.maps, args.turn_slowdown, jobs=args.jobs,
-                     progress_every=args.progress, t_max_s=args.t_max)
+                     progress_every=args.progress, t_max_s=args.t_max, safety=args.safety == "on")
     ros = run_ros(rows, args.ros, args.out or pathlib.Path("out/bench/scenarios")) if args.ros else []
     summary = summarise(rows, ros)
     ok = summary["passed"] == summary["scenarios"] and all(c["passed"] for c in ros)
     result = {"seed": args.seed, "count": args.count, "maps": args.maps, "turn_slowdown": args.turn_slowdown,
+              "safety": args.safety,
               **summary, "wall_time_s": round(time.monotonic() - t0, 1), "exit_code": 0 if ok else 1,
               "rows": [_clean(r) for r in rows]}
     if args.out is not None:

@@ -9,6 +9,14 @@ a naive per-AGV Python-loop reference step with the same semantics
 The AGVs start on free cells two cells apart, spread over the map, and get
 seeded random commands (held for 10 steps each, within the limits), so they
 drive, turn, reverse and, over time, collide and stop as in a real run.
+
+Then the range sensor (:func:`agv_sim.scan.scan_ranges`, 100 AGVs x 180
+beams, full circle, 8 m, with noise) beside the plain step in the same loop:
+every step is timed, then one scan of the new state, on the warehouse map
+(1 m cells) and on the same map upsampled to 0.05 m cells (1000 x 1000,
+the same geometry, so the same ranges: the largest difference is printed).
+Medians over the steps, the ratio scan / step, and the one-off cost of
+building each map's :class:`agv_sim.scan.ScanMap`.
 """
 
 from __future__ import annotations
@@ -23,8 +31,9 @@ from agv_common.angles import wrap_angle
 from agv_common.grid import GridMap
 from agv_sim.collisions import Collision, CollisionMap, collision_map_for
 from agv_sim.kinematics import FleetState, SimConfig, make_state, step
+from agv_sim.scan import ScanConfig, ScanMap, scan_ranges
 
-__all__ = ["main", "naive_step", "bench_grid", "start_poses"]
+__all__ = ["main", "naive_step", "bench_grid", "start_poses", "upsampled", "bench_scan"]
 
 
 def _synthetic_grid() -> GridMap:
@@ -170,6 +179,66 @@ def naive_step(state: FleetState, cmd, cmd_age_s, grid: GridMap | None,
 
 
 # ---------------------------------------------------------------------- bench
+def upsampled(grid: GridMap, factor: int) -> GridMap:
+    """``grid`` with every cell split into ``factor x factor`` cells (the same
+    walls at a finer resolution)."""
+    occ = np.repeat(np.repeat(grid.occupied, factor, axis=0), factor, axis=1)
+    return GridMap(occ, grid.resolution / factor, grid.origin)
+
+
+def bench_scan(grid: GridMap, n: int, n_steps: int, scan_cfg: ScanConfig, cfg: SimConfig,
+               seed: int, poses_grid: GridMap | None = None) -> dict[str, object]:
+    """Time ``n_steps`` steps of ``n`` AGVs on ``grid`` and one scan after each.
+
+    Parameters
+    ----------
+    grid : GridMap
+        The walls of both the step and the scan.
+    n : int
+        Number of AGVs (every one scans).
+    n_steps : int
+        Timed steps (each followed by one timed scan).
+    scan_cfg : ScanConfig
+        The sensor.
+    cfg : SimConfig
+        The simulator.
+    seed : int
+        Seed of the commands and of the scan noise.
+    poses_grid : GridMap, optional
+        Map whose free cells give the start poses (default ``grid``).
+
+    Returns
+    -------
+    dict
+        ``step_s``, ``scan_s`` (arrays of per-call wall seconds),
+        ``build_s`` (the ScanMap), ``state`` (the end state),
+        ``finite`` (fraction of finite ranges over all scans).
+    """
+    rng = np.random.default_rng(seed)
+    noise = np.random.default_rng(seed + 1)
+    t0 = time.perf_counter()
+    smap = ScanMap(grid)
+    build_s = time.perf_counter() - t0
+    cmap = collision_map_for(grid, cfg.radius_m)
+    state = make_state(start_poses(poses_grid or grid, n, cfg), check=cmap, cfg=cfg)
+    cmds = _commands(rng, n_steps + 10, n, cfg)
+    for k in range(10):  # warm-up
+        state, _ = step(state, cmds[k], 0.0, cmap, cfg)
+        scan_ranges(state.pose, state.pose[:, :2], cfg.radius_m, smap, scan_cfg, rng=noise)
+    t_step, t_scan = np.empty(n_steps), np.empty(n_steps)
+    n_finite = 0
+    for k in range(n_steps):
+        t0 = time.perf_counter()
+        state, _ = step(state, cmds[10 + k], 0.0, cmap, cfg)
+        t1 = time.perf_counter()
+        r = scan_ranges(state.pose, state.pose[:, :2], cfg.radius_m, smap, scan_cfg, rng=noise)
+        t2 = time.perf_counter()
+        t_step[k], t_scan[k] = t1 - t0, t2 - t1
+        n_finite += int(np.isfinite(r).sum())
+    return {"step_s": t_step, "scan_s": t_scan, "build_s": build_s, "state": state,
+            "finite": n_finite / (n_steps * n * scan_cfg.n_beams), "smap": smap}
+
+
 def _run(step_fn, state: FleetState, cmds: np.ndarray, grid, cfg: SimConfig):
     times = np.empty(cmds.shape[0])
     for k in range(cmds.shape[0]):
@@ -199,6 +268,12 @@ def main(argv: list[str] | None = None) -> int:
                     help="timed steps of the naive reference per size (default 40)")
     ap.add_argument("--sizes", type=int, nargs="+", default=[1, 3, 10, 100, 300])
     ap.add_argument("--seed", type=int, default=1)
+    ap.add_argument("--scan-agvs", type=int, default=100, help="AGVs that scan (default 100)")
+    ap.add_argument("--scan-beams", type=int, default=180, help="beams per scan (default 180)")
+    ap.add_argument("--scan-steps", type=int, default=200,
+                    help="timed step + scan pairs per map (default 200)")
+    ap.add_argument("--scan-fine", type=int, default=20,
+                    help="upsampling factor of the finer scan map (default 20: 1 m -> 0.05 m cells; 0 = skip)")
     args = ap.parse_args(argv)
 
     cfg = SimConfig()
@@ -225,7 +300,39 @@ def main(argv: list[str] | None = None) -> int:
               f"{int(s_vec.stopped.sum()):>4}/{n:<3} {'yes' if same else 'NO':>10}")
     print(f"({args.steps} steps per size, naive {min(args.naive_steps, args.steps)}; "
           "'stopped' = AGVs frozen by collisions at the end of the run)")
+    if args.scan_steps > 0:
+        _print_scan_bench(grid, label, cfg, args)
     return 0
+
+
+def _print_scan_bench(grid: GridMap, label: str, cfg: SimConfig, args: argparse.Namespace) -> None:
+    scan_cfg = ScanConfig(n_beams=args.scan_beams)
+    n = args.scan_agvs
+    print()
+    print(f"range sensor: {n} AGVs x {scan_cfg.n_beams} beams, fov 360 deg, range {scan_cfg.range_max_m} m, "
+          f"noise {scan_cfg.noise_std_m} m; one step then one scan of the new state, {args.scan_steps} times")
+    print(f"{'map':<34} {'step med ms':>11} {'scan med ms':>11} {'scan p95 ms':>11} {'scan/step':>9} "
+          f"{'build ms':>9} {'finite':>7}")
+    maps = [(f"{label.rsplit('/', 1)[-1]} ({grid.resolution:g} m)", grid)]
+    if args.scan_fine > 1:
+        fine = upsampled(grid, args.scan_fine)
+        maps.append((f"same, upsampled ({fine.resolution:g} m, {fine.width}x{fine.height})", fine))
+    runs = []
+    for name, g in maps:
+        res = bench_scan(g, n, args.scan_steps, scan_cfg, cfg, args.seed, poses_grid=grid)
+        runs.append(res)
+        step_ms, scan_ms = np.median(res["step_s"]) * 1e3, np.median(res["scan_s"]) * 1e3
+        print(f"{name:<34} {step_ms:>11.3f} {scan_ms:>11.3f} {np.percentile(res['scan_s'], 95) * 1e3:>11.3f} "
+              f"{scan_ms / step_ms:>8.1f}x {res['build_s'] * 1e3:>9.1f} {res['finite']:>7.3f}")
+    if len(runs) == 2:  # the same geometry at two resolutions: the same exact ranges
+        exact = ScanConfig(n_beams=args.scan_beams, noise_std_m=0.0)
+        st = runs[0]["state"]
+        a, b = (scan_ranges(st.pose, st.pose[:, :2], cfg.radius_m, r["smap"], exact) for r in runs)
+        fin = np.isfinite(a)
+        same = np.array_equal(fin, np.isfinite(b))
+        diff = float(np.max(np.abs(a[fin] - b[fin]))) if fin.any() else 0.0
+        print(f"(exact ranges of one state on both maps: {'same hits' if same else 'DIFFERENT hits'}, "
+              f"largest difference {diff:.1e} m)")
 
 
 if __name__ == "__main__":

@@ -63,7 +63,10 @@ SUMMARY_KEYS = {
     "real_time_factor": "sim_time_s / wall_run_s",
     "arrival_s": "per AGV: first sim time at which it met its arrival tolerance",
     "min_wall_clearance_m": "smallest distance from any AGV's disc to an occupied cell",
-    "min_agv_distance_m": "smallest centre distance between two AGVs",
+    "min_agv_distance_m": "smallest centre distance between two AGVs (parked ones included)",
+    "safety_modified_steps": "per AGV: steps in which its safety layer changed the formation law's command "
+                             "(its last /diagnostics report)",
+    "stalls": "stalls reported by the safety layers (a command held back for stall_time)",
     "error_definition": "text of the formation error definition",
 }
 
@@ -98,6 +101,7 @@ class _Monitor:
         from diagnostic_msgs.msg import DiagnosticArray
         from nav_msgs.msg import Odometry, Path
         from rclpy.qos import QoSProfile, ReliabilityPolicy
+        from visualization_msgs.msg import MarkerArray
 
         from agv_ros.qos import LATCHED, STATUS
 
@@ -125,8 +129,12 @@ class _Monitor:
         self.collisions: list[dict] = []
         self.arrival = {n: None for n in self.names}
         self.first_wall = None
+        self.parked = np.array([a.start[:2] for a in fleet.parked], dtype=float).reshape(-1, 2)
+        self.safety_points: list[tuple[float, float]] = []  # active safety constraints seen in the markers
+        self.safety: dict[str, dict] = {}  # the latest safety values of each formation node's diagnostics
         for i, name in enumerate(self.names):
             node.create_subscription(Odometry, f"/{name}/odom", self._odom_cb(i), deep)
+            node.create_subscription(MarkerArray, f"/{name}/safety_markers", self._on_safety, 10)
         node.create_subscription(Path, "/leader_path", self._on_path, LATCHED)
         node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, STATUS)
 
@@ -170,9 +178,16 @@ class _Monitor:
         if self.path_t is None:
             self.path_t = self.t_rows[-1] if self.t_rows else 0.0
 
+    def _on_safety(self, msg) -> None:
+        for m in msg.markers:
+            if m.id == 1:  # the active constraints' obstacle points
+                self.safety_points.extend((p.x, p.y) for p in m.points)
+
     def _on_diag(self, msg) -> None:
         for st in msg.status:
             vals = {kv.key: kv.value for kv in st.values}
+            if st.name.startswith("formation: ") and "stalls" in vals:
+                self.safety[st.name.split(": ", 1)[1]] = vals
             if st.name == "agv_sim: collision":
                 self.collisions.append({"message": st.message, **vals})
             elif st.name.endswith(": global path") and st.level in (0, b"\x00"):
@@ -223,9 +238,9 @@ class _Monitor:
         return self.t_rows[-1], dist, float(err.max()), arrived
 
 
-def _clearances(grid, traj: np.ndarray, radius: float) -> tuple[float, float]:
-    """(min disc-to-obstacle-or-map-edge distance, min AGV centre distance)
-    over a trajectory array (steps, n, 2)."""
+def _clearances(grid, traj: np.ndarray, radius: float, parked: np.ndarray) -> tuple[float, float]:
+    """(min disc-to-obstacle-or-map-edge distance, min AGV centre distance,
+    parked discs (M, 2) included) over a trajectory array (steps, n, 2)."""
     from agv_common.clearance import clearance
 
     wall = float(np.min(clearance(grid, traj.reshape(-1, 2)))) - radius
@@ -234,6 +249,8 @@ def _clearances(grid, traj: np.ndarray, radius: float) -> tuple[float, float]:
     for i in range(n):
         for j in range(i + 1, n):
             agv = min(agv, float(np.hypot(*(traj[:, i] - traj[:, j]).T).min()))
+        for p in parked:
+            agv = min(agv, float(np.hypot(*(traj[:, i] - p).T).min()))
     return wall, agv
 
 
@@ -259,6 +276,13 @@ def _plots(out: pathlib.Path, grid, mon: _Monitor, times: np.ndarray, traj: np.n
         for k in np.linspace(0, len(times) - 1, 8).astype(int):
             ax.plot(traj[k, :, 0], traj[k, :, 1], "-", color="0.4", lw=0.6)
     ax.plot(*mon.goal, "k*", ms=12, label="goal")
+    radius = float(mon.fleet.sim.get("radius", 0.3))
+    for k, (x, y) in enumerate(mon.parked):
+        ax.add_patch(plt.Circle((x, y), radius, color="0.3", label="parked AGV" if k == 0 else None))
+    if mon.safety_points:
+        sp = np.array(mon.safety_points)
+        ax.plot(sp[:, 0], sp[:, 1], "x", color="crimson", ms=4, mew=1.0,
+                label="safety layer acted (obstacle point)")
     ax.set_xlim(ext[0], ext[1])
     ax.set_ylim(ext[2], ext[3])
     ax.set_aspect("equal")
@@ -406,7 +430,7 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
     late = ef[times > 10.0] if len(times) else ef
     grid = load_map(fleet.map_yaml).grid()
     radius = float(fleet.sim.get("radius", 0.3))
-    wall_c, agv_c = _clearances(grid, rows[:, :, :2], radius) if len(rows) else (math.nan, math.nan)
+    wall_c, agv_c = _clearances(grid, rows[:, :, :2], radius, mon.parked) if len(rows) else (math.nan, math.nan)
     t_end = float(times[-1]) if len(times) else 0.0
     run_s = wall_end_run - mon.first_wall if mon.first_wall is not None else math.nan
     n_steps = len(times)
@@ -447,6 +471,8 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
         "final_poses": {n: [r6(v) for v in rows[-1, i, :3]] for i, n in enumerate(mon.names)} if len(rows) else {},
         "min_wall_clearance_m": r6(wall_c),
         "min_agv_distance_m": r6(agv_c),
+        "safety_modified_steps": {n: int(v.get("safety_modified_steps", 0)) for n, v in sorted(mon.safety.items())},
+        "stalls": sum(int(v.get("stalls", 0)) for v in mon.safety.values()),
         "fleet": str(fleet_path),
         "domain_id": domain_id,
         "error_definition": ERROR_DEFINITION,

@@ -29,7 +29,11 @@ Rules (every violation raises :class:`FleetError` naming the key at fault):
   numbers, metres/radians, on the map and in a free cell), the leader's
   ``goal`` ``[x, y]`` or ``[x, y, yaw]`` (required, on the map, free), and
   for a follower ``slot`` ``[x, y]`` (required; its place in the leader's
-  body frame). A leader may give ``slot: [0, 0]`` only.
+  body frame). A leader may give ``slot: [0, 0]`` only. ``role: parked``
+  is an AGV with no node (a parked vehicle, a pallet the map does not
+  show): a disc of the simulator's radius at ``start`` that never moves,
+  collides and shows in every scan, but is not in the planner's map, in
+  the graph, or given a slot or goal.
 * ``graph``: ``{receiver: [senders]}``; robots not listed listen to nobody.
   Omitted: every follower listens to the leader (a star). The graph must
   have a spanning tree rooted at the leader and the consensus gain
@@ -106,7 +110,7 @@ class AgvSpec:
     name : str
         ROS namespace token (the AGV runs in ``/<name>``).
     role : str
-        ``"leader"`` or ``"follower"``.
+        ``"leader"``, ``"follower"`` or ``"parked"``.
     start : tuple of float
         Start pose (x, y, yaw) in the map frame, metres and radians.
     slot : tuple of float
@@ -139,6 +143,8 @@ class Fleet:
         with ROS-typed values.
     source : str
         The fleet file the description came from ("" for an in-memory one).
+    parked : tuple of AgvSpec
+        The ``role: parked`` entries (no node; discs in the simulator only).
     """
 
     map_yaml: str
@@ -148,6 +154,7 @@ class Fleet:
     control: Mapping[str, object] = field(default_factory=dict)
     sim: Mapping[str, object] = field(default_factory=dict)
     source: str = ""
+    parked: tuple[AgvSpec, ...] = ()
 
     @property
     def names(self) -> list[str]:
@@ -289,11 +296,16 @@ def _agv(entry, i: int, grid, seen: dict[str, int]) -> AgvSpec:
         raise _err(f"{key}.name", f"duplicate AGV name {name!r} (also agvs[{seen[name]}])")
     seen[name] = i
     role = entry["role"]
-    if role not in ("leader", "follower"):
-        raise _err(f"{key}.role", f"must be 'leader' or 'follower', got {role!r}")
+    if role not in ("leader", "follower", "parked"):
+        raise _err(f"{key}.role", f"must be 'leader', 'follower' or 'parked', got {role!r}")
     start = _numbers(entry["start"], f"{key}.start", (3,))
     _check_point(grid, start, f"{key}.start", "start")
     goal = None
+    if role == "parked":
+        for k in ("goal", "slot"):
+            if k in entry:
+                raise _err(f"{key}.{k}", "a parked AGV has no node: it takes only name, role and start")
+        return AgvSpec(name=name, role=role, start=start)
     if role == "leader":
         if "goal" not in entry:
             raise _err(f"{key}.goal", "the leader needs a goal [x, y] or [x, y, yaw]")
@@ -320,6 +332,8 @@ def _agvs(raw, grid) -> tuple[list[AgvSpec], dict[str, int], int]:
         raise _err("agvs", f"must be a non-empty list of AGVs, got {raw!r}")
     seen: dict[str, int] = {}
     agvs = [_agv(entry, i, grid, seen) for i, entry in enumerate(raw)]
+    if all(a.role == "parked" for a in agvs):
+        raise _err("agvs", "every AGV is parked: a fleet needs a leader")
     leaders = [i for i, a in enumerate(agvs) if a.role == "leader"]
     if len(leaders) != 1:
         raise _err("agvs", f"exactly one AGV must have role 'leader', found {len(leaders)}"
@@ -328,6 +342,8 @@ def _agvs(raw, grid) -> tuple[list[AgvSpec], dict[str, int], int]:
 
 
 def _check_starts_and_slots(agvs: list[AgvSpec], radius: float, sim_grid) -> None:
+    """Starts apart and free (parked discs included); slots unique and free
+    round the leader's start pose. ``agvs`` in file order (indices of messages)."""
     for i, a in enumerate(agvs):
         for j in range(i):
             b = agvs[j]
@@ -345,6 +361,8 @@ def _check_starts_and_slots(agvs: list[AgvSpec], radius: float, sim_grid) -> Non
         raise _err(f"agvs[{i}].start", f"{agvs[i].name}: {exc}") from None
     slots: dict[tuple[float, float], str] = {}
     for i, a in enumerate(agvs):
+        if a.role == "parked":
+            continue
         if a.slot in slots:
             raise _err(f"agvs[{i}].slot", f"{a.name} has the same slot as {slots[a.slot]}")
         slots[a.slot] = a.name
@@ -352,15 +370,25 @@ def _check_starts_and_slots(agvs: list[AgvSpec], radius: float, sim_grid) -> Non
     lead = next(a for a in agvs if a.role == "leader")
     x0, y0, th = lead.start
     c, s = math.cos(th), math.sin(th)
-    at = [(x0 + c * a.slot[0] - s * a.slot[1], y0 + s * a.slot[0] + c * a.slot[1], th) for a in agvs]
+    driven = [i for i, a in enumerate(agvs) if a.role != "parked"]
+    at = [(x0 + c * agvs[i].slot[0] - s * agvs[i].slot[1], y0 + s * agvs[i].slot[0] + c * agvs[i].slot[1], th)
+          for i in driven]
     try:
         make_state(at, check=collision_map_for(sim_grid, radius), cfg=SimConfig(radius_m=radius))
     except SimParameterError as exc:
         m = re.search(r"AGVs? (\d+)", str(exc))
-        i = int(m.group(1)) if m else 0
-        raise _err(f"agvs[{i}].slot", f"{agvs[i].name}'s slot around the leader's start pose, at "
-                   f"({at[i][0]:.2f}, {at[i][1]:.2f}), is not free for its disc: the formation forms there "
-                   f"before it moves; move the leader's start or change the slot") from None
+        k = int(m.group(1)) if m else 0
+        raise _slot_not_free(agvs, driven[k], at[k], "") from None
+    for k, i in enumerate(driven):
+        for p in (a for a in agvs if a.role == "parked"):
+            if math.hypot(at[k][0] - p.start[0], at[k][1] - p.start[1]) < 2.0 * radius:
+                raise _slot_not_free(agvs, i, at[k], f" (parked {p.name} stands there)")
+
+
+def _slot_not_free(agvs: list[AgvSpec], i: int, xy, why: str) -> FleetError:
+    return _err(f"agvs[{i}].slot", f"{agvs[i].name}'s slot around the leader's start pose, at "
+                f"({xy[0]:.2f}, {xy[1]:.2f}), is not free for its disc{why}: the formation forms there "
+                f"before it moves; move the leader's start or change the slot")
 
 
 def _check_inflated(grid, lead: AgvSpec, i_lead: int, inflation: float) -> None:
@@ -461,12 +489,18 @@ def parse_fleet(doc, base_dir=None, source: str = "") -> Fleet:
     control = _section(doc, "control", CONTROL_PARAMS)
     sim = _section(doc, "sim", SIM_PARAMS)
     grid = loaded.grid(allow_unknown=bool(planner.get("allow_unknown", PLANNER["allow_unknown"].default)))
-    agvs, seen, i_lead = _agvs(doc["agvs"], grid)
-    _check_starts_and_slots(agvs, float(sim.get("radius", SIM["radius"].default)), loaded.grid())
+    every, seen, i_lead = _agvs(doc["agvs"], grid)
+    _check_starts_and_slots(every, float(sim.get("radius", SIM["radius"].default)), loaded.grid())
+    agvs = [a for a in every if a.role != "parked"]
+    parked = tuple(a for a in every if a.role == "parked")
+    for a in parked:
+        if doc.get("graph") and a.name in _mapping(doc["graph"], "graph"):
+            raise _err(f"graph.{a.name}", f"{a.name} is parked: it has no node to listen")
     names = [a.name for a in agvs]
-    graph = _graph(doc.get("graph"), names, seen, agvs[i_lead].name)
+    driven_seen = {n: i for n, i in seen.items() if n in names}
+    graph = _graph(doc.get("graph"), names, driven_seen, every[i_lead].name)
     fleet = Fleet(map_yaml=str(map_path), agvs=tuple(agvs), graph=graph, planner=planner,
-                  control=control, sim=sim, source=source)
+                  control=control, sim=sim, source=source, parked=parked)
     _check_inflated(grid, agvs[i_lead], i_lead, min(clearances(fleet)))
     _check_nodes(fleet, i_lead)
     return fleet
@@ -558,6 +592,9 @@ def sim_parameters(fleet: Fleet) -> dict[str, object]:
     for a in fleet.agvs:
         poses += [float(v) for v in a.start]
     params: dict[str, object] = {"map_yaml": fleet.map_yaml, "agents": fleet.names, "start_poses": poses}
+    if fleet.parked:
+        params["parked_names"] = [a.name for a in fleet.parked]
+        params["parked_poses"] = [float(v) for a in fleet.parked for v in a.start]
     params.update(fleet.sim)
     return params
 

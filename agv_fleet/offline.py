@@ -11,7 +11,10 @@ What is the same as a ROS run in lock-step
   fed with its neighbours' state of the same step, as the lock-step
   simulator guarantees (every node answers step ``k`` with the odometry of
   step ``k``);
-* :func:`agv_sim.kinematics.step` with the simulator's collision map.
+* :func:`agv_sim.kinematics.step` with the simulator's collision map, its
+  parked discs, and its scans (:func:`agv_sim.scan.scan_ranges` with the
+  simulator's scan settings and noise seed), handed to each AGV's safety
+  layer as the formation node hands its ``/<agv>/scan``.
 
 What differs: no message conversion (odometry carries yaw as a quaternion
 in float64, so the numbers agree to rounding), no lost or late messages,
@@ -31,8 +34,10 @@ from agv_fleet.fleet import Fleet, formation_parameters, planner_parameters, sim
 from agv_ros.schemas import FORMATION, PLANNER, SIM
 from agv_sim.collisions import Collision, collision_map_for
 from agv_sim.kinematics import make_state, step
+from agv_sim.scan import ScanSchedule, scan_map_for, scan_ranges
 from formation_control.arrival import desired_positions, formation_arrived, slot_errors
 from formation_control.controller import FormationController
+from formation_control.safety import scan_points
 from formation_planner.maps import load_map
 from formation_planner.planning import PlanResult, fallback_radii, plan_with_fallback
 
@@ -59,6 +64,13 @@ class OfflineRun:
     sigma : ndarray (T,)
         The shape (2 the user's formation, 0 a column).
     collisions : list of Collision
+        (``other`` >= N: a parked disc, ``parked[other - N]``.)
+    parked : ndarray (M, 2)
+        Centres of the parked discs.
+    safety_steps : ndarray (N,)
+        Per AGV, the steps in which the safety layer changed the command.
+    stalls : ndarray (N,)
+        Per AGV, the stalls the safety layer reported.
     reached : bool
         :func:`formation_control.arrival.formation_arrived` held at the end.
     t_reached : float
@@ -75,6 +87,9 @@ class OfflineRun:
     desired: np.ndarray
     sigma: np.ndarray
     collisions: list[Collision] = field(default_factory=list)
+    parked: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    safety_steps: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    stalls: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
     reached: bool = False
     t_reached: float = math.nan
     radius_m: float = 0.3
@@ -137,9 +152,12 @@ def run_offline(fleet: Fleet, *, t_max_s: float = 600.0, settle_s: float = 30.0,
     cfg = sim.config
     grid = load_map(fleet.map_yaml).grid() if sim.map_yaml not in ("", "none") else None
     cmap = collision_map_for(grid, cfg.radius_m) if grid is not None else None
-    state = make_state(sim.start_poses, check=cmap, cfg=cfg)
+    parked = sim.parked_poses.reshape(-1, 3)
+    m = parked.shape[0]
+    stopped = np.r_[np.zeros(n, dtype=bool), np.ones(m, dtype=bool)]
+    state = make_state(np.vstack([sim.start_poses, parked]), check=cmap, cfg=cfg, stopped=stopped)
     empty = OfflineRun(names, li, res, np.zeros(0), np.zeros((0, n, 3)), np.zeros((0, n, 2)),
-                       np.zeros((0, n, 2)), np.zeros(0), radius_m=cfg.radius_m)
+                       np.zeros((0, n, 2)), np.zeros(0), radius_m=cfg.radius_m, parked=parked[:, :2])
     if not res.ok:
         return empty
     ctls = []
@@ -158,17 +176,39 @@ def run_offline(fleet: Fleet, *, t_max_s: float = 600.0, settle_s: float = 30.0,
     tol = lead.settings.leader.xy_goal_tolerance
     ts, poses, vels, des, sig = [], [], [], [], []
     collisions: list[Collision] = []
-    cmd = np.zeros((n, 2))
-    zero_age = np.zeros(n)
+    cmd = np.zeros((n + m, 2))
+    zero_age = np.zeros(n + m)
     t_lead = math.nan
     reached = False
+    scan_cfg = sim.scan
+    scanning = sim.scan_enabled and any(c.settings.safety.enabled for c in ctls)
+    smap = scan_map_for(grid) if scanning and grid is not None else None
+    schedule = ScanSchedule(scan_cfg.period_s, state.t_s)
+    rng = np.random.default_rng(sim.scan_seed)
+    ranges, t_scan = None, -math.inf
+    amin, inc = scan_cfg.angle_min_rad, scan_cfg.angle_increment_rad
+    safety_steps = np.zeros(n, dtype=int)
+    stalls = np.zeros(n, dtype=int)
+    was_stalled = np.zeros(n, dtype=bool)
+    timeout = lead.settings.odom_timeout_s
     while True:
         t = state.t_s
-        pose, vel = state.pose, state.vel
+        pose, vel = state.pose[:n], state.vel[:n]
+        if scanning and schedule.due(t):
+            ranges = scan_ranges(pose, state.pose[:, :2], cfg.radius_m, smap, scan_cfg, rng=rng)
+            t_scan = t
         for i, c in enumerate(ctls):
             for j, k in enumerate(nb_idx[i].tolist()):
                 c.neighbour_odometry(j, pose[k], vel[k], t)
-            cmd[i] = c.answer(pose[i], vel[i], t).cmd
+            pts = None
+            if ranges is not None and t - t_scan <= timeout:  # as the node: the latest scan, if fresh
+                pts = scan_points(pose[i], ranges[i], amin, inc, scan_cfg.range_min_m, scan_cfg.range_max_m)
+            ans = c.answer(pose[i], vel[i], t, pts)
+            cmd[i] = ans.cmd
+            if ans.safety is not None:
+                safety_steps[i] += ans.safety.modified
+                stalls[i] += ans.safety.stalled and not was_stalled[i]
+                was_stalled[i] = ans.safety.stalled
         d = desired_positions(frame, shape, pose[li], mode)
         ts.append(t)
         poses.append(pose.copy())
@@ -185,7 +225,8 @@ def run_offline(fleet: Fleet, *, t_max_s: float = 600.0, settle_s: float = 30.0,
         state, cols = step(state, cmd, zero_age, cmap, cfg)
         collisions.extend(cols)
     return OfflineRun(names, li, res, np.array(ts), np.array(poses), np.array(vels), np.array(des),
-                      np.array(sig), collisions, reached, ts[-1] if reached else math.nan, cfg.radius_m)
+                      np.array(sig), collisions, parked[:, :2], safety_steps, stalls, reached,
+                      ts[-1] if reached else math.nan, cfg.radius_m)
 
 
 def wall_clearance(run: OfflineRun, grid) -> float:

@@ -9,8 +9,10 @@ drop, log and count a bad message in one ``except`` clause.
 
 from __future__ import annotations
 
+import array
 import math
 from collections.abc import Sequence
+from typing import NamedTuple
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
@@ -18,6 +20,7 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion, Twist
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import LaserScan
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -37,10 +40,15 @@ __all__ = [
     "occupancy_to_values",
     "odometry_msg",
     "odometry_to_arrays",
+    "laser_scan_msg",
+    "laser_scan_ranges",
     "twist_msg",
     "twist_to_array",
     "diagnostic_array",
     "formation_markers",
+    "ScanArrays",
+    "laser_scan_to_arrays",
+    "safety_markers",
 ]
 
 #: How far a quaternion's norm may stray from 1 before it is refused.
@@ -227,6 +235,52 @@ def odometry_to_arrays(msg: Odometry, frame_id: str | None = "map") -> tuple[np.
             time_to_sec(msg.header.stamp))
 
 
+# ---------------------------------------------------------------- range scans
+def laser_scan_ranges(ranges) -> array.array:
+    """A float32 ``array.array`` of ``ranges`` for ``LaserScan.ranges`` (the
+    message keeps it as is: no per-element check, no copy on assignment)."""
+    return array.array("f", np.ascontiguousarray(ranges, dtype=np.float32).ravel().tobytes())
+
+
+def laser_scan_msg(ranges, stamp: Time, frame_id: str, angle_min: float, angle_increment: float,
+                   range_min: float, range_max: float, scan_time: float = 0.0,
+                   time_increment: float = 0.0) -> LaserScan:
+    """sensor_msgs/LaserScan of one scan (REP 117: ``+inf`` no return within
+    ``range_max``, ``-inf`` closer than ``range_min``).
+
+    Parameters
+    ----------
+    ranges : array_like, shape (n,)
+        Range of beam ``k`` (metres) at ``angle_min + k * angle_increment``
+        (radians, counter-clockwise, in ``frame_id``); sent as float32.
+    stamp : builtin_interfaces/Time
+        Time of the scan.
+    frame_id : str
+        The scanner's frame (the simulator: ``<agv>/base_link``).
+    angle_min, angle_increment : float
+        First beam's angle and the step between beams (radians);
+        ``angle_max = angle_min + (n - 1) * angle_increment``.
+    range_min, range_max : float
+        Valid range limits (metres).
+    scan_time : float, optional
+        Seconds between scans.
+    time_increment : float, optional
+        Seconds between beams (0: every beam at the same instant).
+    """
+    r = laser_scan_ranges(ranges)
+    msg = LaserScan()
+    msg.header = Header(stamp=stamp, frame_id=frame_id)
+    msg.angle_min = float(angle_min)
+    msg.angle_increment = float(angle_increment)
+    msg.angle_max = float(angle_min) + max(len(r) - 1, 0) * float(angle_increment)
+    msg.time_increment = float(time_increment)
+    msg.scan_time = float(scan_time)
+    msg.range_min = float(range_min)
+    msg.range_max = float(range_max)
+    msg.ranges = r
+    return msg
+
+
 # ---------------------------------------------------------------- commands
 def twist_msg(v: float, omega: float) -> Twist:
     """geometry_msgs/Twist of a unicycle command."""
@@ -287,3 +341,63 @@ def formation_markers(positions, slots, links, stamp: Time, frame_id: str = "map
     slot.pose.orientation.w = 1.0
     slot.points = [Point(x=float(x), y=float(y), z=0.0) for x, y in sl]
     return MarkerArray(markers=[link, slot])
+
+
+# ---------------------------------------------------------------- safety layer
+class ScanArrays(NamedTuple):
+    """A LaserScan's content as numbers (see :func:`laser_scan_to_arrays`)."""
+
+    ranges: np.ndarray
+    angle_min: float
+    angle_increment: float
+    range_min: float
+    range_max: float
+    t: float
+    scan_time: float = 0.0
+
+
+def laser_scan_to_arrays(msg, frame_id: str | None = None) -> ScanArrays:
+    """A ``sensor_msgs/LaserScan`` as :class:`ScanArrays`; ``frame_id`` (when
+    given) must match the header's. Ranges may hold inf/NaN (REP 117: no
+    return); the angles and limits must be finite.
+
+    Raises
+    ------
+    MessageError
+        Non-finite angles or limits, an empty scan, or the wrong frame.
+    """
+    if frame_id is not None:
+        _check_frame(msg.header, frame_id, "scan")
+    _finite("scan angles and limits", msg.angle_min, msg.angle_increment, msg.range_min, msg.range_max)
+    ranges = np.asarray(msg.ranges, dtype=float)
+    if ranges.size == 0:
+        raise MessageError("scan has no ranges")
+    scan_time = float(msg.scan_time) if math.isfinite(msg.scan_time) and msg.scan_time > 0.0 else 0.0
+    return ScanArrays(ranges, float(msg.angle_min), float(msg.angle_increment), float(msg.range_min),
+                      float(msg.range_max), time_to_sec(msg.header.stamp), scan_time)
+
+
+def safety_markers(position, constraint_points, active_points, stamp: Time, slowdown: float,
+                   frame_id: str = "map", ns: str = "safety") -> MarkerArray:
+    """RViz markers of the safety layer: POINTS of the obstacle points it
+    constrained on (grey), POINTS of the active ones (red), and a text of
+    the slow-down above the AGV."""
+    header = Header(stamp=stamp, frame_id=frame_id)
+    out = []
+    for k, (pts, color) in enumerate(((constraint_points, ColorRGBA(r=0.6, g=0.6, b=0.6, a=0.8)),
+                                       (active_points, ColorRGBA(r=1.0, g=0.1, b=0.1, a=1.0)))):
+        m = Marker(header=header, ns=ns, id=k, type=Marker.POINTS, action=Marker.ADD)
+        m.scale.x = m.scale.y = 0.08 + 0.04 * k
+        m.color = color
+        m.pose.orientation.w = 1.0
+        m.points = [Point(x=float(x), y=float(y), z=0.0) for x, y in np.asarray(pts, dtype=float).reshape(-1, 2)]
+        out.append(m)
+    p = np.asarray(position, dtype=float)
+    text = Marker(header=header, ns=ns, id=2, type=Marker.TEXT_VIEW_FACING, action=Marker.ADD)
+    text.pose.position = Point(x=float(p[0]), y=float(p[1]), z=0.8)
+    text.pose.orientation.w = 1.0
+    text.scale.z = 0.3
+    text.color = ColorRGBA(r=1.0, g=0.2, b=0.2, a=1.0 if slowdown > 0 else 0.0)
+    text.text = f"safety -{100 * slowdown:.0f}%" if slowdown > 0 else ""
+    out.append(text)
+    return MarkerArray(markers=out)

@@ -15,9 +15,17 @@ formation heading from the reference neighbours
 convert the planar request with :func:`unicycle.unicycle_command` inside the
 limits.
 
+Safety layer (parameter ``safety``, default on): the command passes through
+:class:`formation_control.safety.SafetyFilter` with this AGV's own scan
+(``/<agv>/scan``, sensor_msgs/LaserScan, parameter ``scan_topic``) and the
+odometry it already hears; what it did goes to /diagnostics (``safety_*``
+values), a stall is logged (WARN) and reported, and ``safety_markers``
+(MarkerArray) shows the obstacle points it constrained on.
+
 Lock-step: the node answers exactly one ``cmd_vel`` per simulator step, when
-it holds its own odometry for ``t_k`` and every neighbour's odometry for
-``t_k``, or after ``neighbour_wait_s`` wall seconds with the latest it has.
+it holds its own odometry for ``t_k``, every neighbour's odometry for
+``t_k`` and (once a scan has arrived) its scan for ``t_k``, or after
+``neighbour_wait_s`` wall seconds with the latest it has.
 A non-finite own odometry is answered with a zero command (the step is not
 held up).
 
@@ -58,6 +66,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from sensor_msgs.msg import LaserScan
 from visualization_msgs.msg import MarkerArray
 
 from agv_common.errors import ParameterError
@@ -65,10 +74,12 @@ from agv_ros.conversions import (
     MessageError,
     diagnostic_array,
     formation_markers,
+    laser_scan_to_arrays,
     odometry_to_arrays,
     path_end_yaw,
     path_start_yaw,
     path_to_array,
+    safety_markers,
     sec_to_time,
     twist_msg,
 )
@@ -77,6 +88,7 @@ from agv_ros.qos import LATCHED, STATE, STATUS
 from agv_ros.runtime import EXECUTORS, make_executor, run_node, shutdown_executor, spin
 from agv_ros.schemas import FORMATION, FormationConfig, parse_edges
 from formation_control.controller import FormationController
+from formation_control.safety import scan_points
 
 __all__ = ["FormationNode", "FormationNodeError", "OdomDispatch", "parse_edges", "read_odometry", "run_many",
            "main"]
@@ -201,6 +213,12 @@ class FormationNode(Node):
         self.n_bad_odom = 0
         self.n_bad_path = 0
         self.n_holds = 0
+        self.n_bad_scan = 0
+        self.n_safety_active = 0
+        self.n_stalls = 0
+        self.scan = None  # the latest valid ScanArrays
+        self.safety_report = None
+        self._stalled = False
         self._next_marker_t = -math.inf
         self._next_diag_t = -math.inf
         self._last_log = {}
@@ -218,7 +236,11 @@ class FormationNode(Node):
         self._cmd_msg = twist_msg(0.0, 0.0)  # filled in place for every answer (no per-step allocation)
         if self.role == "leader" or s.frame == "path":  # path-frame followers lay their slots along it
             self.create_subscription(Path, self.path_topic, self._on_path, LATCHED)
+        self._use_scan = s.safety.enabled and bool(cfg.scan_topic)
+        if self._use_scan:
+            self.create_subscription(LaserScan, cfg.scan_topic, self._on_scan, STATE)
         self._markers_pub = self.create_publisher(MarkerArray, "formation_markers", 1)
+        self._safety_pub = self.create_publisher(MarkerArray, "safety_markers", 1)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STATUS)
         self._cmd_pub = self.create_publisher(Twist, "cmd_vel", STATE)
         self.get_logger().info(
@@ -270,7 +292,23 @@ class FormationNode(Node):
         self.pending = True
         self._pending_wall = self._own_wall = time.monotonic()
         self.sim_stale = False
-        if self.ctl.ready(t):
+        if self._ready(t):
+            self._answer()
+
+    def _ready(self, t: float) -> bool:
+        """Lock-step: every input of step ``t`` is here (the scan once one has
+        come, unless the next is not due yet: its ``scan_time`` after the last)."""
+        sc = self.scan
+        return self.ctl.ready(t) and (sc is None or sc.t >= t - 1e-6 or sc.t + sc.scan_time > t + 1e-6)
+
+    def _on_scan(self, msg: LaserScan) -> None:
+        try:
+            self.scan = laser_scan_to_arrays(msg)
+        except MessageError as exc:
+            self.n_bad_scan += 1
+            self._warn_once("scan", f"dropped scan: {exc} [{self.n_bad_scan} bad so far]")
+            return
+        if self.pending and self._ready(self.own[2]):
             self._answer()
 
     def _nb_callback(self, j: int):
@@ -289,7 +327,7 @@ class FormationNode(Node):
                             f"[{self.n_bad_odom} bad so far]; holding")
             return
         self.ctl.neighbour_odometry(j, pose, vel, t)
-        if self.pending and self.ctl.ready(self.own[2]):
+        if self.pending and self._ready(self.own[2]):
             self._answer()
 
     def _on_path(self, msg: Path) -> None:
@@ -323,9 +361,26 @@ class FormationNode(Node):
     def _answer(self) -> None:
         self.pending = False
         pose, vel, t = self.own
-        ans = self.ctl.answer(pose, vel, t)
+        sc = self.scan
+        fresh = sc is not None and abs(t - sc.t) <= self.ctl.settings.odom_timeout_s
+        pts = scan_points(pose, sc.ranges, sc.angle_min, sc.angle_increment, sc.range_min, sc.range_max) \
+            if fresh else None
+        ans = self.ctl.answer(pose, vel, t, pts)
         if ans.arrived_now:
             self.get_logger().info(f"goal reached at t={t:.2f} s ({self.ctl.distance_to_goal_m:.3f} m)")
+        rep = self.safety_report = ans.safety
+        if rep is not None:
+            self.n_safety_active += rep.modified
+            if rep.stalled and not self._stalled:
+                self.n_stalls += 1
+                self.get_logger().warning(
+                    f"stalled at t={t:.2f} s: the safety layer has held a command of "
+                    f"{rep.nominal[0]:.2f} m/s for {self.ctl.settings.safety.stall_s:g} s "
+                    f"(closest obstacle {rep.min_gap_m:.2f} m from the disc)")
+                self._diag("WARN", "stalled: the safety layer holds the command", t)
+            elif self._stalled and not rep.stalled:
+                self.get_logger().info(f"stall resolved at t={t:.2f} s")
+            self._stalled = rep.stalled
         self._publish_cmd(ans.cmd, ans.hold_reason)
         self._periodic(t, pose)
 
@@ -349,16 +404,18 @@ class FormationNode(Node):
     def _periodic(self, t: float, pose: np.ndarray) -> None:
         if self.marker_period > 0 and t >= self._next_marker_t:
             self._next_marker_t = t + self.marker_period
-            if self._markers_pub.get_subscription_count() == 0:
-                self._periodic_diag(t)  # nobody visualises: the markers are not built
-                return
-            nb = self.ctl.nb_odom
-            pos = np.vstack([pose[:2], nb[:, :2]]) if len(self.nbrs) else pose[None, :2]
-            pos = np.nan_to_num(pos)
-            links = [(0, j + 1) for j in range(len(self.nbrs)) if np.isfinite(self.ctl.nb_t[j])]
-            desired = self.ctl.desired_xy
-            slots = desired[None, :] if desired is not None else np.zeros((0, 2))
-            self._markers_pub.publish(formation_markers(pos, slots, links, sec_to_time(t), ns=self.agent))
+            if self._markers_pub.get_subscription_count():  # nobody visualises: the markers are not built
+                nb = self.ctl.nb_odom
+                pos = np.vstack([pose[:2], nb[:, :2]]) if len(self.nbrs) else pose[None, :2]
+                pos = np.nan_to_num(pos)
+                links = [(0, j + 1) for j in range(len(self.nbrs)) if np.isfinite(self.ctl.nb_t[j])]
+                desired = self.ctl.desired_xy
+                slots = desired[None, :] if desired is not None else np.zeros((0, 2))
+                self._markers_pub.publish(formation_markers(pos, slots, links, sec_to_time(t), ns=self.agent))
+            rep = self.safety_report
+            if rep is not None and self._safety_pub.get_subscription_count():
+                self._safety_pub.publish(safety_markers(pose[:2], rep.points, rep.active_points, sec_to_time(t),
+                                                        rep.slowdown, ns=f"{self.agent}/safety"))
         self._periodic_diag(t)
 
     def _periodic_diag(self, t: float) -> None:
@@ -378,6 +435,12 @@ class FormationNode(Node):
                            "bad_paths": self.n_bad_path})
         else:
             values["slot_error_m"] = f"{self.ctl.error_m:.3f}"
+        rep = self.safety_report
+        if rep is not None:
+            values.update({"safety_active": rep.active, "safety_slowdown": f"{rep.slowdown:.3f}",
+                           "safety_min_gap_m": f"{rep.min_gap_m:.3f}", "safety_relaxed": rep.relaxed or "none",
+                           "safety_modified_steps": self.n_safety_active, "stalls": self.n_stalls,
+                           "bad_scans": self.n_bad_scan})
         self._diag_pub.publish(diagnostic_array(f"formation: {self.agent}", level, text, values,
                                                 stamp=sec_to_time(t), hardware_id=self.agent))
 

@@ -30,9 +30,11 @@ from agv_common.errors import MapError, ParameterError
 from agv_common.limits import AgvLimits
 from agv_common.schema import Param, ParamError, Schema, core_default
 from agv_sim.kinematics import SimConfig
+from agv_sim.scan import ScanConfig
 from formation_control.consensus import FollowerGains, LeaderGains
 from formation_control.controller import FRAMES, ROLES, ControllerSettings, LeaderExtras
 from formation_control.graph import CommGraph
+from formation_control.safety import SafetySettings
 from formation_control.shape import ShapeSettings
 from formation_control.unicycle import UnicycleGains
 from formation_planner.aco import AcoParams
@@ -213,6 +215,7 @@ class FormationConfig:
 
     controller: ControllerSettings
     path_topic: str
+    scan_topic: str
     neighbour_wait_s: float
     own_odom_wall_timeout_s: float
     marker_period: float
@@ -270,22 +273,31 @@ def _formation_config(v: dict[str, Any]) -> FormationConfig:
                                         rotate_min_angle_rad=v["rotate_min_angle"]),
                    {"feedback_gain_per_m": "formation_feedback", "feedback_deadband_m": "feedback_deadband",
                     "rotate_min_angle_rad": "rotate_min_angle"}, "formation_feedback")
+    safety = _core(lambda: SafetySettings(enabled=v["safety"], radius_m=v["radius"], margin_m=v["safety_margin"],
+                                          gamma_per_s=v["safety_gamma"], decel_mps2=v["safety_decel"],
+                                          lookahead_m=v["safety_lookahead"],
+                                          range_m=v["safety_range"], neighbour_radius_m=v["radius"],
+                                          stall_s=v["stall_time"]),
+                   {"margin_m": "safety_margin", "gamma_per_s": "safety_gamma", "decel_mps2": "safety_decel",
+                    "lookahead_m": "safety_lookahead",
+                    "range_m": "safety_range", "stall_s": "stall_time"}, "safety_margin")
     clearance_fn = _map_clearance(v["map_yaml"]) if v["frame"] == "path" else None
     settings = _core(lambda: ControllerSettings(
         agent=me, role=role, graph=graph, slots=slots.reshape(-1, 2), dt_s=1.0 / v["rate_hz"], follower=fgains,
         leader=lgains, unicycle=ugains, limits=_limits(v), odom_timeout_s=v["odom_timeout_s"],
         settle_tolerance_m=v["settle_tolerance"], frame=v["frame"], shape=shape, clearance=clearance_fn,
-        extras=extras),
+        extras=extras, safety=safety),
         {"epsilon": "epsilon", "odom_timeout_s": "odom_timeout_s", "settle_tolerance_m": "settle_tolerance",
          "listens to nobody": "edges", "dt_s": "rate_hz", "slots": "slots", "overlap": "slots",
          "leader's slot": "slots"}, "edges")
-    return FormationConfig(controller=settings, path_topic=v["path_topic"], neighbour_wait_s=v["neighbour_wait_s"],
+    return FormationConfig(controller=settings, path_topic=v["path_topic"], scan_topic=v["scan_topic"],
+                           neighbour_wait_s=v["neighbour_wait_s"],
                            own_odom_wall_timeout_s=v["own_odom_wall_timeout_s"], marker_period=v["marker_period"],
                            diagnostics_period=v["diagnostics_period"])
 
 
 _L, _F, _U, _C = LeaderGains, FollowerGains, UnicycleGains, ControllerSettings
-_SH, _X = ShapeSettings, LeaderExtras
+_SH, _X, _SF = ShapeSettings, LeaderExtras, SafetySettings
 FORMATION = Schema("formation", [
     Param("agent", "string", "", "this AGV's name; '' = the last token of the node's namespace"),
     Param("role", "string", "follower", "'leader' (tracks path_topic) or 'follower' (consensus law)",
@@ -367,6 +379,29 @@ FORMATION = Schema("formation", [
     Param("odom_timeout_s", "double", core_default(_C, "odom_timeout_s"), "neighbour odometry older than this "
           "(sim time) -> hold and report", "s", min=0.0, min_open=True, fleet="control",
           feeds="ControllerSettings.odom_timeout_s"),
+    Param("safety", "bool", core_default(_SF, "enabled"), "the safety layer under the command (a control "
+          "barrier function on the scan and the heard neighbours; msgs_doc/algorithms.md)", fleet="control",
+          feeds="SafetySettings.enabled"),
+    Param("scan_topic", "string", "scan", "sensor_msgs/LaserScan of this AGV for the safety layer (relative: "
+          "/<agv>/scan); '' = no scan (the layer then sees only the neighbours it hears)"),
+    Param("safety_margin", "double", core_default(_SF, "margin_m"), "free gap the safety layer keeps between "
+          "this AGV's disc and anything its scan sees or it hears", "m", min=0.0, fleet="control",
+          feeds="SafetySettings.margin_m"),
+    Param("safety_gamma", "double", core_default(_SF, "gamma_per_s"), "barrier slope near the margin: the AGV "
+          "closes on an obstacle at most at safety_gamma times its free distance beyond the margin", "1/s",
+          min=0.0, min_open=True, fleet="control", feeds="SafetySettings.gamma_per_s"),
+    Param("safety_decel", "double", core_default(_SF, "decel_mps2"), "braking deceleration the safety layer "
+          "plans with: it closes on an obstacle at most as fast as it can stop before the margin at this rate",
+          "m/s^2", min=0.0, min_open=True, fleet="control", feeds="SafetySettings.decel_mps2"),
+    Param("safety_lookahead", "double", core_default(_SF, "lookahead_m"), "distance ahead of the centre of the "
+          "point the safety layer steers (the unicycle's centre cannot move sideways)", "m", min=0.0,
+          min_open=True, fleet="control", feeds="SafetySettings.lookahead_m"),
+    Param("safety_range", "double", core_default(_SF, "range_m"), "scan returns and neighbours farther than this "
+          "from the centre are ignored by the safety layer", "m", min=0.0, min_open=True, fleet="control",
+          feeds="SafetySettings.range_m"),
+    Param("stall_time", "double", core_default(_SF, "stall_s"), "sim seconds the safety layer may hold a "
+          "command that asks to move before the AGV reports a stall and resolves it", "s", min=0.0,
+          min_open=True, fleet="control", feeds="SafetySettings.stall_s"),
     Param("neighbour_wait_s", "double", 0.05, "wall seconds to wait for neighbours' odometry of a step", "s",
           min=0.0, settable=True),
     Param("own_odom_wall_timeout_s", "double", 2.0, "wall seconds without own odometry (after the first) after "
@@ -400,6 +435,31 @@ class SimSettings:
     hold_until_path: str
     hold_republish: float
     diagnostics_period: float
+    parked_names: tuple[str, ...]
+    parked_poses: np.ndarray
+    scan_enabled: bool
+    scan: ScanConfig
+    scan_seed: int
+
+
+def _parked(v: dict[str, Any], agents: list[str]) -> tuple[list[str], np.ndarray]:
+    """The parked obstacles' names and poses (P, 3), checked for names and
+    counts; walls and overlaps are checked by the node against its map."""
+    names = list(v["parked_names"])
+    for p in names:
+        problem = agv_name_problem(p)
+        if problem:
+            raise ParamError("parked_names", problem.replace("AGV name", "parked name"))
+    if len(set(names)) != len(names):
+        raise ParamError("parked_names", f"has duplicate names: {names}")
+    clash = sorted(set(names) & set(agents))
+    if clash:
+        raise ParamError("parked_names", f"names {clash} are also agents")
+    poses = np.asarray(v["parked_poses"], dtype=float)
+    if poses.size != 3 * len(names):
+        raise ParamError("parked_poses", f"must hold 3 numbers (x, y, yaw) per parked name: {3 * len(names)} "
+                         f"for {len(names)} parked, got {poses.size}")
+    return names, poses.reshape(-1, 3)
 
 
 def _sim_config(v: dict[str, Any]) -> SimSettings:
@@ -424,20 +484,35 @@ def _sim_config(v: dict[str, Any]) -> SimSettings:
                                      cmd_timeout_s=timeout if timeout > 0 else math.inf, limits=_limits(v)),
                    {"dt_s": "dt", "radius_m": "radius", "cmd_timeout_s": "cmd_timeout", "no-tunnelling": "dt"},
                    "dt")
+    parked, parked_poses = _parked(v, agents)
+    scan = _core(lambda: ScanConfig(n_beams=v["scan_beams"], fov_rad=v["scan_fov"],
+                                    range_min_m=v["scan_range_min"], range_max_m=v["scan_range_max"],
+                                    noise_std_m=v["scan_noise_std"], period_s=v["scan_period"]),
+                 {"n_beams": "scan_beams", "fov_rad": "scan_fov", "range_max_m": "scan_range_max",
+                  "range_min_m": "scan_range_min", "noise_std_m": "scan_noise_std", "period_s": "scan_period"},
+                 "scan_range_max")
     return SimSettings(map_yaml=v["map_yaml"], agents=tuple(agents), start_poses=poses.reshape(-1, 3),
                        config=config, mode=v["mode"], real_time_factor=v["real_time_factor"],
                        lockstep_timeout=v["lockstep_timeout"], dead_after_steps=v["dead_after_steps"],
                        wait_for_agents=v["wait_for_agents"],
                        odom_subscribers=tuple(subs) if subs else (1,) * len(agents),
                        hold_until_path=v["hold_until_path"], hold_republish=v["hold_republish"],
-                       diagnostics_period=v["diagnostics_period"])
+                       diagnostics_period=v["diagnostics_period"], parked_names=tuple(parked),
+                       parked_poses=parked_poses, scan_enabled=v["scan_enabled"], scan=scan,
+                       scan_seed=v["scan_seed"])
 
 
 _S = SimConfig
+_SC = ScanConfig
 SIM = Schema("agv_sim", [
     Param("map_yaml", "string", "warehouse", "Nav2 map YAML path or shipped map name; '' or 'none' = no walls"),
     Param("agents", "string[]", None, "AGV names; AGV i lives in namespace /<agents[i]>"),
     Param("start_poses", "double[]", None, "flat [x, y, yaw, ...] start pose of every AGV", "m, m, rad"),
+    Param("parked_names", "string[]", None, "names of parked obstacles: discs of the AGV radius that never move, "
+          "stop an AGV touching them and show in every scan, with no node and no topics (names unique, not "
+          "agents)"),
+    Param("parked_poses", "double[]", None, "flat [x, y, yaw, ...] pose of every parked obstacle (clear of walls, "
+          "the map edge and every other disc)", "m, m, rad"),
     Param("dt", "double", core_default(_S, "dt_s"), "step length (sim time)", "s", min=0.0, max=1.0,
           min_open=True, fleet="sim", feeds="SimConfig.dt_s"),
     Param("radius", "double", core_default(_S, "radius_m"), "AGV collision disc radius", "m", min=0.01,
@@ -463,6 +538,27 @@ SIM = Schema("agv_sim", [
           min=0.01, max=60.0, fleet="sim"),
     Param("diagnostics_period", "double", 1.0, "sim seconds between periodic /diagnostics reports", "s",
           min=0.0, max=3600.0, settable=True, fleet="sim"),
+    Param("scan_enabled", "bool", True, "publish sensor_msgs/LaserScan on /<agv>/scan for every AGV (not for "
+          "parked obstacles)", fleet="sim"),
+    Param("scan_beams", "int", core_default(_SC, "n_beams"), "beams per scan", min=2, max=100000, fleet="sim",
+          feeds="ScanConfig.n_beams"),
+    Param("scan_fov", "double", core_default(_SC, "fov_rad"), "field of view centred on the AGV's x axis; "
+          "2 pi = full circle (increment fov / beams), else the edge beams lie at +-fov/2 (increment "
+          "fov / (beams - 1))", "rad", min=0.0, max=core_default(_SC, "fov_rad"), min_open=True, fleet="sim",
+          feeds="ScanConfig.fov_rad"),
+    Param("scan_range_min", "double", core_default(_SC, "range_min_m"), "shortest range; a closer hit is -inf",
+          "m", min=0.0, max=1000.0, fleet="sim", feeds="ScanConfig.range_min_m"),
+    Param("scan_range_max", "double", core_default(_SC, "range_max_m"), "longest range (> scan_range_min); no "
+          "hit within it is +inf", "m", min=0.0, max=1000.0, min_open=True, fleet="sim",
+          feeds="ScanConfig.range_max_m"),
+    Param("scan_noise_std", "double", core_default(_SC, "noise_std_m"), "standard deviation of the Gaussian "
+          "noise on each finite range (clipped to the range limits); 0 = exact", "m", min=0.0, max=100.0,
+          fleet="sim", feeds="ScanConfig.noise_std_m"),
+    Param("scan_period", "double", core_default(_SC, "period_s"), "sim seconds between scans (0 = every "
+          "step; else the first step of each period)", "s", min=0.0, max=3600.0, fleet="sim",
+          feeds="ScanConfig.period_s"),
+    Param("scan_seed", "int", 0, "seed of the scan noise generator (numpy default_rng): the same seed gives "
+          "the same noise in a lock-step run", min=0, max=_INT_MAX, fleet="sim"),
 ], _sim_config)
 
 #: Every node's schema by fleet-file section.

@@ -3,21 +3,34 @@
 :class:`agv_sim.lockstep.LockstepBarrier`; parameters are the rows of
 :data:`agv_ros.schemas.SIM`).
 
-Publishes ``/clock`` (rosgraph_msgs/Clock), ``/<agv>/odom``
-(nav_msgs/Odometry, frame ``map``, child ``<agv>/base_link``) and
-``/diagnostics``; subscribes ``/<agv>/cmd_vel`` (geometry_msgs/Twist).
-Every step calls :func:`agv_sim.kinematics.step` once; that is the only
-algorithm here.
+Publishes ``/clock`` (rosgraph_msgs/Clock), ``/<agv>/scan``
+(sensor_msgs/LaserScan, frame ``<agv>/base_link``, unless
+``scan_enabled`` is false), ``/<agv>/odom`` (nav_msgs/Odometry, frame
+``map``, child ``<agv>/base_link``) and ``/diagnostics``; subscribes
+``/<agv>/cmd_vel`` (geometry_msgs/Twist). Every step calls
+:func:`agv_sim.kinematics.step` once and, when a scan is due,
+:func:`agv_sim.scan.scan_ranges` once for every AGV; those are the only
+algorithms here.
+
+Parked obstacles (``parked_names`` / ``parked_poses``) are discs of the AGV
+radius appended after the AGVs in the fleet state, pre-stopped
+(:func:`agv_sim.kinematics.make_state`): they never move, an AGV touching
+one stops (logged and reported naming the parked obstacle), every scan
+sees them, and they have no topics and are never waited for.
 
 Modes
 -----
 ``lockstep`` (default)
-    At step k the node publishes ``/clock = t_k`` and then every AGV's
-    odometry stamped ``t_k``, then waits for one ``cmd_vel`` from every live
-    AGV. The step is advanced *inside the callback of the last command that
-    completes the step* (no thread, no sleep, no timer tick between the last
-    answer and the next publish), so the fleet runs as fast as the nodes
-    answer. A steady-clock watchdog timer advances the step anyway when
+    At step k the node publishes ``/clock = t_k``, then (when a scan is due)
+    every AGV's scan, then every AGV's odometry, all stamped ``t_k``, then
+    waits for one ``cmd_vel`` from every live AGV. Publishing the scans
+    before the odometry means that a node holding step k's odometry
+    normally already has step k's scan (each topic is delivered in order;
+    across topics this is the publishing order, not a DDS guarantee). The
+    step is advanced *inside the callback of the last command that completes
+    the step* (no thread, no sleep, no timer tick between the last answer
+    and the next publish), so the fleet runs as fast as the nodes answer. A
+    steady-clock watchdog timer advances the step anyway when
     ``lockstep_timeout`` wall seconds pass without every answer; the missing
     AGVs keep their last command, which ages and brakes them once it is
     older than ``cmd_timeout`` seconds of sim time. An AGV that misses
@@ -58,18 +71,28 @@ from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
+from sensor_msgs.msg import LaserScan
 
 from agv_common.errors import MapError, ParameterError
 from agv_common.schema import ParamError
-from agv_ros.conversions import MessageError, diagnostic_array, odometry_msg, sec_to_time, twist_to_array
+from agv_ros.conversions import (
+    MessageError,
+    diagnostic_array,
+    laser_scan_msg,
+    laser_scan_ranges,
+    odometry_msg,
+    sec_to_time,
+    twist_to_array,
+)
 from agv_ros.params import declare, on_set, values
 from agv_ros.qos import CLOCK, LATCHED, STATE, STATUS
 from agv_ros.runtime import EXECUTORS, run_node
 from agv_ros.schemas import SIM, SimSettings
 from agv_sim import kinematics
-from agv_sim.collisions import Collision, collision_map_for
+from agv_sim.collisions import Collision, agv_overlaps, collision_map_for
 from agv_sim.errors import SimParameterError
 from agv_sim.lockstep import LockstepBarrier
+from agv_sim.scan import ScanSchedule, scan_map_for, scan_ranges
 from formation_planner.maps import load_map
 
 __all__ = ["SimNode", "SimNodeError", "main"]
@@ -93,6 +116,28 @@ def _fill_odometry(msg: Odometry, stamp: Time, x: float, y: float, qz: float, qw
     p.orientation.w = qw
     msg.twist.twist.linear.x = v
     msg.twist.twist.angular.z = omega
+
+
+def _named_start_error(msg: str, agents: list[str], parked: list[str]) -> ParamError:
+    """The start check's error (:func:`agv_sim.kinematics.make_state`) with
+    fleet state indices replaced by names, blamed on ``parked_poses`` when it
+    names a parked obstacle, else on ``start_poses``."""
+    n = len(agents)
+    blame = "start_poses"
+
+    def label(i: int) -> str:
+        nonlocal blame
+        if i < n:
+            return f"AGV {agents[i]}"
+        blame = "parked_poses"
+        return f"parked obstacle {parked[i - n]}"
+
+    def sub(m: re.Match) -> str:
+        first = label(int(m.group(1)))
+        return first if m.group(2) is None else f"{first} and {label(int(m.group(2)))}"
+
+    named = re.sub(r"\bAGVs? (\d+)(?: and (\d+))?", sub, msg)
+    return ParamError(blame, named)
 
 
 class SimNode(Node):
@@ -127,18 +172,29 @@ class SimNode(Node):
         self.grid = None if map_yaml.lower() in ("", "none") else load_map(map_yaml).grid()
         self.cmap = collision_map_for(self.grid, self.cfg.radius_m) if self.grid is not None else None
         agents = list(cfg.agents)
+        parked = list(cfg.parked_names)
+        n = len(agents)
+        # the fleet state: the AGVs, then the parked obstacles (pre-stopped AGVs)
+        poses = np.vstack([cfg.start_poses, cfg.parked_poses])
+        stopped = np.arange(poses.shape[0]) >= n
         try:
-            self.state = kinematics.make_state(cfg.start_poses, check=self.cmap, cfg=self.cfg)
+            self.state = kinematics.make_state(poses, check=self.cmap, cfg=self.cfg, stopped=stopped)
+            if self.cmap is None and stopped.any():  # no map, no start check: still keep parked discs clear
+                ov = agv_overlaps(poses[:, :2], self.cfg.radius_m, np.flatnonzero(stopped))
+                if ov.any():
+                    k, j = (int(v) for v in np.argwhere(ov)[0])
+                    i = n + k
+                    raise SimParameterError(f"AGVs {min(i, j)} and {max(i, j)} overlap: centre distance "
+                                            f"{np.hypot(*(poses[i, :2] - poses[j, :2])):.3f} m < 2 * radius = "
+                                            f"{2 * self.cfg.radius_m} m")
         except SimParameterError as exc:
-            msg = str(exc)
-            for i, a in enumerate(agents):  # name the AGVs instead of indices
-                msg = re.sub(rf"\bAGVs? {i}\b", f"AGV {a}", msg).replace(f"and {i} ", f"and {a} ")
-            raise ParamError("start_poses", msg) from None
+            raise _named_start_error(str(exc), agents, parked) from None
 
         self.agents = agents
+        self.parked = parked
         self.mode = cfg.mode
-        n = len(agents)
         self.n = n
+        self.n_total = poses.shape[0]
         self.lockstep_timeout = cfg.lockstep_timeout
         self.rtf = cfg.real_time_factor
         self.diag_period = cfg.diagnostics_period
@@ -146,8 +202,8 @@ class SimNode(Node):
         self.min_odom_subs = list(cfg.odom_subscribers)
 
         # command buffers: last command and the sim time it was received; the lock-step bookkeeping
-        self._cmd = np.zeros((n, 2))
-        self._cmd_t = np.full(n, -math.inf)
+        self._cmd = np.zeros((self.n_total, 2))
+        self._cmd_t = np.full(self.n_total, -math.inf)  # the parked ones never get a command
         self.barrier = LockstepBarrier(n, cfg.dead_after_steps)
         self._running = False
         self._stepping = False
@@ -169,6 +225,7 @@ class SimNode(Node):
         self._odom_msgs = [odometry_msg(0.0, 0.0, 0.0, 0.0, 0.0, sec_to_time(0.0), f"{a}/base_link")
                            for a in agents]
         self._clock_msg = ClockMsg()
+        self._setup_scan(cfg)
         self._cmd_subs = [
             self.create_subscription(Twist, f"/{a}/cmd_vel", self._cmd_callback(i), STATE)
             for i, a in enumerate(agents)
@@ -186,8 +243,52 @@ class SimNode(Node):
         if hold_topic:
             self._path_sub = self.create_subscription(Path, hold_topic, self._on_hold_path, LATCHED)
         self.get_logger().info(
-            f"{n} AGVs, dt {self.cfg.dt_s} s, mode {self.mode}, map {map_yaml or '(none)'}; waiting up to "
+            f"{n} AGVs, {len(parked)} parked, dt {self.cfg.dt_s} s, mode {self.mode}, map {map_yaml or '(none)'}, "
+            f"scans {self._scan_summary()}; waiting up to "
             f"{self.wait_for_agents} s for every AGV's cmd_vel publisher and odom subscriber")
+
+    def _setup_scan(self, cfg: SimSettings) -> None:
+        """Scan publishers and pre-built messages (one per AGV, none for parked)."""
+        self.scan_enabled = cfg.scan_enabled
+        self.scan_cfg = cfg.scan
+        self.n_scans = 0
+        self._scan_pubs: list = []
+        if not self.scan_enabled:
+            return
+        sc = self.scan_cfg
+        self.smap = scan_map_for(self.grid) if self.grid is not None else None
+        self._scan_rng = np.random.default_rng(cfg.scan_seed)
+        self._scan_schedule = ScanSchedule(sc.period_s, self.state.t_s)
+        self._scan_self = np.arange(self.n)
+        self._scan_pubs = [self.create_publisher(LaserScan, f"/{a}/scan", STATE) for a in self.agents]
+        self._scan_msgs = [
+            laser_scan_msg(np.full(sc.n_beams, np.inf), sec_to_time(0.0), f"{a}/base_link", sc.angle_min_rad,
+                           sc.angle_increment_rad, sc.range_min_m, sc.range_max_m,
+                           scan_time=sc.scan_time_s(self.cfg.dt_s))
+            for a in self.agents]
+
+    def _scan_summary(self) -> str:
+        if not self.scan_enabled:
+            return "off"
+        sc = self.scan_cfg
+        every = f"every {sc.period_s:g} s" if sc.period_s > 0 else "every step"
+        return (f"{sc.n_beams} beams over {math.degrees(sc.fov_rad):.0f} deg, {sc.range_min_m:g}-{sc.range_max_m:g} m, "
+                f"noise {sc.noise_std_m:g} m, {every}")
+
+    def _publish_scans(self, st: kinematics.FleetState, stamp: Time) -> None:
+        """Every AGV's scan of the state ``st`` when one is due (a re-published
+        step re-sends the same scans; see :class:`agv_sim.scan.ScanSchedule`)."""
+        if self._scan_schedule.due(st.t_s):
+            ranges = scan_ranges(st.pose[:self.n], st.pose[:, :2], self.cfg.radius_m, self.smap, self.scan_cfg,
+                                 rng=self._scan_rng, self_index=self._scan_self)
+            self.n_scans += 1
+            for msg, row in zip(self._scan_msgs, ranges, strict=True):
+                msg.header.stamp = stamp
+                msg.ranges = laser_scan_ranges(row)
+        elif self._scan_msgs[0].header.stamp != stamp:
+            return  # not due, and not a re-publication of the last scanned step
+        for pub, msg in zip(self._scan_pubs, self._scan_msgs, strict=True):
+            pub.publish(msg)
 
     def _apply(self, changes: dict) -> None:
         """Run-time changes of the settable parameters (already checked by the schema)."""
@@ -305,6 +406,8 @@ class SimNode(Node):
         stamp = sec_to_time(t)
         self._clock_msg.clock = stamp
         self._clock_pub.publish(self._clock_msg)
+        if self.scan_enabled:
+            self._publish_scans(st, stamp)  # before the odometry: see the module docstring
         odo = kinematics.odometry_arrays(st)
         pos, quat = odo.position.tolist(), odo.orientation_xyzw.tolist()
         v, w = odo.linear_x_mps.tolist(), odo.angular_z_radps.tolist()
@@ -321,12 +424,20 @@ class SimNode(Node):
     def _report_collision(self, c: Collision) -> None:
         self.n_collisions += 1
         self.collisions.append(c)
-        who = self.agents[c.agv]
-        what = f"AGV {self.agents[c.other]}" if c.other is not None else c.kind.replace("_", " ")
+        who = self.agents[c.agv]  # a parked obstacle never moves, so it is never the one that stopped
+        kind, other = c.kind, ""
+        if c.other is not None and c.other >= self.n:
+            kind, other = "parked", self.parked[c.other - self.n]
+            what = f"parked obstacle {other}"
+        elif c.other is not None:
+            other = self.agents[c.other]
+            what = f"AGV {other}"
+        else:
+            what = c.kind.replace("_", " ")
         msg = f"collision at t={c.t_s:.2f} s: {who} hit {what} at ({c.x_m:.2f}, {c.y_m:.2f}); it is stopped"
         self.get_logger().warning(msg)
         self._publish_diag("agv_sim: collision", "ERROR", msg, {
-            "agent": who, "kind": c.kind, "other": self.agents[c.other] if c.other is not None else "",
+            "agent": who, "kind": kind, "other": other,
             "x": f"{c.x_m:.3f}", "y": f"{c.y_m:.3f}", "t": f"{c.t_s:.3f}"})
 
     def steps_per_second(self) -> float:
@@ -338,7 +449,7 @@ class SimNode(Node):
         st = self.state
         level = "ERROR" if self.n_collisions else ("WARN" if self.barrier.dead.any() else "OK")
         dead = [self.agents[i] for i in np.flatnonzero(self.barrier.dead)]
-        stale = [self.agents[i] for i in np.flatnonzero(st.timed_out)]
+        stale = [self.agents[i] for i in np.flatnonzero(st.timed_out[:self.n])]
         self._publish_diag("agv_sim", level, f"t={st.t_s:.2f} s, {self.n_steps} steps, "
                            f"{self.n_collisions} collisions", {
                                "t": f"{st.t_s:.3f}", "steps": self.n_steps,
@@ -346,7 +457,8 @@ class SimNode(Node):
                                "collisions": self.n_collisions, "invalid_cmds": self.n_invalid_cmds,
                                "lockstep_timeouts": self.n_lockstep_timeouts,
                                "dead": ",".join(dead), "stale_cmd": ",".join(stale),
-                               "stopped": ",".join(self.agents[i] for i in np.flatnonzero(st.stopped))})
+                               "stopped": ",".join(self.agents[i] for i in np.flatnonzero(st.stopped[:self.n])),
+                               "parked": ",".join(self.parked), "scans": self.n_scans})
 
     def _publish_diag(self, name: str, level: str, message: str, values: dict) -> None:
         self._diag_pub.publish(diagnostic_array(name, level, message, values,

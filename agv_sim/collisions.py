@@ -37,7 +37,9 @@ class Collision:
     agv : int
         Index of the AGV that stopped.
     other : int or None
-        Index of the other AGV for ``kind == "agv"``, else None.
+        Index of the other AGV for ``kind == "agv"`` (it may be a stopped
+        one, e.g. a parked obstacle, see :func:`agv_sim.kinematics.make_state`),
+        else None.
     kind : {"wall", "map_edge", "agv"}
         What it hit. A pose touching both a wall and the edge is ``"wall"``.
     x_m, y_m : float

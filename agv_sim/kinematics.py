@@ -26,6 +26,8 @@ One call of :func:`step` advances every AGV by ``SimConfig.dt_s``:
    AGV can make a neighbour collide with it; this is resolved to a fixed
    point, so no AGV ever ends a step inside a wall, off the map, or
    overlapping another AGV (given a valid start, see :func:`make_state`).
+   An AGV may also start stopped (``make_state(..., stopped=...)``): a
+   parked obstacle is a disc that never moves but stops whatever touches it.
 
 Only end poses are checked. :class:`SimConfig` therefore requires the step
 length ``max(|max_v|, |min_v|) * dt <= radius_m / 2`` (the *no-tunnelling
@@ -165,7 +167,7 @@ class FleetState:
 
 def make_state(poses: ArrayLike, *, t_s: float = 0.0, vel: ArrayLike | None = None,
                check: GridMap | CollisionMap | None = None,
-               cfg: SimConfig | None = None) -> FleetState:
+               cfg: SimConfig | None = None, stopped: ArrayLike | None = None) -> FleetState:
     """Initial fleet state.
 
     Parameters
@@ -179,12 +181,19 @@ def make_state(poses: ArrayLike, *, t_s: float = 0.0, vel: ArrayLike | None = No
     check : GridMap or CollisionMap, optional
         When given (with ``cfg``, default ``SimConfig()``), the start poses
         are checked: none may touch a wall, leave the map, or overlap another
-        AGV (the invariant :func:`step` keeps).
+        AGV (the invariant :func:`step` keeps); stopped AGVs are checked too.
+    stopped : array_like of bool, shape (N,), optional
+        AGVs that start stopped (default none). A stopped AGV never moves
+        and its velocity is zero (a given ``vel`` row is ignored), but it is
+        an obstacle like any other AGV: an AGV that touches it stops, and
+        the :class:`~agv_sim.collisions.Collision` names it as ``other``. A
+        parked obstacle is such a pre-stopped AGV (the simulator node appends
+        them after its AGVs).
 
     Returns
     -------
     FleetState
-        Nothing stopped, flags clear, ``n_steps = 0``.
+        ``stopped`` as given, flags clear, ``n_steps = 0``.
 
     Raises
     ------
@@ -208,6 +217,14 @@ def make_state(poses: ArrayLike, *, t_s: float = 0.0, vel: ArrayLike | None = No
         v = np.array(vel, dtype=float, copy=True)
         if v.shape != (n, 2) or not np.all(np.isfinite(v)):
             raise SimParameterError(f"vel must be finite with shape ({n}, 2), got {v.shape}")
+    if stopped is None:
+        stop = np.zeros(n, dtype=bool)
+    else:
+        stop = np.asarray(stopped)
+        if stop.shape != (n,) or stop.dtype != bool:
+            raise SimParameterError(f"stopped must be {n} bools, got {stop.dtype} shape {stop.shape}")
+        stop = stop.copy()
+        v[stop] = 0.0
     if check is not None:
         cfg = SimConfig() if cfg is None else cfg
         cmap = as_collision_map(check, cfg.radius_m)
@@ -224,7 +241,7 @@ def make_state(poses: ArrayLike, *, t_s: float = 0.0, vel: ArrayLike | None = No
                                     f"{np.hypot(*(p[i, :2] - p[j, :2])):.3f} m < "
                                     f"2 * radius = {2 * cfg.radius_m} m")
     z = np.zeros(n, dtype=bool)
-    return FleetState(float(t_s), _readonly(p), _readonly(v), _readonly(z.copy()),
+    return FleetState(float(t_s), _readonly(p), _readonly(v), _readonly(stop),
                       _readonly(z.copy()), _readonly(z.copy()), 0, float(t_s))
 
 

@@ -37,6 +37,11 @@ of one step, in order:
    still, it stops instead of correcting (no spinning on the spot).
 4. Both convert the planar request to ``(v, omega)`` inside the limits with
    :func:`unicycle.unicycle_command`.
+5. **Safety layer** (not in the paper): the command passes through
+   :class:`formation_control.safety.SafetyFilter`, the nearest command that
+   keeps a margin from this AGV's scan returns and from the neighbours it
+   hears (a control barrier function; it changes nothing where nothing is
+   near). :attr:`Answer.safety` says what it did.
 
 Lock-step readiness: :meth:`FormationController.ready` tells whether every
 neighbour's odometry of the current step has arrived.
@@ -56,11 +61,12 @@ from agv_common.limits import AgvLimits
 from formation_control import consensus
 from formation_control.graph import CommGraph
 from formation_control.pathframe import PathFrame
+from formation_control.safety import SafetyFilter, SafetyReport, SafetySettings
 from formation_control.shape import FormationShape, ShapeSettings
 from formation_control.unicycle import UnicycleGains, limit_command, unicycle_command
 
 __all__ = ["FRAMES", "ROLES", "Answer", "ControllerError", "ControllerSettings", "FormationController",
-           "LeaderExtras"]
+           "LeaderExtras", "SafetySettings"]
 
 ROLES = ("leader", "follower")
 FRAMES = ("path", "leader")
@@ -143,6 +149,8 @@ class ControllerSettings:
         map (the formation never contracts for width).
     extras : LeaderExtras, optional
         Formation feedback and the turn in place.
+    safety : SafetySettings, optional
+        The safety layer under the command (default on).
 
     Raises
     ------
@@ -168,6 +176,7 @@ class ControllerSettings:
     shape: ShapeSettings = field(default_factory=ShapeSettings)
     clearance: Callable[[np.ndarray], np.ndarray] | None = None
     extras: LeaderExtras = field(default_factory=LeaderExtras)
+    safety: SafetySettings = field(default_factory=SafetySettings)
 
     def __post_init__(self) -> None:
         if self.role not in ROLES:
@@ -210,11 +219,17 @@ class Answer:
         Why the AGV holds ("" when it does not).
     arrived_now : bool
         The leader reached the end of its path in this step.
+    safety : SafetyReport or None
+        What the safety layer did (None: it did not run).
+    nominal : ndarray (2,) or None
+        The formation law's command before the safety layer.
     """
 
     cmd: np.ndarray
     hold_reason: str = ""
     arrived_now: bool = False
+    safety: SafetyReport | None = None
+    nominal: np.ndarray | None = None
 
 
 class FormationController:
@@ -293,6 +308,7 @@ class FormationController:
         # the turn in place: the farthest slot moves at most half the top speed
         self._rotate_omega = min(s.limits.max_omega_radps,
                                  0.5 * s.limits.max_speed_mps / r_far if r_far > 0 else math.inf)
+        self.safety = SafetyFilter(s.safety, s.limits, s.dt_s)
 
     # ------------------------------------------------------------ inputs
     def set_path(self, points: np.ndarray, start_yaw: float | None = None, end_yaw: float | None = None) -> None:
@@ -309,6 +325,7 @@ class FormationController:
         self._s_leader = None
         self._rotation_checked = False
         self._turned = False
+        self.safety.reset()
 
     def neighbour_odometry(self, j: int, pose: np.ndarray, vel: np.ndarray, t: float) -> None:
         """Neighbour ``j``'s valid odometry: pose (3,), body twist (2,), stamp (sim s)."""
@@ -327,11 +344,18 @@ class FormationController:
         return all(tj >= lo for tj in self.nb_t.tolist())  # plain Python: cheaper than np.all on 1-8 values
 
     # ------------------------------------------------------------ the law
-    def answer(self, pose: np.ndarray, vel: np.ndarray, t: float) -> Answer:
-        """The command for own odometry ``pose`` (3,), ``vel`` (2,) at sim time ``t``."""
-        if self.settings.role == "leader":
-            return self._leader(pose, vel, t)
-        return self._follower(pose, vel, t)
+    def answer(self, pose: np.ndarray, vel: np.ndarray, t: float,
+               scan_points: np.ndarray | None = None) -> Answer:
+        """The command for own odometry ``pose`` (3,), ``vel`` (2,) at sim time
+        ``t``; ``scan_points`` (K, 2): this AGV's scan returns in the map frame
+        (:func:`formation_control.safety.scan_points`) for the safety layer."""
+        law = self._leader(pose, vel, t) if self.settings.role == "leader" else self._follower(pose, vel, t)
+        if not self.settings.safety.enabled:
+            return law
+        fresh = np.array([t - tj <= self.settings.odom_timeout_s for tj in self.nb_t.tolist()],
+                         dtype=bool) & ~self.nb_bad
+        rep = self.safety.filter(law.cmd, pose, vel, t, scan_points, self.nb_odom[fresh])
+        return Answer(rep.cmd, law.hold_reason, law.arrived_now, rep, law.cmd)
 
     def _leader(self, pose: np.ndarray, vel: np.ndarray, t: float) -> Answer:
         s = self.settings

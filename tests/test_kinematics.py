@@ -218,6 +218,34 @@ def test_stopped_agv_is_an_obstacle_and_chain_resolves():
     assert np.hypot(*(states[-1].pose[2, :2] - states[-1].pose[1, :2])) >= 0.6
 
 
+def test_parked_disc_is_a_pre_stopped_agv():
+    # AGV 0 at full speed towards a parked disc 1.52 m ahead: x_k = 1 + 0.05 k, contact when
+    # 2.52 - x_k < 0.6 -> k = 19; it keeps x_18 = 1.9 and the collision names the parked disc
+    g = open_grid(6, 3)
+    s = make_state([[1.0, 1.5, 0.0], [2.52, 1.5, 0.3]], vel=[[1.0, 0.0], [0.7, 0.2]], check=g,
+                   stopped=np.array([False, True]))
+    np.testing.assert_array_equal(s.stopped, [False, True])
+    np.testing.assert_array_equal(s.vel, [[1.0, 0.0], [0.0, 0.0]])  # a stopped AGV has no velocity
+    states, cols = run(s, [[1.0, 0.0], [1.0, 1.0]], 30, grid=g)
+    k = first_collision_step(cols) + 1
+    assert k == 19
+    assert [(c.agv, c.other, c.kind) for c in cols[k - 1]] == [(0, 1, "agv")]
+    assert not any(cols[k:])  # the parked disc never gets a record of its own
+    np.testing.assert_allclose(states[-1].pose[0], [1.9, 1.5, 0.0], atol=1e-12)
+    for st_ in states:  # it never moves, whatever its command
+        np.testing.assert_array_equal(st_.pose[1], [2.52, 1.5, 0.3])
+        np.testing.assert_array_equal(st_.vel[1], [0.0, 0.0])
+    with pytest.raises(SimParameterError, match="stopped"):
+        make_state([[1, 1, 0], [3, 1, 0]], stopped=[0, 1])
+    with pytest.raises(SimParameterError, match="stopped"):
+        make_state([[1, 1, 0], [3, 1, 0]], stopped=np.array([True]))
+    # parked discs are checked like AGVs: not in a wall, not overlapping an AGV
+    with pytest.raises(SimParameterError, match="AGVs 0 and 1 overlap"):
+        make_state([[1.0, 1.5, 0], [1.5, 1.5, 0]], check=g, stopped=np.array([False, True]))
+    with pytest.raises(SimParameterError, match="AGV 1 .* not inside the map"):
+        make_state([[1.0, 1.5, 0], [5.9, 1.5, 0]], check=g, stopped=np.array([False, True]))
+
+
 def test_revert_cascade_needs_a_second_round():
     # A and B meet head-on and keep their old poses; C behind A clears A's new
     # pose (0.61 m) but not A's old one (0.56 m), so it must stop too

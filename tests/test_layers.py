@@ -27,7 +27,7 @@ THIRD_PARTY = {
     0: {"numpy", "scipy"},
     1: {"numpy", "scipy"},
     2: {"numpy", "scipy", "rclpy", "builtin_interfaces", "diagnostic_msgs", "geometry_msgs", "nav_msgs",
-        "rcl_interfaces", "rosgraph_msgs", "std_msgs", "visualization_msgs", "yaml"},
+        "rcl_interfaces", "rosgraph_msgs", "sensor_msgs", "std_msgs", "visualization_msgs", "yaml"},
 }
 EXTRA = {"formation_planner.maps": {"PIL", "yaml"}}
 

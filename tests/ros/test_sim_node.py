@@ -8,6 +8,7 @@ import numpy as np
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry
 from rosgraph_msgs.msg import Clock
+from sensor_msgs.msg import LaserScan
 
 from agv_ros.conversions import odometry_to_arrays, time_to_sec, twist_msg
 from agv_ros.qos import CLOCK, STATE
@@ -118,3 +119,120 @@ def test_realtime_mode_advances_without_waiting_for_commands(ros_node, node_proc
     assert spin_until(ex, lambda: odoms[-1][0][0] > 1.0 + 1e-6, 10.0), proc.describe()
     t_cmd = odoms[-1][2]
     assert spin_until(ex, lambda: odoms[-1][2] > t_cmd + 2.0 and odoms[-1][1][0] == 0.0, 20.0), proc.describe()
+
+
+# ------------------------------------------------------------------ scans and parked obstacles
+def _answering_fleet(node, agents, cmd, scans, odoms):
+    """Subscribe to each AGV's scan and odometry; answer every odometry with ``cmd``."""
+    pubs = {a: node.create_publisher(Twist, f"/{a}/cmd_vel", STATE) for a in agents}
+
+    def on_odom(a):
+        def cb(msg):
+            odoms[a].append(odometry_to_arrays(msg))
+            pubs[a].publish(twist_msg(*cmd))
+        return cb
+
+    for a in agents:
+        node.create_subscription(LaserScan, f"/{a}/scan", scans[a].append, STATE)
+        node.create_subscription(Odometry, f"/{a}/odom", on_odom(a), STATE)
+
+
+def _scan_at(scans, t):
+    return next((m for m in reversed(scans) if abs(time_to_sec(m.header.stamp) - t) < 1e-9), None)
+
+
+def test_scan_header_size_and_ranges_on_the_map(ros_node, node_processes):
+    # warehouse map: from (2.5, 8.5) facing +x the shelf face x = 6 is 3.5 m ahead, the map edge 2.5 m behind
+    node, ex = ros_node
+    scans: dict[str, list] = {"a0": []}
+    odoms: dict[str, list] = {"a0": []}
+    _answering_fleet(node, ["a0"], (0.0, 0.0), scans, odoms)
+    proc = node_processes("agv_ros.sim_node", *_sim_args(map_yaml="warehouse", start_poses="[2.5, 8.5, 0.0]",
+                                                         scan_noise_std="0.0", scan_beams="360"))
+    assert spin_until(ex, lambda: len(odoms["a0"]) >= 3, 30.0), proc.describe()
+    t = odoms["a0"][-1][2]
+    assert spin_until(ex, lambda: _scan_at(scans["a0"], t) is not None, 5.0), proc.describe()
+    msg = _scan_at(scans["a0"], t)
+    assert msg.header.frame_id == "a0/base_link"
+    assert len(msg.ranges) == 360 and len(msg.intensities) == 0
+    inc = 2 * math.pi / 360
+    np.testing.assert_allclose([msg.angle_min, msg.angle_increment, msg.angle_max],
+                               [-math.pi, inc, math.pi - inc], atol=1e-6)
+    np.testing.assert_allclose([msg.range_min, msg.range_max, msg.scan_time, msg.time_increment],
+                               [0.05, 8.0, DT, 0.0], atol=1e-7)
+    r = np.asarray(msg.ranges, dtype=float)
+    np.testing.assert_allclose(r[[180, 0]], [3.5, 2.5], atol=1e-6)  # beams at 0 and -pi
+    # every beam is the core's scan of that pose and map (float32 in the message)
+    from agv_sim.scan import ScanConfig, scan_ranges
+    from formation_planner.maps import load_map
+
+    want = scan_ranges(np.array([[2.5, 8.5, 0.0]]), np.array([[2.5, 8.5]]), 0.3, load_map("warehouse").grid(),
+                       ScanConfig(n_beams=360, noise_std_m=0.0))[0]
+    np.testing.assert_array_equal(np.isfinite(r), np.isfinite(want))
+    np.testing.assert_allclose(r[np.isfinite(r)], want[np.isfinite(want)], rtol=2e-7, atol=0)
+    assert np.isinf(r).any()  # beams up the open aisle see nothing within 8 m: +inf (REP 117)
+
+
+def test_parked_disc_is_scanned_not_waited_for_and_collided_with(ros_node, node_processes):
+    from diagnostic_msgs.msg import DiagnosticArray
+
+    from agv_ros.qos import STATUS
+
+    node, ex = ros_node
+    scans: dict[str, list] = {"a0": []}
+    odoms: dict[str, list] = {"a0": []}
+    collisions: list[dict] = []
+
+    def on_diag(msg):
+        for s in msg.status:
+            if s.name == "agv_sim: collision":
+                collisions.append({kv.key: kv.value for kv in s.values})
+
+    node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, STATUS)
+    _answering_fleet(node, ["a0"], (1.0, 0.0), scans, odoms)
+    proc = node_processes("agv_ros.sim_node", *_sim_args(parked_names="[p0]", parked_poses="[3.0, 2.0, 1.0]",
+                                                         scan_noise_std="0.0"))
+    # lock-step runs on a0's answers alone (the parked disc has no node and is never waited for);
+    # contact when 3.0 - x < 0.6, so it is over well before 60 steps
+    assert spin_until(ex, lambda: collisions, 60.0), proc.describe()
+    c = collisions[0]
+    assert (c["agent"], c["kind"], c["other"]) == ("a0", "parked", "p0")
+    assert 3.0 - float(c["x"]) >= 0.6 and float(c["y"]) == 2.0
+    assert "hit parked obstacle p0" in proc.output()
+    # the parked disc is in a0's forward beam (index 90) at every step: 3.0 - x - 0.3
+    n_checked = 0
+    for pose, _, t in odoms["a0"]:
+        msg = _scan_at(scans["a0"], t)
+        if msg is not None:
+            np.testing.assert_allclose(msg.ranges[90], 2.7 - pose[0], atol=2e-6)
+            n_checked += 1
+    assert n_checked >= 10
+    # no topics for the parked obstacle
+    names = {n for n, _ in node.get_topic_names_and_types()}
+    assert "/a0/scan" in names and not any(n.startswith("/p0/") for n in names)
+
+
+def test_parked_disc_on_an_agv_refuses_to_start(node_processes):
+    proc = node_processes("agv_ros.sim_node", *_sim_args(parked_names="[p0]", parked_poses="[1.2, 2.0, 0.0]"))
+    assert proc.wait(30.0) == 1
+    out = proc.output()
+    assert "parked_poses" in out and "AGV a0 and parked obstacle p0 overlap" in out and "Traceback" not in out
+
+
+def test_scan_period_and_scan_disabled(ros_node, node_processes):
+    node, ex = ros_node
+    scans: dict[str, list] = {"a0": [], "a1": []}
+    odoms: dict[str, list] = {"a0": [], "a1": []}
+    _answering_fleet(node, ["a0", "a1"], (0.0, 0.0), scans, odoms)
+    # two simulators would clash on /clock: a0's runs first with scans every 0.1 s (every other step)
+    proc = node_processes("agv_ros.sim_node", *_sim_args(scan_period="0.1"))
+    assert spin_until(ex, lambda: len(odoms["a0"]) >= 12, 30.0), proc.describe()
+    assert spin_until(ex, lambda: scans["a0"] and time_to_sec(scans["a0"][-1].header.stamp) >= 0.5 - 1e-9, 5.0)
+    stamps = sorted({round(time_to_sec(m.header.stamp), 6) for m in scans["a0"]})
+    assert all(abs(t / 0.1 - round(t / 0.1)) < 1e-6 for t in stamps), stamps  # only on the 0.1 s grid
+    assert len(stamps) >= 5 and all(math.isclose(m.scan_time, 0.1, abs_tol=1e-7) for m in scans["a0"])
+    proc.stop()
+    # scan_enabled false: no scan topic at all
+    proc2 = node_processes("agv_ros.sim_node", *_sim_args(agents="[a1]", scan_enabled="false"))
+    assert spin_until(ex, lambda: len(odoms["a1"]) >= 3, 30.0), proc2.describe()
+    assert node.count_publishers("/a1/scan") == 0 and not scans["a1"]

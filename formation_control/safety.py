@@ -1,0 +1,461 @@
+"""The safety layer under every AGV's command: a control-barrier-function
+(CBF) filter that returns the command closest to the formation law's one
+that keeps a minimum separation from everything the AGV's own scan sees and
+from the neighbours it hears.
+
+Only what one AGV can know enters: its scan (returns in its body frame), its
+own odometry, and the odometry of the AGVs it already listens to.
+
+The barrier (per obstacle point)
+--------------------------------
+The unicycle's centre ``c`` cannot move sideways, so the filter works on the
+point ``p = c + l e(yaw)`` a distance ``l`` (``lookahead_m``) ahead of it,
+whose velocity reaches every direction: ``p' = e v + l n omega`` with
+``e = (cos yaw, sin yaw)``, ``n = (-sin yaw, cos yaw)`` (the same map as the
+Robotarium's unicycle barrier certificates use). For an obstacle point ``o``
+moving with velocity ``u_o`` (zero unless the point lies on a heard
+neighbour's disc, which then moves with the neighbour's odometry):
+
+* ``h = |p - o| - D`` with ``D = radius + margin + l``; ``h >= 0`` keeps
+  the disc ``margin`` clear of ``o`` (``|c - o| >= |p - o| - l``);
+* the barrier condition ``dh/dt >= -alpha(h)`` is linear in ``(v, omega)``::
+
+      g . (e v + l n omega) >= -alpha(h) + g . u_o,   g = (p - o) / |p - o|
+
+  with ``alpha(h) = min(gamma h, sqrt(2 a_b h))`` (``gamma_per_s``,
+  ``decel_mps2``): an AGV closes on a point at most as fast as it can still
+  stop before the margin braking at ``a_b`` (the square root, the braking
+  distance ``v^2 / (2 a_b)``), and near the margin at most at ``gamma h``
+  (a finite slope, so a discrete step never jumps the margin). ``alpha`` is
+  a class-K function, so this is a control barrier function; braking along
+  it never needs more than ``max(a_b, 2 a_b)`` where the branches meet
+  (``h = 2 a_b / gamma^2``).
+
+If every AGV keeps its own constraints against the points it sees as
+static, two AGVs closing on each other each take their share: their
+distance closes at most at ``2 alpha(h)``, which both braking at ``a_b``
+can still stop (so the default ``a_b`` is half the acceleration limit;
+the decentralised argument of Wang, Ames and Egerstedt, "Safety barrier
+certificates for collisions-free multirobot systems", IEEE T-RO 2017). A
+heard neighbour's velocity is used where it is known, so a follower is not
+held back by a leader driving away from it.
+
+The command
+-----------
+The filter solves the quadratic programme::
+
+    minimise  (v - v_nom)^2 + l^2 (omega - omega_nom)^2      (|p' - p'_nom|^2)
+    subject to  one barrier row per selected obstacle point,
+                the velocity box and the change one step's acceleration allows.
+
+With two unknowns the optimum is exact by enumeration
+(:func:`solve_qp_2d`: the unconstrained point, the projection on each row,
+the vertex of each pair of rows; the feasible one nearest the nominal);
+the tests check it against quadprog. When no command satisfies every row
+(something already inside the margin, or closing faster than the AGV can
+brake) the rows are relaxed in order: the acceleration change first, then
+the command is the strongest brake.
+
+Points are the scan's returns within ``range_m``, the nearest of each of
+``sectors`` equal angular sectors round the AGV (a wall seen by 40 beams
+gives a few rows, not 40), plus the nearest point of each heard neighbour's
+disc (so neighbours count even where the scan is off or occluded).
+
+Stalls
+------
+:class:`SafetyFilter` also watches for a stall: the nominal command asks to
+move (``|v_nom| > stall_speed_mps``) but the filtered one does not, for
+``stall_s`` seconds of sim time without moving ``STALL_DISTANCE_M``. What resolves it is the caller's choice
+(the formation node reports it and backs off, see msgs_doc/algorithms.md).
+
+Pure numpy.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from numpy.typing import ArrayLike
+
+from agv_common.errors import ParameterError
+from agv_common.limits import AgvLimits
+
+__all__ = ["SafetyError", "SafetyFilter", "SafetyReport", "SafetySettings", "barrier_rate", "barrier_rows",
+           "scan_points", "select_points", "solve_qp_2d"]
+
+
+#: A stall is reported only while the AGV stays within this distance (m) of where it was ``stall_s`` ago.
+STALL_DISTANCE_M = 0.2
+
+
+class SafetyError(ParameterError):
+    """Safety-layer settings are invalid (a ``ValueError``)."""
+
+
+@dataclass(frozen=True)
+class SafetySettings:
+    """Parameters of the safety layer.
+
+    Parameters
+    ----------
+    enabled : bool, optional
+        False: the nominal command passes unchanged (default True).
+    radius_m : float, optional
+        This AGV's disc radius (default 0.3 m).
+    margin_m : float, optional
+        Free gap kept between the disc and anything seen (default 0.1 m).
+    gamma_per_s : float, optional
+        Barrier slope near the margin: the AGV closes on a point at most at
+        ``gamma * h`` (default 5.0 1/s; ``gamma * dt <= 1`` keeps a step
+        from jumping the margin).
+    decel_mps2 : float, optional
+        Braking deceleration the barrier plans with: far from the margin the
+        AGV closes at most at ``sqrt(2 decel h)`` (default 0.5 m/s^2, half
+        the default acceleration limit: two AGVs closing share the braking).
+    lookahead_m : float, optional
+        Distance ``l`` of the filtered point ahead of the centre (default
+        0.05 m; > 0). The keep-out distance includes it, so the filter is
+        conservative by up to ``2 l`` for a point straight ahead.
+    range_m : float, optional
+        Scan returns farther than this from the centre are ignored (default
+        2.0 m).
+    sectors : int, optional
+        Angular sectors round the AGV; the nearest return of each is kept
+        (default 24, i.e. 15 degrees).
+    neighbour_radius_m : float, optional
+        Disc radius of the AGVs it hears (default 0.3 m).
+    stall_s : float, optional
+        Sim seconds of a blocked command before a stall is reported
+        (default 3.0 s).
+    stall_speed_mps : float, optional
+        A command slower than this does not ask to move (default 0.02 m/s).
+    """
+
+    enabled: bool = True
+    radius_m: float = 0.3
+    margin_m: float = 0.1
+    gamma_per_s: float = 5.0
+    decel_mps2: float = 0.5
+    lookahead_m: float = 0.05
+    range_m: float = 2.0
+    sectors: int = 24
+    neighbour_radius_m: float = 0.3
+    stall_s: float = 3.0
+    stall_speed_mps: float = 0.02
+
+    def __post_init__(self) -> None:
+        for name in ("radius_m", "gamma_per_s", "decel_mps2", "lookahead_m", "range_m", "neighbour_radius_m", "stall_s",
+                     "stall_speed_mps"):
+            v = float(getattr(self, name))
+            if not (math.isfinite(v) and v > 0.0):
+                raise SafetyError(f"{name} must be finite and > 0, got {getattr(self, name)!r}")
+            object.__setattr__(self, name, v)
+        for name in ("margin_m",):
+            m = float(getattr(self, name))
+            if not (math.isfinite(m) and m >= 0.0):
+                raise SafetyError(f"{name} must be finite and >= 0, got {getattr(self, name)!r}")
+            object.__setattr__(self, name, m)
+        if int(self.sectors) != self.sectors or self.sectors < 1:
+            raise SafetyError(f"sectors must be an integer >= 1, got {self.sectors!r}")
+        object.__setattr__(self, "sectors", int(self.sectors))
+
+    @property
+    def keep_out_m(self) -> float:
+        """``D``: the distance kept between the filtered point and an obstacle point."""
+        return self.radius_m + self.margin_m + self.lookahead_m
+
+
+@dataclass(frozen=True)
+class SafetyReport:
+    """What the filter did in one step.
+
+    Attributes
+    ----------
+    cmd : ndarray (2,)
+        The filtered ``[v_mps, omega_radps]``.
+    nominal : ndarray (2,)
+        The formation law's command.
+    constraints : int
+        Barrier rows considered.
+    active : int
+        Barrier rows holding with equality at the answer (the ones that
+        changed it).
+    slowdown : float
+        ``1 - |v| / |v_nom|`` in [0, 1] (0: not slowed; 0 when ``v_nom`` is 0).
+    min_gap_m : float
+        Smallest distance from the disc to an obstacle point (inf: none).
+    relaxed : str
+        ``""``: every row held; ``"acceleration"``: the one-step acceleration
+        box was dropped; ``"brake"``: no command satisfied the rows.
+    stalled : bool
+        A stall is reported (see the module docstring).
+    points : ndarray (K, 2)
+        The obstacle points of the barrier rows (map frame).
+    active_points : ndarray (A, 2)
+        Those of the active rows.
+    """
+
+    cmd: np.ndarray
+    nominal: np.ndarray
+    constraints: int = 0
+    active: int = 0
+    slowdown: float = 0.0
+    min_gap_m: float = math.inf
+    relaxed: str = ""
+    stalled: bool = False
+    points: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    active_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+
+    @property
+    def modified(self) -> bool:
+        """The filter changed the command."""
+        return bool(np.any(np.abs(self.cmd - self.nominal) > 1e-9))
+
+
+def scan_points(pose: ArrayLike, ranges: ArrayLike, angle_min: float, angle_increment: float,
+                range_min: float = 0.0, range_max: float = math.inf) -> np.ndarray:
+    """World-frame points (K, 2) of a scan's valid returns.
+
+    Parameters
+    ----------
+    pose : array_like (3,)
+        ``[x, y, yaw]`` of the scanner (the AGV's centre, facing its yaw).
+    ranges : array_like (B,)
+        Ranges in metres; returns outside ``[range_min, range_max]``, NaN and
+        +inf (REP 117: no return) are dropped; -inf (a hit closer than
+        ``range_min``) counts as a point at ``range_min``.
+    angle_min, angle_increment : float
+        Beam ``k`` points at ``yaw + angle_min + k * angle_increment``.
+    range_min, range_max : float, optional
+        The sensor's valid interval.
+    """
+    p = np.asarray(pose, dtype=float)
+    r = np.asarray(ranges, dtype=float)
+    r = np.where(r == -np.inf, range_min, r)  # REP 117: -inf is a hit too close to measure
+    ang = p[2] + angle_min + angle_increment * np.arange(r.size)
+    ok = np.isfinite(r) & (r >= range_min) & (r <= range_max)
+    return np.column_stack([p[0] + r[ok] * np.cos(ang[ok]), p[1] + r[ok] * np.sin(ang[ok])])
+
+
+def select_points(centre: ArrayLike, points: ArrayLike, range_m: float, sectors: int) -> np.ndarray:
+    """The nearest of ``points`` (K, 2) within ``range_m`` of ``centre`` in each
+    of ``sectors`` equal angular sectors; shape (<= sectors, 2)."""
+    c = np.asarray(centre, dtype=float)[:2]
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    d = pts - c
+    dist = np.hypot(d[:, 0], d[:, 1])
+    near = dist <= range_m
+    if not near.any():
+        return np.zeros((0, 2))
+    pts, d, dist = pts[near], d[near], dist[near]
+    sector = np.floor((np.arctan2(d[:, 1], d[:, 0]) + math.pi) / (2 * math.pi) * sectors).astype(int) % sectors
+    order = np.lexsort((dist, sector))  # by sector, nearest first
+    first = np.ones(order.size, dtype=bool)
+    first[1:] = sector[order][1:] != sector[order][:-1]
+    return pts[order[first]]
+
+
+def barrier_rate(h: ArrayLike, settings: SafetySettings) -> np.ndarray:
+    """``alpha(h) = min(gamma h, sqrt(2 a_b h))`` (``gamma h`` for ``h < 0``:
+    inside the margin the AGV must move out at that rate)."""
+    h = np.asarray(h, dtype=float)
+    brake = np.sqrt(2.0 * settings.decel_mps2 * np.maximum(h, 0.0))
+    return np.where(h > 0.0, np.minimum(settings.gamma_per_s * h, brake), settings.gamma_per_s * h)
+
+
+def barrier_rows(pose: ArrayLike, points: ArrayLike, point_vel: ArrayLike | None,
+                 settings: SafetySettings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The barrier rows ``A [v, omega] >= b`` for obstacle points (see the
+    module docstring).
+
+    Returns
+    -------
+    A : ndarray (K, 2)
+    b : ndarray (K,)
+    gap : ndarray (K,)
+        Distance from the disc (centre minus radius) to each point.
+    """
+    x, y, yaw = (float(a) for a in np.asarray(pose, dtype=float)[:3])
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    l = settings.lookahead_m
+    e = np.array([math.cos(yaw), math.sin(yaw)])
+    n = np.array([-e[1], e[0]])
+    p = np.array([x, y]) + l * e
+    d = p - pts
+    dist = np.hypot(d[:, 0], d[:, 1])
+    g = d / np.maximum(dist, 1e-9)[:, None]
+    h = dist - settings.keep_out_m
+    a = np.column_stack([g @ e, l * (g @ n)])
+    b = -barrier_rate(h, settings)
+    if point_vel is not None:
+        b = b + np.sum(g * np.asarray(point_vel, dtype=float).reshape(-1, 2), axis=1)
+    gap = np.hypot(pts[:, 0] - x, pts[:, 1] - y) - settings.radius_m
+    return a, b, gap
+
+
+def solve_qp_2d(u0: ArrayLike, weight: ArrayLike, a: ArrayLike, b: ArrayLike,
+                tol: float = 1e-9) -> np.ndarray | None:
+    """Exact minimiser of ``sum(weight * (u - u0)^2)`` subject to ``a u >= b``
+    for two unknowns (None when the rows admit no ``u``).
+
+    In the scaled variable ``z = sqrt(weight) (u - u0)`` the answer is the
+    point of the feasible polygon nearest the origin: the origin itself, the
+    foot of the perpendicular on one row's line, or the vertex of two rows;
+    every candidate is tested against every row and the nearest feasible one
+    wins (``tol`` absolute slack on each row).
+    """
+    u0 = np.asarray(u0, dtype=float)
+    s = np.sqrt(np.asarray(weight, dtype=float))
+    rows = np.asarray(a, dtype=float).reshape(-1, 2)
+    c = np.asarray(b, dtype=float).reshape(-1) - rows @ u0  # a.(u0 + z/s) >= b  <=>  (a/s).z >= c
+    a = rows / s  # rows in z
+    if c.size == 0 or np.all(c <= tol):
+        return u0.copy()
+    norm2 = np.sum(a * a, axis=1)
+    cands = [np.zeros((1, 2))]
+    ok = norm2 > 1e-18
+    cands.append((c[ok] / norm2[ok])[:, None] * a[ok])  # foot on each line a.z = c
+    i, j = np.triu_indices(a.shape[0], 1)
+    det = a[i, 0] * a[j, 1] - a[i, 1] * a[j, 0]
+    good = np.abs(det) > 1e-12
+    i, j, det = i[good], j[good], det[good]
+    zx = (c[i] * a[j, 1] - c[j] * a[i, 1]) / det
+    zy = (a[i, 0] * c[j] - a[j, 0] * c[i]) / det
+    cands.append(np.column_stack([zx, zy]))
+    z = np.concatenate(cands)
+    feasible = np.all(z @ a.T >= c - tol, axis=1)
+    if not feasible.any():
+        return None
+    z = z[feasible]
+    best = z[np.argmin(np.sum(z * z, axis=1))]
+    return u0 + best / s
+
+
+def _box_rows(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Rows of ``lo <= u <= hi`` as ``A u >= b``."""
+    eye = np.eye(2)
+    return np.vstack([eye, -eye]), np.concatenate([lo, -hi])
+
+
+class SafetyFilter:
+    """One AGV's safety layer: a stateless CBF filter plus a stall watch.
+
+    Parameters
+    ----------
+    settings : SafetySettings
+    limits : AgvLimits
+        The AGV's velocity and acceleration limits.
+    dt_s : float
+        Control period (s): the acceleration box is one step's change.
+    """
+
+    def __init__(self, settings: SafetySettings, limits: AgvLimits, dt_s: float) -> None:
+        self.settings = settings
+        self.limits = limits
+        self.dt_s = float(dt_s)
+        self.last: SafetyReport | None = None
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget the stall watch (a new path)."""
+        self._anchor: np.ndarray | None = None
+        self._t_anchor = 0.0
+        self._n = self._n_blocked = 0
+
+    def filter(self, nominal: ArrayLike, pose: ArrayLike, vel: ArrayLike, t: float,
+               points: ArrayLike | None = None, neighbours: ArrayLike | None = None) -> SafetyReport:
+        """The safe command nearest ``nominal``.
+
+        Parameters
+        ----------
+        nominal : array_like (2,)
+            The formation law's ``[v, omega]``.
+        pose : array_like (3,)
+            Own ``[x, y, yaw]`` (map frame).
+        vel : array_like (2,)
+            Own current ``[v, omega]``.
+        t : float
+            Sim time (for the stall watch).
+        points : array_like (K, 2), optional
+            Scan returns in the map frame (:func:`scan_points`).
+        neighbours : array_like (M, 5), optional
+            Heard AGVs' ``[x, y, yaw, v, omega]`` (rows with NaN are skipped).
+
+        Returns
+        -------
+        SafetyReport
+        """
+        s = self.settings
+        u0 = np.asarray(nominal, dtype=float).reshape(2)
+        if not s.enabled:
+            self.last = SafetyReport(u0.copy(), u0.copy())
+            return self.last
+        pose = np.asarray(pose, dtype=float)
+        vel = np.asarray(vel, dtype=float).reshape(2)
+        c = pose[:2]
+        pts = np.zeros((0, 2)) if points is None else select_points(c, points, s.range_m, s.sectors)
+        pvel = np.zeros_like(pts)
+        extra_p, extra_v = [], []
+        if neighbours is not None:
+            nb = np.asarray(neighbours, dtype=float).reshape(-1, 5)
+            nb = nb[np.all(np.isfinite(nb), axis=1)]
+            if nb.size:
+                uj = np.column_stack([nb[:, 3] * np.cos(nb[:, 2]), nb[:, 3] * np.sin(nb[:, 2])])
+                if pts.size:  # scan points on a heard neighbour's disc move with it
+                    dd = np.hypot(*(pts[:, None, :] - nb[None, :, :2]).transpose(2, 0, 1))
+                    k = np.argmin(dd, axis=1)
+                    on = dd[np.arange(pts.shape[0]), k] <= s.neighbour_radius_m + 0.1
+                    pvel[on] = uj[k[on]]
+                d = c - nb[:, :2]
+                dist = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
+                near = dist - s.neighbour_radius_m <= s.range_m
+                surf = nb[near, :2] + s.neighbour_radius_m * d[near] / dist[near, None]
+                extra_p.append(surf)
+                extra_v.append(uj[near])
+        if extra_p:
+            pts = np.vstack([pts, *extra_p])
+            pvel = np.vstack([pvel, *extra_v])
+        lim = self.limits
+        vbox_lo = np.array([lim.min_v_mps, -lim.max_omega_radps])
+        vbox_hi = np.array([lim.max_v_mps, lim.max_omega_radps])
+        step = np.array([lim.max_accel_mps2, lim.max_alpha_radps2]) * self.dt_s
+        lo = np.maximum(vbox_lo, vel - step)
+        hi = np.minimum(vbox_hi, vel + step)
+        lo = np.minimum(lo, hi)  # a current velocity outside the box: the box edge
+        weight = np.array([1.0, s.lookahead_m ** 2])
+        u_nom = np.clip(u0, vbox_lo, vbox_hi)
+        a, b, gap = barrier_rows(pose, pts, pvel, s)
+        u, relaxed = self._solve(u_nom, weight, a, b, lo, hi, vbox_lo, vbox_hi)
+        on = np.abs(a @ u - b) <= 1e-6 if a.size else np.zeros(0, dtype=bool)
+        slowdown = 0.0 if abs(u0[0]) < 1e-9 else float(np.clip(1.0 - abs(u[0]) / abs(u0[0]), 0.0, 1.0))
+        stalled = self._watch(u0, u, c, t)
+        self.last = SafetyReport(u, u0.copy(), int(a.shape[0]), int(on.sum()), slowdown,
+                                 float(gap.min()) if gap.size else math.inf, relaxed, stalled, pts, pts[on])
+        return self.last
+
+    @staticmethod
+    def _solve(u_nom, weight, a, b, lo, hi, vbox_lo, vbox_hi) -> tuple[np.ndarray, str]:
+        """The QP with the acceleration box, else without it, else the strongest brake."""
+        ba, bb = _box_rows(lo, hi)
+        u = solve_qp_2d(u_nom, weight, np.vstack([a, ba]), np.concatenate([b, bb]))
+        if u is not None:
+            return np.clip(u, vbox_lo, vbox_hi), ""
+        ba, bb = _box_rows(vbox_lo, vbox_hi)
+        u = solve_qp_2d(u_nom, weight, np.vstack([a, ba]), np.concatenate([b, bb]))
+        if u is not None:
+            return np.clip(u, vbox_lo, vbox_hi), "acceleration"
+        return np.array([np.clip(0.0, lo[0], hi[0]), np.clip(0.0, lo[1], hi[1])]), "brake"
+
+    def _watch(self, u0: np.ndarray, u: np.ndarray, xy: np.ndarray, t: float) -> bool:
+        """A stall: in the last ``stall_s`` the AGV moved less than
+        ``STALL_DISTANCE_M`` while the layer changed a command that asked to
+        move in at least half of the steps (it holds until the AGV moves)."""
+        s = self.settings
+        blocked = abs(u0[0]) > s.stall_speed_mps and bool(np.any(np.abs(u - u0) > 1e-6))
+        if self._anchor is None or math.hypot(*(xy - self._anchor)) > STALL_DISTANCE_M:
+            self._anchor, self._t_anchor, self._n, self._n_blocked = xy.copy(), t, 0, 0
+        self._n += 1
+        self._n_blocked += blocked
+        return t - self._t_anchor >= s.stall_s and 2 * self._n_blocked >= self._n

@@ -1,0 +1,198 @@
+"""The safety layer's core (formation_control.safety): the exact 2-variable
+QP against quadprog, the barrier rows, and closed loops through the
+simulator's own step that must never end in contact."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from agv_common.limits import AgvLimits
+from agv_sim.kinematics import SimConfig, make_state, step
+from formation_control.safety import (
+    SafetyError,
+    SafetyFilter,
+    SafetySettings,
+    barrier_rows,
+    scan_points,
+    select_points,
+    solve_qp_2d,
+)
+
+LIM = AgvLimits()
+DT = 0.05
+
+
+def test_qp_matches_quadprog_on_random_problems():
+    quadprog = pytest.importorskip("quadprog")
+    rng = np.random.default_rng(7)
+    compared = 0
+    for _ in range(2000):
+        m = int(rng.integers(1, 30))
+        a = rng.normal(size=(m, 2))
+        b = rng.normal(size=m) - 1.0
+        u0 = rng.normal(size=2) * 2.0
+        w = np.array([1.0, rng.uniform(0.005, 2.0)])
+        u = solve_qp_2d(u0, w, a, b)
+        try:
+            ref = quadprog.solve_qp(np.diag(2.0 * w), 2.0 * w * u0, a.T, b, 0)[0]
+        except ValueError:  # quadprog: "constraints are inconsistent, no solution"
+            ref = None
+        assert (u is None) == (ref is None)
+        if u is not None:
+            np.testing.assert_allclose(u, ref, atol=1e-6)
+            compared += 1
+    assert compared > 800
+
+
+def test_qp_unconstrained_and_single_row():
+    np.testing.assert_allclose(solve_qp_2d([1.0, 2.0], [1.0, 1.0], [[1.0, 0.0]], [0.0]), [1.0, 2.0])
+    # v >= 3 from v0 = 1: the foot of the perpendicular, omega untouched
+    np.testing.assert_allclose(solve_qp_2d([1.0, 2.0], [1.0, 0.01], [[1.0, 0.0]], [3.0]), [3.0, 2.0])
+    assert solve_qp_2d([0.0, 0.0], [1.0, 1.0], [[1.0, 0.0], [-1.0, 0.0]], [1.0, 0.0]) is None
+
+
+def test_barrier_row_numbers():
+    s = SafetySettings(margin_m=0.1, lookahead_m=0.1, gamma_per_s=2.0, decel_mps2=0.5)
+    # AGV at the origin facing +x, a point 1.5 m ahead: p = (0.1, 0), |p - o| = 1.4, h = 1.4 - 0.5 = 0.9;
+    # alpha = min(2 * 0.9, sqrt(2 * 0.5 * 0.9)) = the braking branch
+    a, b, gap = barrier_rows([0.0, 0.0, 0.0], [[1.5, 0.0]], None, s)
+    np.testing.assert_allclose(a, [[-1.0, 0.0]])
+    np.testing.assert_allclose(b, [-math.sqrt(0.9)])
+    np.testing.assert_allclose(gap, [1.2])
+    # the point moves away at 0.5 m/s: the AGV may close 0.5 m/s faster
+    _, b2, _ = barrier_rows([0.0, 0.0, 0.0], [[1.5, 0.0]], [[0.5, 0.0]], s)
+    np.testing.assert_allclose(b2, [-math.sqrt(0.9) - 0.5])
+    # near the margin the linear branch: h = 0.1 -> min(0.2, sqrt(0.1))
+    _, b3, _ = barrier_rows([0.0, 0.0, 0.0], [[0.7, 0.0]], None, s)
+    np.testing.assert_allclose(b3, [-0.2])
+    # inside the margin: move out at gamma |h|
+    _, b4, _ = barrier_rows([0.0, 0.0, 0.0], [[0.55, 0.0]], None, s)
+    np.testing.assert_allclose(b4, [2.0 * 0.05])
+
+
+def test_nothing_near_leaves_the_command_alone():
+    f = SafetyFilter(SafetySettings(), LIM, DT)
+    rep = f.filter([0.6, 0.2], [0.0, 0.0, 0.0], [0.6, 0.2], 0.0, np.array([[5.0, 0.0], [0.0, -4.0]]))
+    np.testing.assert_array_equal(rep.cmd, [0.6, 0.2])
+    assert not rep.modified and rep.constraints == 0 and rep.slowdown == 0.0
+
+
+def test_approach_speed_is_capped_at_gamma_h():
+    s = SafetySettings(gamma_per_s=1.0, lookahead_m=0.1)
+    f = SafetyFilter(s, LIM, DT)
+    # a wall point 0.9 m ahead of the centre: h = 0.8 - 0.5 = 0.3, so v <= min(0.3, sqrt(0.3)) m/s
+    rep = f.filter([1.0, 0.0], [0.0, 0.0, 0.0], [0.3, 0.0], 0.0, np.array([[0.9, 0.0]]))
+    assert rep.cmd[0] == pytest.approx(0.3, abs=1e-9)
+    assert rep.active == 1 and rep.slowdown == pytest.approx(0.7)
+    np.testing.assert_allclose(rep.active_points, [[0.9, 0.0]])
+
+
+def _wall_points(pose: np.ndarray, x_wall: float) -> np.ndarray:
+    """What a scan sees of a wall x = x_wall: points every 5 cm along it within 3 m."""
+    ys = np.arange(-3.0, 3.0, 0.05) + pose[1]
+    return np.column_stack([np.full_like(ys, x_wall), ys])
+
+
+def _drive(yaw: float, n_steps: int = 400) -> tuple[np.ndarray, list[float]]:
+    s = SafetySettings()
+    f = SafetyFilter(s, LIM, DT)
+    cfg = SimConfig(dt_s=DT, limits=LIM)
+    state = make_state([[0.0, 0.0, yaw]], vel=[[1.0, 0.0]])
+    gaps = []
+    for k in range(n_steps):
+        pose, vel = state.pose[0], state.vel[0]
+        rep = f.filter([1.0, 0.0], pose, vel, k * DT, _wall_points(pose, 3.0))
+        state, _ = step(state, rep.cmd[None, :], 0.0, None, cfg)
+        gaps.append(3.0 - state.pose[0, 0] - s.radius_m)
+    return state.pose[0], gaps
+
+
+def test_driving_straight_at_a_wall_brakes_outside_the_margin():
+    pose, gaps = _drive(0.0, 100)
+    assert min(gaps) >= 0.1 - 0.01  # never closer than the margin (to 1 cm)
+    assert gaps[-1] < 0.35  # it closed in (at gamma * h, exponentially) instead of stopping early
+    assert np.all(np.diff(gaps) <= 1e-12)  # and never backed off
+    assert abs(pose[1]) < 0.05  # head-on: it brakes, it hardly steers
+
+
+def test_driving_at_a_wall_at_an_angle_slides_along_it():
+    pose, gaps = _drive(0.4)
+    assert min(gaps) >= 0.1 - 0.01
+    assert pose[1] > 5.0  # it kept moving along the wall instead of freezing
+
+
+def _disc_surface(c: np.ndarray, other: np.ndarray, r: float) -> np.ndarray:
+    """The point of ``other``'s disc nearest ``c`` (what a scan's closest beam returns)."""
+    d = c - other
+    return other + r * d / np.hypot(*d)
+
+
+@pytest.mark.parametrize("offset", [0.0, 0.05, 0.3])
+def test_two_agvs_head_on_never_touch(offset):
+    """Each sees the other only as a static point of its scan: together they
+    still keep both margins (the decentralised barrier argument)."""
+    s = SafetySettings()
+    fs = [SafetyFilter(s, LIM, DT) for _ in range(2)]
+    cfg = SimConfig(dt_s=DT, limits=LIM)
+    state = make_state([[0.0, 0.0, 0.0], [6.0, offset, math.pi]])
+    closest = math.inf
+    for k in range(300):
+        cmd = np.zeros((2, 2))
+        for i in range(2):
+            me, other = state.pose[i], state.pose[1 - i]
+            pts = _disc_surface(me[:2], other[:2], cfg.radius_m)[None, :]
+            cmd[i] = fs[i].filter([1.0, 0.0], me, state.vel[i], k * DT, pts).cmd
+        state, cols = step(state, cmd, 0.0, None, cfg)
+        assert not cols
+        closest = min(closest, float(np.hypot(*(state.pose[0, :2] - state.pose[1, :2]))))
+    assert closest >= 2 * cfg.radius_m + s.margin_m - 0.02
+
+
+def test_a_heard_neighbour_driving_away_does_not_slow_the_follower():
+    s = SafetySettings()
+    f = SafetyFilter(s, LIM, DT)
+    me = np.array([0.0, 0.0, 0.0])
+    ahead = np.array([0.85, 0.0, 0.0, 0.6, 0.0])  # 0.85 m ahead (0.25 m free), driving on at 0.6 m/s
+    pts = _disc_surface(me[:2], ahead[:2], 0.3)[None, :]
+    as_static = f.filter([0.6, 0.0], me, [0.6, 0.0], 0.0, pts)
+    heard = f.filter([0.6, 0.0], me, [0.6, 0.0], 0.0, pts, ahead[None, :])
+    assert as_static.cmd[0] < 0.3  # an unknown obstacle 0.25 m ahead: slow down
+    assert heard.cmd[0] == pytest.approx(0.6)  # the same disc moving away at 0.6 m/s: no need
+
+
+def test_stall_is_reported_after_stall_time():
+    s = SafetySettings(stall_s=1.0)
+    f = SafetyFilter(s, LIM, DT)
+    wall = np.array([[0.5, 0.0]])  # inside the keep-out distance: forward is blocked
+    flags = [f.filter([0.5, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0], k * DT, wall).stalled for k in range(30)]
+    assert not any(flags[:20]) and all(flags[21:])
+    assert f.filter([0.0, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0], 1.6, wall).stalled  # it holds while the AGV stands
+    assert not f.filter([0.0, 0.0], [-0.3, 0.0, 0.0], [0.0, 0.0], 1.65, wall).stalled  # it moved: over
+
+
+def test_disabled_filter_passes_through():
+    f = SafetyFilter(SafetySettings(enabled=False), LIM, DT)
+    rep = f.filter([1.0, 0.0], [0.0, 0.0, 0.0], [1.0, 0.0], 0.0, np.array([[0.35, 0.0]]))
+    np.testing.assert_array_equal(rep.cmd, [1.0, 0.0])
+
+
+def test_scan_points_and_sectors():
+    pts = scan_points([1.0, 2.0, math.pi / 2], [1.0, math.inf, 2.0, 0.01, -math.inf, math.nan],
+                      -math.pi / 2, math.pi / 2, range_min=0.05, range_max=8.0)
+    # beam 0 along the world +x, beam 2 along -x, beam 4 (-inf: too close) at range_min along +x;
+    # +inf, NaN and below range_min dropped
+    np.testing.assert_allclose(pts, [[2.0, 2.0], [-1.0, 2.0], [1.05, 2.0]], atol=1e-12)
+    many = np.array([[1.0, 0.0], [1.5, 0.0], [0.0, 1.0], [0.0, 3.0]])
+    sel = select_points([0.0, 0.0], many, 2.0, 4)
+    np.testing.assert_allclose(sorted(map(tuple, sel)), [(0.0, 1.0), (1.0, 0.0)])
+
+
+@pytest.mark.parametrize("kw", [{"margin_m": -0.1}, {"gamma_per_s": 0.0}, {"lookahead_m": math.nan},
+                                {"sectors": 0}, {"range_m": -1.0}])
+def test_bad_settings_are_refused(kw):
+    with pytest.raises(SafetyError):
+        SafetySettings(**kw)
+    assert issubclass(SafetyError, ValueError)

@@ -33,7 +33,9 @@ def test_parked_agv_is_in_the_sim_not_in_the_plan(parked_runs):
     run = parked_runs[True]
     np.testing.assert_allclose(run.parked, [[44.5, 27.0]])
     # the planner does not see it: the straight corridor path runs through it
-    d = np.hypot(*(run.plan.path - run.parked[0]).T)
+    a, b = run.plan.path[:-1], run.plan.path[1:]
+    u = np.clip(np.sum((run.parked[0] - a) * (b - a), axis=1) / np.sum((b - a) ** 2, axis=1), 0.0, 1.0)
+    d = np.hypot(*(a + u[:, None] * (b - a) - run.parked[0]).T)  # distance to each segment
     assert d.min() < 0.3
 
 

@@ -32,7 +32,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 from scipy.spatial import cKDTree
 
-from agv_common.errors import MapError
+from agv_common.errors import MapError, check_nonnegative
 from agv_common.grid import GridMap
 
 __all__ = ["clearance", "planning_grid"]
@@ -176,9 +176,7 @@ def planning_grid(grid: GridMap, radius_m: float) -> GridMap:
     MapError
         If ``radius_m`` is negative or not finite.
     """
-    r = float(radius_m)
-    if not np.isfinite(r) or r < 0.0:
-        raise MapError(f"clearance radius must be a finite number >= 0, got {radius_m!r}")
+    r = check_nonnegative("clearance radius", radius_m, error=MapError)
     if r == 0.0:
         return GridMap(grid.occupied, grid.resolution, grid.origin)
     free = np.flatnonzero(~grid.occupied.ravel())

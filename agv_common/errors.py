@@ -16,6 +16,7 @@ __all__ = [
     "PlanningError",
     "ParameterError",
     "check_finite",
+    "check_nonnegative",
 ]
 
 
@@ -69,4 +70,14 @@ def check_finite(name: str, value: float, error: type[ValueError] = ParameterErr
     v = float(value)
     if not math.isfinite(v):
         raise error(f"{name} must be finite, got {value!r}")
+    return v
+
+
+def check_nonnegative(name: str, value: float, *, positive: bool = False,
+                      error: type[ValueError] = ParameterError) -> float:
+    """``float(value)``, or ``error`` naming ``name`` unless it is finite and
+    ``>= 0`` (``> 0`` with ``positive``)."""
+    v = float(value)
+    if not math.isfinite(v) or v < 0.0 or (positive and v == 0.0):
+        raise error(f"{name} must be a finite number {'>' if positive else '>='} 0, got {value!r}")
     return v

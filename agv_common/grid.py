@@ -21,7 +21,7 @@ from functools import cached_property
 import numpy as np
 from scipy import ndimage
 
-from agv_common.errors import MapError
+from agv_common.errors import MapError, check_nonnegative
 
 __all__ = ["GridMap", "MOVES", "MOVE_COST", "SQRT2"]
 
@@ -199,9 +199,7 @@ class GridMap:
         MapError
             If ``radius_m`` is negative or not finite.
         """
-        r = float(radius_m)
-        if not np.isfinite(r) or r < 0.0:
-            raise MapError(f"inflation radius must be a finite number >= 0, got {radius_m!r}")
+        r = check_nonnegative("inflation radius", radius_m, error=MapError)
         if r == 0.0 or not self.occupied.any():
             return GridMap(self.occupied, self.resolution, self.origin)
         grown = self.obstacle_distance <= r + 1e-9

@@ -56,7 +56,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from agv_common.angles import wrap_angle
-from agv_common.errors import ParameterError
+from agv_common.errors import ParameterError, check_nonnegative
 from agv_common.limits import AgvLimits
 from formation_control import consensus
 from formation_control.graph import CommGraph
@@ -77,10 +77,7 @@ class ControllerError(ParameterError):
 
 
 def _check(name: str, value: float, *, positive: bool = False) -> float:
-    v = float(value)
-    if not (math.isfinite(v) and (v > 0.0 if positive else v >= 0.0)):
-        raise ControllerError(f"{name} must be finite and {'>' if positive else '>='} 0, got {value!r}")
-    return v
+    return check_nonnegative(name, value, positive=positive, error=ControllerError)
 
 
 @dataclass(frozen=True)
@@ -352,9 +349,7 @@ class FormationController:
         law = self._leader(pose, vel, t) if self.settings.role == "leader" else self._follower(pose, vel, t)
         if not self.settings.safety.enabled:
             return law
-        fresh = np.array([t - tj <= self.settings.odom_timeout_s for tj in self.nb_t.tolist()],
-                         dtype=bool) & ~self.nb_bad
-        rep = self.safety.filter(law.cmd, pose, vel, t, scan_points, self.nb_odom[fresh])
+        rep = self.safety.filter(law.cmd, pose, vel, t, scan_points, self.nb_odom[self._fresh(t)])
         return Answer(rep.cmd, law.hold_reason, law.arrived_now, rep, law.cmd)
 
     def _leader(self, pose: np.ndarray, vel: np.ndarray, t: float) -> Answer:
@@ -400,7 +395,7 @@ class FormationController:
         if not self.neighbours:
             self.error_m = 0.0
             return 1.0
-        fresh = np.array([t - tj <= self.settings.odom_timeout_s for tj in self.nb_t.tolist()]) & ~self.nb_bad
+        fresh = self._fresh(t)
         if not fresh.any():
             self.error_m = 0.0
             return 1.0
@@ -408,6 +403,11 @@ class FormationController:
         err = np.hypot(*(self.nb_odom[fresh, :2] - desired[self.nb_index[fresh]]).T)
         self.error_m = e_max = float(err.max())
         return 1.0 / (1.0 + ex.feedback_gain_per_m * max(0.0, e_max - ex.feedback_deadband_m))
+
+    def _fresh(self, t: float) -> np.ndarray:
+        """Per neighbour: its latest odometry is valid and within ``odom_timeout_s`` of ``t``."""
+        return np.array([t - tj <= self.settings.odom_timeout_s for tj in self.nb_t.tolist()],
+                        dtype=bool) & ~self.nb_bad
 
     def _desired_all(self, leader_pose: np.ndarray, s_l: float) -> np.ndarray:
         """Every agent's desired position for the leader's pose (leader's view)."""

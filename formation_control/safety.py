@@ -79,7 +79,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike
 
-from agv_common.errors import ParameterError
+from agv_common.errors import ParameterError, check_nonnegative
 from agv_common.limits import AgvLimits
 
 __all__ = ["SafetyError", "SafetyFilter", "SafetyReport", "SafetySettings", "barrier_rate", "barrier_rows",
@@ -148,15 +148,9 @@ class SafetySettings:
     def __post_init__(self) -> None:
         for name in ("radius_m", "gamma_per_s", "decel_mps2", "lookahead_m", "range_m", "neighbour_radius_m", "stall_s",
                      "stall_speed_mps"):
-            v = float(getattr(self, name))
-            if not (math.isfinite(v) and v > 0.0):
-                raise SafetyError(f"{name} must be finite and > 0, got {getattr(self, name)!r}")
-            object.__setattr__(self, name, v)
-        for name in ("margin_m",):
-            m = float(getattr(self, name))
-            if not (math.isfinite(m) and m >= 0.0):
-                raise SafetyError(f"{name} must be finite and >= 0, got {getattr(self, name)!r}")
-            object.__setattr__(self, name, m)
+            object.__setattr__(self, name, check_nonnegative(name, getattr(self, name), positive=True,
+                                                             error=SafetyError))
+        object.__setattr__(self, "margin_m", check_nonnegative("margin_m", self.margin_m, error=SafetyError))
         if int(self.sectors) != self.sectors or self.sectors < 1:
             raise SafetyError(f"sectors must be an integer >= 1, got {self.sectors!r}")
         object.__setattr__(self, "sectors", int(self.sectors))
@@ -397,7 +391,6 @@ class SafetyFilter:
         c = pose[:2]
         pts = np.zeros((0, 2)) if points is None else select_points(c, points, s.range_m, s.sectors)
         pvel = np.zeros_like(pts)
-        extra_p, extra_v = [], []
         if neighbours is not None:
             nb = np.asarray(neighbours, dtype=float).reshape(-1, 5)
             nb = nb[np.all(np.isfinite(nb), axis=1)]
@@ -412,11 +405,8 @@ class SafetyFilter:
                 dist = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
                 near = dist - s.neighbour_radius_m <= s.range_m
                 surf = nb[near, :2] + s.neighbour_radius_m * d[near] / dist[near, None]
-                extra_p.append(surf)
-                extra_v.append(uj[near])
-        if extra_p:
-            pts = np.vstack([pts, *extra_p])
-            pvel = np.vstack([pvel, *extra_v])
+                pts = np.vstack([pts, surf])
+                pvel = np.vstack([pvel, uj[near]])
         lim = self.limits
         vbox_lo = np.array([lim.min_v_mps, -lim.max_omega_radps])
         vbox_hi = np.array([lim.max_v_mps, lim.max_omega_radps])

@@ -35,26 +35,18 @@ whose lateral extent fits a given width.
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike
 
-from agv_common.errors import ParameterError
+from agv_common.errors import ParameterError, check_nonnegative
 
 __all__ = ["FormationShape", "ShapeSettings", "footprint_radius"]
 
 SIGMA_FULL = 2.0
 SIGMA_ORDERED = 1.0
 SIGMA_COLUMN_X = 0.5
-
-
-def _nonneg(name: str, value: float, positive: bool = False) -> float:
-    v = float(value)
-    if not math.isfinite(v) or v < 0.0 or (positive and v == 0.0):
-        raise ParameterError(f"{name} must be a finite number {'>' if positive else '>='} 0, got {value!r}")
-    return v
 
 
 @dataclass(frozen=True)
@@ -83,10 +75,10 @@ class ShapeSettings:
     ramp_m: float = 4.0
 
     def __post_init__(self) -> None:
-        object.__setattr__(self, "radius_m", _nonneg("radius_m", self.radius_m, positive=True))
-        object.__setattr__(self, "margin_m", _nonneg("margin_m", self.margin_m))
-        object.__setattr__(self, "column_gap_m", _nonneg("column_gap_m", self.column_gap_m))
-        object.__setattr__(self, "ramp_m", _nonneg("ramp_m", self.ramp_m, positive=True))
+        object.__setattr__(self, "radius_m", check_nonnegative("radius_m", self.radius_m, positive=True))
+        object.__setattr__(self, "margin_m", check_nonnegative("margin_m", self.margin_m))
+        object.__setattr__(self, "column_gap_m", check_nonnegative("column_gap_m", self.column_gap_m))
+        object.__setattr__(self, "ramp_m", check_nonnegative("ramp_m", self.ramp_m, positive=True))
 
     @property
     def pair_distance_m(self) -> float:

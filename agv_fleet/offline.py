@@ -185,12 +185,8 @@ def run_offline(fleet: Fleet, *, t_max_s: float = 600.0, settle_s: float = 30.0,
     smap = scan_map_for(grid) if scanning and grid is not None else None
     schedule = ScanSchedule(scan_cfg.period_s, state.t_s)
     rng = np.random.default_rng(sim.scan_seed)
-    ranges, t_scan = None, -math.inf
+    ranges, t_scan = None, math.nan
     amin, inc = scan_cfg.angle_min_rad, scan_cfg.angle_increment_rad
-    safety_steps = np.zeros(n, dtype=int)
-    stalls = np.zeros(n, dtype=int)
-    was_stalled = np.zeros(n, dtype=bool)
-    timeout = lead.settings.odom_timeout_s
     while True:
         t = state.t_s
         pose, vel = state.pose[:n], state.vel[:n]
@@ -200,15 +196,9 @@ def run_offline(fleet: Fleet, *, t_max_s: float = 600.0, settle_s: float = 30.0,
         for i, c in enumerate(ctls):
             for j, k in enumerate(nb_idx[i].tolist()):
                 c.neighbour_odometry(j, pose[k], vel[k], t)
-            pts = None
-            if ranges is not None and t - t_scan <= timeout:  # as the node: the latest scan, if fresh
-                pts = scan_points(pose[i], ranges[i], amin, inc, scan_cfg.range_min_m, scan_cfg.range_max_m)
-            ans = c.answer(pose[i], vel[i], t, pts)
-            cmd[i] = ans.cmd
-            if ans.safety is not None:
-                safety_steps[i] += ans.safety.modified
-                stalls[i] += ans.safety.stalled and not was_stalled[i]
-                was_stalled[i] = ans.safety.stalled
+            pts = None if ranges is None else \
+                scan_points(pose[i], ranges[i], amin, inc, scan_cfg.range_min_m, scan_cfg.range_max_m)
+            cmd[i] = c.answer(pose[i], vel[i], t, pts, t_scan).cmd  # as the node: the latest scan
         d = desired_positions(frame, shape, pose[li], mode)
         ts.append(t)
         poses.append(pose.copy())
@@ -225,7 +215,9 @@ def run_offline(fleet: Fleet, *, t_max_s: float = 600.0, settle_s: float = 30.0,
         state, cols = step(state, cmd, zero_age, cmap, cfg)
         collisions.extend(cols)
     return OfflineRun(names, li, res, np.array(ts), np.array(poses), np.array(vels), np.array(des),
-                      np.array(sig), collisions, parked[:, :2], safety_steps, stalls, reached,
+                      np.array(sig), collisions, parked[:, :2],
+                      np.array([c.safety.modified_steps for c in ctls]), np.array([c.safety.stalls for c in ctls]),
+                      reached,
                       ts[-1] if reached else math.nan, cfg.radius_m)
 
 

@@ -214,11 +214,8 @@ class FormationNode(Node):
         self.n_bad_path = 0
         self.n_holds = 0
         self.n_bad_scan = 0
-        self.n_safety_active = 0
-        self.n_stalls = 0
         self.scan = None  # the latest valid ScanArrays
         self.safety_report = None
-        self._stalled = False
         self._next_marker_t = -math.inf
         self._next_diag_t = -math.inf
         self._last_log = {}
@@ -362,25 +359,22 @@ class FormationNode(Node):
         self.pending = False
         pose, vel, t = self.own
         sc = self.scan
-        fresh = sc is not None and abs(t - sc.t) <= self.ctl.settings.odom_timeout_s
-        pts = scan_points(pose, sc.ranges, sc.angle_min, sc.angle_increment, sc.range_min, sc.range_max) \
-            if fresh else None
-        ans = self.ctl.answer(pose, vel, t, pts)
+        pts = None if sc is None else \
+            scan_points(pose, sc.ranges, sc.angle_min, sc.angle_increment, sc.range_min, sc.range_max)
+        ans = self.ctl.answer(pose, vel, t, pts, math.nan if sc is None else sc.t)
         if ans.arrived_now:
             self.get_logger().info(f"goal reached at t={t:.2f} s ({self.ctl.distance_to_goal_m:.3f} m)")
+        was_stalled = self.safety_report is not None and self.safety_report.stalled
         rep = self.safety_report = ans.safety
         if rep is not None:
-            self.n_safety_active += rep.modified
-            if rep.stalled and not self._stalled:
-                self.n_stalls += 1
+            if rep.stall_started:
                 self.get_logger().warning(
                     f"stalled at t={t:.2f} s: the safety layer has held a command of "
                     f"{rep.nominal[0]:.2f} m/s for {self.ctl.settings.safety.stall_s:g} s "
                     f"(closest obstacle {rep.min_gap_m:.2f} m from the disc)")
                 self._diag("WARN", "stalled: the safety layer holds the command", t)
-            elif self._stalled and not rep.stalled:
+            elif was_stalled and not rep.stalled:
                 self.get_logger().info(f"stall resolved at t={t:.2f} s")
-            self._stalled = rep.stalled
         self._publish_cmd(ans.cmd, ans.hold_reason)
         self._periodic(t, pose)
 
@@ -439,7 +433,8 @@ class FormationNode(Node):
         if rep is not None:
             values.update({"safety_active": rep.active, "safety_slowdown": f"{rep.slowdown:.3f}",
                            "safety_min_gap_m": f"{rep.min_gap_m:.3f}", "safety_relaxed": rep.relaxed or "none",
-                           "safety_modified_steps": self.n_safety_active, "stalls": self.n_stalls,
+                           "safety_modified_steps": self.ctl.safety.modified_steps,
+                           "stalls": self.ctl.safety.stalls,
                            "bad_scans": self.n_bad_scan})
         self._diag_pub.publish(diagnostic_array(f"formation: {self.agent}", level, text, values,
                                                 stamp=sec_to_time(t), hardware_id=self.agent))

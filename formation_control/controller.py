@@ -342,13 +342,17 @@ class FormationController:
 
     # ------------------------------------------------------------ the law
     def answer(self, pose: np.ndarray, vel: np.ndarray, t: float,
-               scan_points: np.ndarray | None = None) -> Answer:
+               scan_points: np.ndarray | None = None, scan_t: float = math.nan) -> Answer:
         """The command for own odometry ``pose`` (3,), ``vel`` (2,) at sim time
         ``t``; ``scan_points`` (K, 2): this AGV's scan returns in the map frame
-        (:func:`formation_control.safety.scan_points`) for the safety layer."""
+        (:func:`formation_control.safety.scan_points`) taken at sim time
+        ``scan_t``, for the safety layer, which ignores a scan more than
+        ``odom_timeout_s`` away from ``t`` (as it ignores stale odometry)."""
         law = self._leader(pose, vel, t) if self.settings.role == "leader" else self._follower(pose, vel, t)
         if not self.settings.safety.enabled:
             return law
+        if not abs(t - scan_t) <= self.settings.odom_timeout_s:  # NaN: no scan
+            scan_points = None
         rep = self.safety.filter(law.cmd, pose, vel, t, scan_points, self.nb_odom[self._fresh(t)])
         return Answer(rep.cmd, law.hold_reason, law.arrived_now, rep, law.cmd)
 

@@ -185,6 +185,8 @@ class SafetyReport:
         box was dropped; ``"brake"``: no command satisfied the rows.
     stalled : bool
         A stall is reported (see the module docstring).
+    stall_started : bool
+        The stall began in this step.
     points : ndarray (K, 2)
         The obstacle points of the barrier rows (map frame).
     active_points : ndarray (A, 2)
@@ -199,6 +201,7 @@ class SafetyReport:
     min_gap_m: float = math.inf
     relaxed: str = ""
     stalled: bool = False
+    stall_started: bool = False
     points: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     active_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
@@ -343,6 +346,15 @@ class SafetyFilter:
         The AGV's velocity and acceleration limits.
     dt_s : float
         Control period (s): the acceleration box is one step's change.
+
+    Attributes
+    ----------
+    last : SafetyReport or None
+        The latest answer.
+    modified_steps : int
+        Answers in which the filter changed the command, since construction.
+    stalls : int
+        Stalls reported since construction (each counted once, when it began).
     """
 
     def __init__(self, settings: SafetySettings, limits: AgvLimits, dt_s: float) -> None:
@@ -350,13 +362,16 @@ class SafetyFilter:
         self.limits = limits
         self.dt_s = float(dt_s)
         self.last: SafetyReport | None = None
+        self.modified_steps = 0
+        self.stalls = 0
         self.reset()
 
     def reset(self) -> None:
-        """Forget the stall watch (a new path)."""
+        """Forget the stall watch (a new path); the counters stay."""
         self._anchor: np.ndarray | None = None
         self._t_anchor = 0.0
         self._n = self._n_blocked = 0
+        self._stalled = False
 
     def filter(self, nominal: ArrayLike, pose: ArrayLike, vel: ArrayLike, t: float,
                points: ArrayLike | None = None, neighbours: ArrayLike | None = None) -> SafetyReport:
@@ -421,8 +436,12 @@ class SafetyFilter:
         on = np.abs(a @ u - b) <= 1e-6 if a.size else np.zeros(0, dtype=bool)
         slowdown = 0.0 if abs(u0[0]) < 1e-9 else float(np.clip(1.0 - abs(u[0]) / abs(u0[0]), 0.0, 1.0))
         stalled = self._watch(u0, u, c, t)
+        started = stalled and not self._stalled
+        self._stalled = stalled
+        self.stalls += started
         self.last = SafetyReport(u, u0.copy(), int(a.shape[0]), int(on.sum()), slowdown,
-                                 float(gap.min()) if gap.size else math.inf, relaxed, stalled, pts, pts[on])
+                                 float(gap.min()) if gap.size else math.inf, relaxed, stalled, started, pts, pts[on])
+        self.modified_steps += self.last.modified
         return self.last
 
     @staticmethod

@@ -139,3 +139,34 @@ def test_many_nodes_in_one_process_answer_each_step(ros_node, node_processes, tm
         assert spin_until(ex, lambda k=k: all(len(c) >= k for c in cmds.values()), 10.0), proc.describe()
     assert all(len(c) == 3 for c in cmds.values())  # exactly one answer per step each
     assert all(c[-1][0] > 0.0 for c in cmds.values())  # both drive forward toward their slots
+
+
+def test_scan_obstacle_ahead_cuts_the_command(ros_context, ros_node):
+    """The same step with and without a scan return 0.5 m ahead: the safety
+    layer brakes the follower (its slot is 2 m ahead) and says so."""
+    from sensor_msgs.msg import LaserScan
+
+    from agv_ros.conversions import laser_scan_msg
+
+    fn, ex, cmds, pubs = _setup(ros_context, ros_node, "/agv2", "follower")
+    node, _ = ros_node
+    scan_pub = node.create_publisher(LaserScan, "/agv2/scan", STATE)
+    try:
+        assert spin_until(ex, lambda: scan_pub.get_subscription_count() > 0, 10.0)
+        far = np.full(180, np.inf)
+        near = far.copy()
+        near[90] = 0.5  # beam 90 of 180 over 360 degrees: straight ahead
+        for k, ranges in enumerate((far, near)):
+            t = 0.05 * (k + 1)
+            scan_pub.publish(laser_scan_msg(ranges, sec_to_time(t), "agv2/base_link", -np.pi, 2 * np.pi / 180,
+                                            0.05, 8.0, scan_time=0.05))
+            pubs["agv1"].publish(_odom(5.0, 5.0, 0.0, t, agv="agv1"))
+            pubs["agv2"].publish(_odom(2.0, 5.0, 0.0, t, v=0.5))
+            assert spin_until(ex, lambda k=k: len(cmds) >= k + 1, 5.0)
+        assert cmds[0][0] > 0.5  # nothing near: the law's command
+        assert cmds[1][0] < cmds[0][0] - 0.2  # a return 0.5 m ahead: braked
+        rep = fn.safety_report
+        assert rep is not None and rep.active >= 1 and rep.slowdown > 0.3
+        np.testing.assert_allclose(rep.active_points[0], [2.5, 5.0], atol=1e-6)
+    finally:
+        node.destroy_publisher(scan_pub)

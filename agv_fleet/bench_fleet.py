@@ -134,9 +134,10 @@ def make_fleet(n: int, spacing_m: float = SPACING_M, origin=(0.0, 0.0)) -> dict:
             "leader": names[0]}
 
 
-def _formation_params(fleet: dict, name: str) -> dict:
-    return {"role": "leader" if name == fleet["leader"] else "follower", "agents": list(fleet["agents"]),
-            "edges": list(fleet["edges"]), "slots": [float(v) for v in fleet["slots"].ravel()],
+def _formation_params(fleet: dict, name: str, safety: bool = True) -> dict:
+    return {"safety": safety, "role": "leader" if name == fleet["leader"] else "follower",
+            "agents": list(fleet["agents"]), "edges": list(fleet["edges"]),
+            "slots": [float(v) for v in fleet["slots"].ravel()],
             "leader": fleet["leader"], "path_topic": "/leader_path", "rate_hz": 1.0 / DT,
             "epsilon": 0.1, "desired_speed": 0.6, "lookahead": 1.0, "odom_timeout_s": 0.5,
             "use_sim_time": True}
@@ -294,13 +295,15 @@ def _timed_sim_class():
 
 
 def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, workdir: pathlib.Path,
-                  start_timeout_s: float = 180.0) -> dict:
+                  start_timeout_s: float = 180.0, safety: bool = True) -> dict:
     """One lock-step run of ``n`` AGVs (see the module docstring).
 
     ``layout``: ``per-process`` (one process per formation node),
     ``one-process`` (all formation nodes in one process, one odometry
     subscription per topic) or ``one-process-per-node-subs`` (all in one
-    process, every node its own subscriptions).
+    process, every node its own subscriptions). ``safety`` False: every
+    formation node's safety layer off and the simulator without scans (the
+    layer's cost is the difference).
     """
     import rclpy
     import yaml
@@ -313,7 +316,7 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
     from agv_ros.runtime import make_executor, shutdown_executor
 
     fleet = make_fleet(n)
-    run_dir = workdir / f"{layout}-{n}"
+    run_dir = workdir / f"{layout}-{n}{'' if safety else '-nosafety'}"
     run_dir.mkdir(parents=True, exist_ok=True)
     procs = _procs(run_dir)
     mod = "agv_ros.formation_node"
@@ -332,14 +335,14 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
         if layout == "per-process":
             for name in fleet["agents"]:
                 pf = run_dir / f"{name}.params.yaml"
-                params = _formation_params(fleet, name)
+                params = _formation_params(fleet, name, safety)
                 params.pop("use_sim_time")
                 pf.write_text(yaml.safe_dump({f"/{name}/formation": {"ros__parameters": params}}))
                 _spawn(procs, name, [sys.executable, "-m", mod, "--executor", executor, "--ros-args",
                                      "-r", "__node:=formation", "-r", f"__ns:=/{name}", "--params-file", str(pf),
                                      "-p", "use_sim_time:=true"])
         else:
-            specs = [{"namespace": f"/{name}", "parameters": _formation_params(fleet, name)}
+            specs = [{"namespace": f"/{name}", "parameters": _formation_params(fleet, name, safety)}
                      for name in fleet["agents"]]
             sf = run_dir / "specs.yaml"
             sf.write_text(yaml.safe_dump(specs))
@@ -349,7 +352,8 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
             _spawn(procs, "host", argv)
         overrides = {"map_yaml": "none", "agents": fleet["agents"],
                      "start_poses": [float(v) for v in fleet["start"].ravel()], "dt": DT,
-                     "lockstep_timeout": 0.5, "wait_for_agents": start_timeout_s, "diagnostics_period": 1.0}
+                     "lockstep_timeout": 0.5, "wait_for_agents": start_timeout_s, "diagnostics_period": 1.0,
+                     "scan_enabled": safety}
         sim = _timed_sim_class()(context=ctx, parameter_overrides=[Parameter(k, value=v)
                                                                    for k, v in overrides.items()])
         ex = make_executor(executor, context=ctx)
@@ -400,7 +404,8 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
         lead = sim.state.pose[0]
         err = sim.state.pose[:, :2] - (lead[:2] + fleet["slots"])  # heading stays 0 on the straight path
         return {
-            "n": n, "layout": layout, "executor": executor, "steps": int(sim.n_steps - k0),
+            "n": n, "layout": layout if safety else f"{layout} (no safety)", "safety": safety,
+            "executor": executor, "steps": int(sim.n_steps - k0),
             "wall_s": wall, "startup_s": startup_s, "sim_s": sim_s, "rtf": sim_s / wall,
             "steps_per_s": (sim.n_steps - k0) / wall,
             "lockstep_timeouts": int(sim.n_lockstep_timeouts - to0), "collisions": int(sim.n_collisions),
@@ -491,7 +496,8 @@ def _plot(path: pathlib.Path, floor: dict | None, rows: list[dict]) -> None:
     import matplotlib.pyplot as plt
 
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
-    for layout, mk in (("per-process", "o-"), ("one-process", "s-"), ("one-process-per-node-subs", "^--")):
+    for layout, mk in (("per-process", "o-"), ("one-process", "s-"), ("one-process-per-node-subs", "^--"),
+                       ("one-process (no safety)", "x:")):
         ns = sorted({r["n"] for r in rows if r["layout"] == layout})
         if not ns:
             continue
@@ -532,6 +538,9 @@ def _parser() -> argparse.ArgumentParser:
                    help="comma list of N with every formation node in one process (default 100)")
     p.add_argument("--before", action=argparse.BooleanOptionalAction, default=None,
                    help="also run the one-process sizes with one odometry subscription per node, the old way "
+                        "(default: yes, no with --quick)")
+    p.add_argument("--safety-ablation", action=argparse.BooleanOptionalAction, default=None,
+                   help="also run the one-process sizes with the safety layer and the scans off, alternating "
                         "(default: yes, no with --quick)")
     p.add_argument("--repeat", type=int, default=3,
                    help="runs of each one-process size (alternating with --before; default 3)")
@@ -575,15 +584,19 @@ def main(argv: list[str] | None = None) -> int:
     _say(f"  floor median {floor['median_ms']:.3f} ms, p99 {floor['p99_ms']:.3f} ms")
     runs = [(n, "per-process") for n in sizes]
     before = (not args.quick) if args.before is None else args.before
+    runs = [(n, layout, True) for n, layout in runs]
+    ablation = (not args.quick) if args.safety_ablation is None else args.safety_ablation
     for n in host_sizes:  # before/after back to back and alternating, in the same conditions
         for _ in range(args.repeat):
-            runs += [(n, "one-process")] + ([(n, "one-process-per-node-subs")] if before else [])
+            runs += [(n, "one-process", True)] + ([(n, "one-process-per-node-subs", True)] if before else [])
+            runs += [(n, "one-process", False)] if ablation else []
     rows = []
-    for n, layout in runs:
-        _say(f"N={n} {layout}: starting ({steps} steps after {args.warmup} warm-up steps)")
-        r = measure_scale(n, layout, steps, args.warmup, args.executor, work)
+    for n, layout, safety in runs:
+        _say(f"N={n} {layout}{'' if safety else ' (no safety)'}: starting ({steps} steps after "
+             f"{args.warmup} warm-up steps)")
+        r = measure_scale(n, layout, steps, args.warmup, args.executor, work, safety=safety)
         rows.append(r)
-        _say(f"  N={n} {layout}: {r['steps_per_s']:.1f} steps/s, RTF {r['rtf']:.2f}, latency median "
+        _say(f"  N={n} {r['layout']}: {r['steps_per_s']:.1f} steps/s, RTF {r['rtf']:.2f}, latency median "
              f"{r['latency_median_ms']:.2f} ms (start-up {r['startup_s']:.1f} s)")
     wh = None
     if not args.no_warehouse:

@@ -37,7 +37,7 @@ from agv_sim.kinematics import make_state, step
 from agv_sim.scan import ScanSchedule, scan_map_for, scan_ranges
 from formation_control.arrival import desired_positions, formation_arrived, slot_errors
 from formation_control.controller import FormationController
-from formation_control.safety import scan_points
+from formation_control.safety import Scan
 from formation_planner.maps import load_map
 from formation_planner.planning import PlanResult, fallback_radii, plan_with_fallback
 
@@ -185,7 +185,7 @@ def run_offline(fleet: Fleet, *, t_max_s: float = 600.0, settle_s: float = 30.0,
     smap = scan_map_for(grid) if scanning and grid is not None else None
     schedule = ScanSchedule(scan_cfg.period_s, state.t_s)
     rng = np.random.default_rng(sim.scan_seed)
-    ranges, t_scan = None, math.nan
+    ranges, t_scan = None, math.nan  # the latest scan of every AGV and its time
     amin, inc = scan_cfg.angle_min_rad, scan_cfg.angle_increment_rad
     while True:
         t = state.t_s
@@ -196,9 +196,9 @@ def run_offline(fleet: Fleet, *, t_max_s: float = 600.0, settle_s: float = 30.0,
         for i, c in enumerate(ctls):
             for j, k in enumerate(nb_idx[i].tolist()):
                 c.neighbour_odometry(j, pose[k], vel[k], t)
-            pts = None if ranges is None else \
-                scan_points(pose[i], ranges[i], amin, inc, scan_cfg.range_min_m, scan_cfg.range_max_m)
-            cmd[i] = c.answer(pose[i], vel[i], t, pts, t_scan).cmd  # as the node: the latest scan
+            scan = None if ranges is None else \
+                Scan(ranges[i], amin, inc, scan_cfg.range_min_m, scan_cfg.range_max_m, t_scan)
+            cmd[i] = c.answer(pose[i], vel[i], t, scan).cmd  # as the node: the latest scan
         d = desired_positions(frame, shape, pose[li], mode)
         ts.append(t)
         poses.append(pose.copy())

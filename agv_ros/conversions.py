@@ -12,7 +12,6 @@ from __future__ import annotations
 import array
 import math
 from collections.abc import Sequence
-from typing import NamedTuple
 
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
@@ -23,6 +22,8 @@ from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
+
+from formation_control.safety import Scan
 
 __all__ = [
     "MessageError",
@@ -46,7 +47,6 @@ __all__ = [
     "twist_to_array",
     "diagnostic_array",
     "formation_markers",
-    "ScanArrays",
     "laser_scan_to_arrays",
     "safety_markers",
 ]
@@ -344,20 +344,8 @@ def formation_markers(positions, slots, links, stamp: Time, frame_id: str = "map
 
 
 # ---------------------------------------------------------------- safety layer
-class ScanArrays(NamedTuple):
-    """A LaserScan's content as numbers (see :func:`laser_scan_to_arrays`)."""
-
-    ranges: np.ndarray
-    angle_min: float
-    angle_increment: float
-    range_min: float
-    range_max: float
-    t: float
-    scan_time: float = 0.0
-
-
-def laser_scan_to_arrays(msg, frame_id: str | None = None) -> ScanArrays:
-    """A ``sensor_msgs/LaserScan`` as :class:`ScanArrays`; ``frame_id`` (when
+def laser_scan_to_arrays(msg, frame_id: str | None = None) -> Scan:
+    """A ``sensor_msgs/LaserScan`` as :class:`formation_control.safety.Scan`; ``frame_id`` (when
     given) must match the header's. Ranges may hold inf/NaN (REP 117: no
     return); the angles and limits must be finite.
 
@@ -373,7 +361,7 @@ def laser_scan_to_arrays(msg, frame_id: str | None = None) -> ScanArrays:
     if ranges.size == 0:
         raise MessageError("scan has no ranges")
     scan_time = float(msg.scan_time) if math.isfinite(msg.scan_time) and msg.scan_time > 0.0 else 0.0
-    return ScanArrays(ranges, float(msg.angle_min), float(msg.angle_increment), float(msg.range_min),
+    return Scan(ranges, float(msg.angle_min), float(msg.angle_increment), float(msg.range_min),
                       float(msg.range_max), time_to_sec(msg.header.stamp), scan_time)
 
 

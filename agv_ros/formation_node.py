@@ -88,7 +88,6 @@ from agv_ros.qos import LATCHED, STATE, STATUS
 from agv_ros.runtime import EXECUTORS, make_executor, run_node, shutdown_executor, spin
 from agv_ros.schemas import FORMATION, FormationConfig, parse_edges
 from formation_control.controller import FormationController
-from formation_control.safety import scan_points
 
 __all__ = ["FormationNode", "FormationNodeError", "OdomDispatch", "parse_edges", "read_odometry", "run_many",
            "main"]
@@ -214,7 +213,7 @@ class FormationNode(Node):
         self.n_bad_path = 0
         self.n_holds = 0
         self.n_bad_scan = 0
-        self.scan = None  # the latest valid ScanArrays
+        self.scan = None  # the latest valid scan (formation_control.safety.Scan)
         self.safety_report = None
         self._next_marker_t = -math.inf
         self._next_diag_t = -math.inf
@@ -358,10 +357,7 @@ class FormationNode(Node):
     def _answer(self) -> None:
         self.pending = False
         pose, vel, t = self.own
-        sc = self.scan
-        pts = None if sc is None else \
-            scan_points(pose, sc.ranges, sc.angle_min, sc.angle_increment, sc.range_min, sc.range_max)
-        ans = self.ctl.answer(pose, vel, t, pts, math.nan if sc is None else sc.t)
+        ans = self.ctl.answer(pose, vel, t, self.scan)
         if ans.arrived_now:
             self.get_logger().info(f"goal reached at t={t:.2f} s ({self.ctl.distance_to_goal_m:.3f} m)")
         was_stalled = self.safety_report is not None and self.safety_report.stalled

@@ -61,7 +61,7 @@ from agv_common.limits import AgvLimits
 from formation_control import consensus
 from formation_control.graph import CommGraph
 from formation_control.pathframe import PathFrame
-from formation_control.safety import SafetyFilter, SafetyReport, SafetySettings
+from formation_control.safety import SafetyFilter, SafetyReport, SafetySettings, Scan, scan_points
 from formation_control.shape import FormationShape, ShapeSettings
 from formation_control.unicycle import UnicycleGains, limit_command, unicycle_command
 
@@ -341,19 +341,21 @@ class FormationController:
         return all(tj >= lo for tj in self.nb_t.tolist())  # plain Python: cheaper than np.all on 1-8 values
 
     # ------------------------------------------------------------ the law
-    def answer(self, pose: np.ndarray, vel: np.ndarray, t: float,
-               scan_points: np.ndarray | None = None, scan_t: float = math.nan) -> Answer:
+    def answer(self, pose: np.ndarray, vel: np.ndarray, t: float, scan: Scan | None = None) -> Answer:
         """The command for own odometry ``pose`` (3,), ``vel`` (2,) at sim time
-        ``t``; ``scan_points`` (K, 2): this AGV's scan returns in the map frame
-        (:func:`formation_control.safety.scan_points`) taken at sim time
-        ``scan_t``, for the safety layer, which ignores a scan more than
-        ``odom_timeout_s`` away from ``t`` (as it ignores stale odometry)."""
+        ``t``; ``scan``: this AGV's latest scan, taken at its pose ``pose``, for
+        the safety layer, which ignores a scan more than ``odom_timeout_s``
+        away from ``t`` (as it ignores stale odometry) and returns beyond its
+        ``range_m``."""
         law = self._leader(pose, vel, t) if self.settings.role == "leader" else self._follower(pose, vel, t)
-        if not self.settings.safety.enabled:
+        s = self.settings
+        if not s.safety.enabled:
             return law
-        if not abs(t - scan_t) <= self.settings.odom_timeout_s:  # NaN: no scan
-            scan_points = None
-        rep = self.safety.filter(law.cmd, pose, vel, t, scan_points, self.nb_odom[self._fresh(t)])
+        pts = None
+        if scan is not None and abs(t - scan.t) <= s.odom_timeout_s:
+            pts = scan_points(pose, scan.ranges, scan.angle_min, scan.angle_increment, scan.range_min,
+                              min(scan.range_max, s.safety.range_m))
+        rep = self.safety.filter(law.cmd, pose, vel, t, pts, self.nb_odom[self._fresh(t)])
         return Answer(rep.cmd, law.hold_reason, law.arrived_now, rep, law.cmd)
 
     def _leader(self, pose: np.ndarray, vel: np.ndarray, t: float) -> Answer:

@@ -75,6 +75,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -82,8 +83,8 @@ from numpy.typing import ArrayLike
 from agv_common.errors import ParameterError, check_nonnegative
 from agv_common.limits import AgvLimits
 
-__all__ = ["SafetyError", "SafetyFilter", "SafetyReport", "SafetySettings", "barrier_rate", "barrier_rows",
-           "scan_points", "select_points", "solve_qp_2d"]
+__all__ = ["Scan", "SafetyError", "SafetyFilter", "SafetyReport", "SafetySettings", "barrier_rate",
+           "barrier_rows", "scan_points", "select_points", "solve_qp_2d"]
 
 
 #: A stall is reported only while the AGV stays within this distance (m) of where it was ``stall_s`` ago.
@@ -211,6 +212,32 @@ class SafetyReport:
         return bool(np.any(np.abs(self.cmd - self.nominal) > 1e-9))
 
 
+class Scan(NamedTuple):
+    """One planar scan in the scanner's frame (sensor_msgs/LaserScan's numbers).
+
+    Attributes
+    ----------
+    ranges : ndarray (B,)
+        Beam ``k`` at ``angle_min + k * angle_increment``; REP 117 infinities.
+    angle_min, angle_increment : float
+        Radians, counter-clockwise from the scanner's x axis (the AGV's yaw).
+    range_min, range_max : float
+        The sensor's valid interval (m).
+    t : float
+        Sim time of the scan.
+    scan_time : float
+        Sim seconds to the next scan (0: unknown).
+    """
+
+    ranges: np.ndarray
+    angle_min: float
+    angle_increment: float
+    range_min: float
+    range_max: float
+    t: float
+    scan_time: float = 0.0
+
+
 def scan_points(pose: ArrayLike, ranges: ArrayLike, angle_min: float, angle_increment: float,
                 range_min: float = 0.0, range_max: float = math.inf) -> np.ndarray:
     """World-frame points (K, 2) of a scan's valid returns.
@@ -231,9 +258,9 @@ def scan_points(pose: ArrayLike, ranges: ArrayLike, angle_min: float, angle_incr
     p = np.asarray(pose, dtype=float)
     r = np.asarray(ranges, dtype=float)
     r = np.where(r == -np.inf, range_min, r)  # REP 117: -inf is a hit too close to measure
-    ang = p[2] + angle_min + angle_increment * np.arange(r.size)
-    ok = np.isfinite(r) & (r >= range_min) & (r <= range_max)
-    return np.column_stack([p[0] + r[ok] * np.cos(ang[ok]), p[1] + r[ok] * np.sin(ang[ok])])
+    k = np.flatnonzero(np.isfinite(r) & (r >= range_min) & (r <= range_max))
+    ang = p[2] + angle_min + angle_increment * k  # the angles of the kept beams only
+    return np.column_stack([p[0] + r[k] * np.cos(ang), p[1] + r[k] * np.sin(ang)])
 
 
 def select_points(centre: ArrayLike, points: ArrayLike, range_m: float, sectors: int) -> np.ndarray:

@@ -159,11 +159,13 @@ def clearance(grid: GridMap, points: ArrayLike, *, border_is_wall: bool = True) 
     return out
 
 
-def planning_grid(grid: GridMap, radius_m: float) -> GridMap:
+def planning_grid(grid: GridMap, radius_m: float, obstacles: ArrayLike | None = None) -> GridMap:
     """The planner's grid for a clearance ``radius_m``: a free cell stays free
     when its centre lies at least ``radius_m`` from every occupied cell (as a
-    square) and from the map's edge (exact, :func:`clearance` at every free
-    cell's centre).
+    square), from the map's edge (exact, :func:`clearance` at every free
+    cell's centre) and from every point of ``obstacles`` (M, 2) (world
+    points the map does not show, e.g. scan returns; a cell holding one is
+    blocked at any radius).
 
     Paths run through cell centres, so a path of moves between neighbouring
     free cells keeps ``radius_m`` at its vertices; on a map whose cells are
@@ -177,11 +179,22 @@ def planning_grid(grid: GridMap, radius_m: float) -> GridMap:
         If ``radius_m`` is negative or not finite.
     """
     r = check_nonnegative("clearance radius", radius_m, error=MapError)
-    if r == 0.0:
-        return GridMap(grid.occupied, grid.resolution, grid.origin)
-    free = np.flatnonzero(~grid.occupied.ravel())
+    obs = np.zeros((0, 2)) if obstacles is None else np.asarray(obstacles, dtype=float).reshape(-1, 2)
+    if not np.isfinite(obs).all():
+        raise MapError("obstacle points must be finite")
     blocked = grid.occupied.copy()
+    if obs.size:  # the cells the points lie in
+        ix = np.floor((obs[:, 0] - grid.origin[0]) / grid.resolution).astype(np.int64)
+        iy = np.floor((obs[:, 1] - grid.origin[1]) / grid.resolution).astype(np.int64)
+        on = (ix >= 0) & (ix < grid.width) & (iy >= 0) & (iy < grid.height)
+        blocked[iy[on], ix[on]] = True
+    if r == 0.0:
+        return GridMap(blocked, grid.resolution, grid.origin)
+    free = np.flatnonzero(~blocked.ravel())
     if free.size:
-        c = clearance(grid, grid.cells_to_world(free))
+        centres = grid.cells_to_world(free)
+        c = clearance(grid, centres)
+        if obs.size:
+            c = np.minimum(c, cKDTree(obs).query(centres)[0])
         blocked.ravel()[free[c < r - 1e-9]] = True
     return GridMap(blocked, grid.resolution, grid.origin)

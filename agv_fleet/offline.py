@@ -76,6 +76,8 @@ class OfflineRun:
     t_reached : float
         Sim time of arrival (nan if never).
     radius_m : float
+    replans : list of PlanResult
+        The re-plans a stalled leader asked for, in order.
     """
 
     names: list[str]
@@ -93,6 +95,7 @@ class OfflineRun:
     reached: bool = False
     t_reached: float = math.nan
     radius_m: float = 0.3
+    replans: list[PlanResult] = field(default_factory=list)
 
     @property
     def errors(self) -> np.ndarray:
@@ -114,14 +117,17 @@ def reference_frame(fleet: Fleet, path: np.ndarray, start_yaw: float | None):
     return ctl.frame, ctl.shape, settings.frame
 
 
-def plan_for_fleet(fleet: Fleet) -> PlanResult:
-    """The leader's path as the planner node plans it for this fleet."""
+def plan_for_fleet(fleet: Fleet, start_xy=None, obstacles=None) -> PlanResult:
+    """The leader's path as the planner node plans it for this fleet: from
+    the leader's start (or ``start_xy``), round ``obstacles`` (M, 2) when a
+    stalled leader reported them (the planner node's ``/<leader>/blocked``)."""
     cfg = PLANNER.configure(planner_parameters(fleet))
     raw = load_map(fleet.map_yaml).grid(allow_unknown=cfg.allow_unknown)
     lead = fleet.leader
     radii = fallback_radii(cfg.inflation_radius, cfg.min_inflation_radius)
-    return plan_with_fallback(raw, lead.start[:2], lead.goal[:2], radii, cfg.planner, params=cfg.aco,
-                              seed=cfg.seed, smooth=cfg.smooth).result
+    start = lead.start[:2] if start_xy is None else start_xy
+    return plan_with_fallback(raw, start, lead.goal[:2], radii, cfg.planner, params=cfg.aco,
+                              seed=cfg.seed, smooth=cfg.smooth, obstacles=obstacles).result
 
 
 def run_offline(fleet: Fleet, *, t_max_s: float = 600.0, settle_s: float = 30.0,
@@ -164,11 +170,15 @@ def run_offline(fleet: Fleet, *, t_max_s: float = 600.0, settle_s: float = 30.0,
     for name in names:
         values = {**formation_parameters(fleet, name), "agent": name}
         ctls.append(FormationController(FORMATION.configure(FORMATION.resolve(values)).controller))
-    goal = fleet.leader.goal
-    seg = res.path[-1] - res.path[-2] if len(res.path) > 1 else np.zeros(2)
-    end_yaw = float(goal[2]) if len(goal) == 3 else float(np.arctan2(seg[1], seg[0]))  # as the path's last pose
-    for c in ctls:
-        c.set_path(res.path, float(fleet.leader.start[2]), end_yaw)
+    def set_path(path: np.ndarray, start_yaw: float) -> None:  # as every node on a new latched path
+        goal = fleet.leader.goal
+        seg = path[-1] - path[-2] if len(path) > 1 else np.zeros(2)
+        end_yaw = float(goal[2]) if len(goal) == 3 else float(np.arctan2(seg[1], seg[0]))  # the last pose's
+        for c in ctls:
+            c.set_path(path, start_yaw, end_yaw)
+
+    set_path(res.path, float(fleet.leader.start[2]))
+    replans: list[PlanResult] = []
     lead = ctls[li]
     frame, shape, mode = lead.frame, lead.shape, lead.settings.frame
     nb_idx = [np.array([names.index(m) for m in c.neighbours], dtype=int) for c in ctls]
@@ -198,7 +208,14 @@ def run_offline(fleet: Fleet, *, t_max_s: float = 600.0, settle_s: float = 30.0,
                 c.neighbour_odometry(j, pose[k], vel[k], t)
             scan = None if ranges is None else \
                 Scan(ranges[i], amin, inc, scan_cfg.range_min_m, scan_cfg.range_max_m, t_scan)
-            cmd[i] = c.answer(pose[i], vel[i], t, scan).cmd  # as the node: the latest scan
+            ans = c.answer(pose[i], vel[i], t, scan)  # as the node: the latest scan
+            cmd[i] = ans.cmd
+            if ans.blocked is not None:  # the planner node's answer to /<leader>/blocked
+                again = plan_for_fleet(fleet, pose[i, :2], ans.blocked)
+                replans.append(again)
+                if again.ok:
+                    set_path(again.path, float(pose[i, 2]))
+                    frame, shape = lead.frame, lead.shape
         d = desired_positions(frame, shape, pose[li], mode)
         ts.append(t)
         poses.append(pose.copy())
@@ -218,7 +235,7 @@ def run_offline(fleet: Fleet, *, t_max_s: float = 600.0, settle_s: float = 30.0,
                       np.array(sig), collisions, parked[:, :2],
                       np.array([c.safety.modified_steps for c in ctls]), np.array([c.safety.stalls for c in ctls]),
                       reached,
-                      ts[-1] if reached else math.nan, cfg.radius_m)
+                      ts[-1] if reached else math.nan, cfg.radius_m, replans)
 
 
 def wall_clearance(run: OfflineRun, grid) -> float:

@@ -16,7 +16,7 @@ from collections.abc import Sequence
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion, Twist
+from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion, Twist
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import LaserScan
@@ -49,6 +49,8 @@ __all__ = [
     "formation_markers",
     "laser_scan_to_arrays",
     "safety_markers",
+    "points_to_pose_array",
+    "pose_array_to_points",
 ]
 
 #: How far a quaternion's norm may stray from 1 before it is refused.
@@ -389,3 +391,26 @@ def safety_markers(position, constraint_points, active_points, stamp: Time, slow
     text.text = f"safety -{100 * slowdown:.0f}%" if slowdown > 0 else ""
     out.append(text)
     return MarkerArray(markers=out)
+
+
+def points_to_pose_array(points, stamp: Time, frame_id: str = "map") -> PoseArray:
+    """geometry_msgs/PoseArray of world points (M, 2) (identity orientations):
+    what a stalled leader sends the planner on ``/<leader>/blocked``."""
+    msg = PoseArray(header=Header(stamp=stamp, frame_id=frame_id))
+    msg.poses = [_pose(float(x), float(y), 0.0) for x, y in np.asarray(points, dtype=float).reshape(-1, 2)]
+    return msg
+
+
+def pose_array_to_points(msg: PoseArray, frame_id: str | None = "map") -> np.ndarray:
+    """The (M, 2) positions of a PoseArray.
+
+    Raises
+    ------
+    MessageError
+        Wrong frame or a non-finite position.
+    """
+    _check_frame(msg.header, frame_id, "blocked points")
+    pts = np.array([[p.position.x, p.position.y] for p in msg.poses], dtype=float).reshape(-1, 2)
+    if not np.isfinite(pts).all():
+        raise MessageError("blocked points are not all finite")
+    return pts

@@ -20,7 +20,9 @@ Safety layer (parameter ``safety``, default on): the command passes through
 (``/<agv>/scan``, sensor_msgs/LaserScan, parameter ``scan_topic``) and the
 odometry it already hears; what it did goes to /diagnostics (``safety_*``
 values), a stall is logged (WARN) and reported, and ``safety_markers``
-(MarkerArray) shows the obstacle points it constrained on.
+(MarkerArray) shows the obstacle points it constrained on. A stalled leader
+publishes the scan returns it does not know on ``/<agv>/blocked``
+(geometry_msgs/PoseArray, frame ``map``): the planner re-plans round them.
 
 Lock-step: the node answers exactly one ``cmd_vel`` per simulator step, when
 it holds its own odometry for ``t_k``, every neighbour's odometry for
@@ -60,7 +62,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import Twist
+from geometry_msgs.msg import PoseArray, Twist
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
@@ -79,6 +81,7 @@ from agv_ros.conversions import (
     path_end_yaw,
     path_start_yaw,
     path_to_array,
+    points_to_pose_array,
     safety_markers,
     sec_to_time,
     twist_msg,
@@ -237,6 +240,7 @@ class FormationNode(Node):
             self.create_subscription(LaserScan, cfg.scan_topic, self._on_scan, STATE)
         self._markers_pub = self.create_publisher(MarkerArray, "formation_markers", 1)
         self._safety_pub = self.create_publisher(MarkerArray, "safety_markers", 1)
+        self._blocked_pub = self.create_publisher(PoseArray, "blocked", 10) if self.role == "leader" else None
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STATUS)
         self._cmd_pub = self.create_publisher(Twist, "cmd_vel", STATE)
         self.get_logger().info(
@@ -369,6 +373,10 @@ class FormationNode(Node):
                     f"{rep.nominal[0]:.2f} m/s for {self.ctl.settings.safety.stall_s:g} s "
                     f"(closest obstacle {rep.min_gap_m:.2f} m from the disc)")
                 self._diag("WARN", "stalled: the safety layer holds the command", t)
+            if ans.blocked is not None and self._blocked_pub is not None:
+                self._blocked_pub.publish(points_to_pose_array(ans.blocked, sec_to_time(t)))
+                self.get_logger().warning(f"asking the planner for a way round {len(ans.blocked)} scan returns "
+                                          f"(/{self.agent}/blocked)")
             elif was_stalled and not rep.stalled:
                 self.get_logger().info(f"stall resolved at t={t:.2f} s")
         self._publish_cmd(ans.cmd, ans.hold_reason)

@@ -26,6 +26,14 @@ inflations down to ``min_inflation_radius``
 published and the log says which inflation it used. Inflated grids are
 computed once per radius (the map is static).
 
+A stalled leader publishes the scan returns in its way on
+``/<leader>/blocked`` (geometry_msgs/PoseArray, frame ``map``): the node
+re-plans from the leader's latest pose to the current goal keeping its
+clearance from those points as well (``obstacles`` of
+:func:`~formation_planner.planning.plan_with_fallback`; only for that plan:
+the next goal plans on the map alone). The diagnostics say ``source:
+blocked`` and how many points.
+
 Planning runs in a worker thread (an ACO run may take seconds), so the node
 keeps taking odometry, goals and parameter requests meanwhile; a goal that
 arrives while a plan runs replaces any goal still waiting (latest wins).
@@ -37,8 +45,9 @@ import math
 import sys
 import threading
 
+import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseArray, PoseStamped
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rclpy.node import Node
 
@@ -51,6 +60,7 @@ from agv_ros.conversions import (
     diagnostic_array,
     grid_to_occupancy,
     odometry_to_arrays,
+    pose_array_to_points,
     pose_stamped_to_xy_yaw,
 )
 from agv_ros.params import declare, on_set, values
@@ -96,9 +106,11 @@ class PlannerNode(Node):
                                                 self._loaded.origin, self.get_clock().now().to_msg()))
         self.create_subscription(Odometry, f"/{self._leader}/odom", self._on_odom, STATE)
         self.create_subscription(PoseStamped, "goal_pose", self._on_goal_pose, 10)
+        self.create_subscription(PoseArray, f"/{self._leader}/blocked", self._on_blocked, 10)
 
         self._odom: tuple[float, float, float] | None = None
-        self._pending: tuple[tuple[float, ...], str] | None = None
+        self._pending: tuple[tuple[float, ...], str, np.ndarray | None] | None = None
+        self._goal: tuple[float, ...] | None = None  # the latest goal asked for
         self._closing = False
         self.plans_published = 0
         self._worker = threading.Thread(target=self._work, name="planner-worker", daemon=True)
@@ -168,9 +180,24 @@ class PlannerNode(Node):
         # an identity orientation says no yaw: the path's last pose keeps the last segment's heading
         self._request((x, y) if identity else (x, y, yaw), "goal_pose")
 
-    def _request(self, goal: tuple[float, ...], origin: str) -> None:
+    def _on_blocked(self, msg: PoseArray) -> None:
+        try:
+            pts = pose_array_to_points(msg, "map")
+        except MessageError as exc:
+            self.get_logger().warn(f"ignoring /{self._leader}/blocked: {exc}")
+            return
         with self._lock:
-            self._pending = (tuple(goal), origin)
+            goal = self._goal
+        if goal is None:
+            self.get_logger().warn(f"/{self._leader}/blocked before any goal: nothing to re-plan")
+            return
+        self.get_logger().info(f"the leader is blocked: re-planning round {len(pts)} scan returns")
+        self._request(goal, "blocked", pts)
+
+    def _request(self, goal: tuple[float, ...], origin: str, obstacles: np.ndarray | None = None) -> None:
+        with self._lock:
+            self._goal = tuple(goal)
+            self._pending = (tuple(goal), origin, obstacles)
             waiting = self._odom is None
             self._lock.notify_all()
         if waiting:
@@ -183,19 +210,19 @@ class PlannerNode(Node):
                 self._lock.wait_for(lambda: self._closing or (self._pending is not None and self._odom is not None))
                 if self._closing:
                     return
-                (goal, origin), self._pending = self._pending, None
+                (goal, origin, obstacles), self._pending = self._pending, None
                 start, cfg = self._odom, self._cfg
             try:
-                self._plan_once(start, goal, origin, cfg)
+                self._plan_once(start, goal, origin, cfg, obstacles)
             except Exception as exc:  # noqa: BLE001 - keep the worker alive; shutdown races end here
                 if self._closing:
                     return
                 self.get_logger().error(f"planning crashed: {type(exc).__name__}: {exc}")
 
-    def _plan_once(self, start, goal, origin: str, cfg: PlannerConfig) -> None:
+    def _plan_once(self, start, goal, origin: str, cfg: PlannerConfig, obstacles: np.ndarray | None = None) -> None:
         fb: FallbackPlan = plan_with_fallback(self._raw_grid, start[:2], goal[:2], self._radii, cfg.planner,
                                               inflate=self._inflate, params=cfg.aco, seed=cfg.seed,
-                                              smooth=cfg.smooth)
+                                              smooth=cfg.smooth, obstacles=obstacles)
         res: PlanResult = fb.result
         if self._closing:
             return
@@ -218,6 +245,8 @@ class PlannerNode(Node):
                   "best_iteration": res.best_iteration, "seed": cfg.seed,
                   "start": _fmt(start[:2]), "goal": _fmt(goal), "source": origin,
                   "inflation_m": f"{fb.inflation_m:g}", "preferred_inflation_m": f"{self._radii[0]:g}"}
+        if obstacles is not None:
+            values["blocked_points"] = len(obstacles)
         if len(fb.attempts) > 1:
             first = fb.attempts[0][1]
             self.get_logger().warn(f"planned with inflation {fb.inflation_m:g} m (preferred {self._radii[0]:g} m "

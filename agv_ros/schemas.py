@@ -270,7 +270,8 @@ def _formation_config(v: dict[str, Any]) -> FormationConfig:
                   "margin")
     extras = _core(lambda: LeaderExtras(feedback_gain_per_m=v["formation_feedback"],
                                         feedback_deadband_m=v["feedback_deadband"],
-                                        rotate_min_angle_rad=v["rotate_min_angle"]),
+                                        rotate_min_angle_rad=v["rotate_min_angle"],
+                                        replan_on_stall=v["replan_on_stall"]),
                    {"feedback_gain_per_m": "formation_feedback", "feedback_deadband_m": "feedback_deadband",
                     "rotate_min_angle_rad": "rotate_min_angle"}, "formation_feedback")
     safety = _core(lambda: SafetySettings(enabled=v["safety"], radius_m=v["radius"], margin_m=v["safety_margin"],
@@ -399,6 +400,9 @@ FORMATION = Schema("formation", [
     Param("safety_range", "double", core_default(_SF, "range_m"), "scan returns and neighbours farther than this "
           "from the centre are ignored by the safety layer", "m", min=0.0, min_open=True, fleet="control",
           feeds="SafetySettings.range_m"),
+    Param("replan_on_stall", "bool", core_default(_X, "replan_on_stall"), "leader: on a stall, publish the scan "
+          "returns in its way on /<agv>/blocked so that the planner re-plans round them", fleet="control",
+          feeds="LeaderExtras.replan_on_stall"),
     Param("stall_time", "double", core_default(_SF, "stall_s"), "sim seconds the safety layer may hold a "
           "command that asks to move before the AGV reports a stall and resolves it", "s", min=0.0,
           min_open=True, fleet="control", feeds="SafetySettings.stall_s"),

@@ -96,12 +96,16 @@ class LeaderExtras:
         more than this (default 0.6 rad; ``pi`` or more = never).
     rotate_gain_per_s : float, optional
         Yaw-rate gain of the turn in place (default 1.5 1/s).
+    replan_on_stall : bool, optional
+        When the leader's safety layer reports a stall, ask for a new path
+        round what its scan sees (:attr:`Answer.blocked`; default True).
     """
 
     feedback_gain_per_m: float = 2.0
     feedback_deadband_m: float = 0.1
     rotate_min_angle_rad: float = 0.6
     rotate_gain_per_s: float = 1.5
+    replan_on_stall: bool = True
 
     def __post_init__(self) -> None:
         for name in ("feedback_gain_per_m", "feedback_deadband_m", "rotate_min_angle_rad"):
@@ -220,6 +224,10 @@ class Answer:
         What the safety layer did (None: it did not run).
     nominal : ndarray (2,) or None
         The formation law's command before the safety layer.
+    blocked : ndarray (M, 2) or None
+        Set when the leader's way is blocked (a stall with
+        ``replan_on_stall``): the scan returns it does not know, in the map
+        frame, for a new path that keeps clear of them.
     """
 
     cmd: np.ndarray
@@ -227,6 +235,7 @@ class Answer:
     arrived_now: bool = False
     safety: SafetyReport | None = None
     nominal: np.ndarray | None = None
+    blocked: np.ndarray | None = None
 
 
 class FormationController:
@@ -356,7 +365,11 @@ class FormationController:
             pts = scan_points(pose, scan.ranges, scan.angle_min, scan.angle_increment, scan.range_min,
                               min(scan.range_max, s.safety.range_m))
         rep = self.safety.filter(law.cmd, pose, vel, t, pts, self.nb_odom[self._fresh(t)])
-        return Answer(rep.cmd, law.hold_reason, law.arrived_now, rep, law.cmd)
+        blocked = None
+        if rep.stall_started and s.role == "leader" and s.extras.replan_on_stall and not self.arrived:
+            blocked = rep.obstacle_points
+            self.safety.reset()  # watch again: a stall_s later without a way round, ask again
+        return Answer(rep.cmd, law.hold_reason, law.arrived_now, rep, law.cmd, blocked)
 
     def _leader(self, pose: np.ndarray, vel: np.ndarray, t: float) -> Answer:
         s = self.settings

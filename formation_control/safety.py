@@ -192,6 +192,9 @@ class SafetyReport:
         The obstacle points of the barrier rows (map frame).
     active_points : ndarray (A, 2)
         Those of the active rows.
+    obstacle_points : ndarray (S, 2)
+        The selected scan returns that lie on no heard neighbour's disc:
+        what the AGV sees but does not know (a parked AGV, a pallet, a shelf).
     """
 
     cmd: np.ndarray
@@ -205,6 +208,7 @@ class SafetyReport:
     stall_started: bool = False
     points: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     active_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
+    obstacle_points: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
 
     @property
     def modified(self) -> bool:
@@ -433,6 +437,7 @@ class SafetyFilter:
         c = pose[:2]
         pts = np.zeros((0, 2)) if points is None else select_points(c, points, s.range_m, s.sectors)
         pvel = np.zeros_like(pts)
+        unknown = pts
         if neighbours is not None:
             nb = np.asarray(neighbours, dtype=float).reshape(-1, 5)
             nb = nb[np.all(np.isfinite(nb), axis=1)]
@@ -441,8 +446,9 @@ class SafetyFilter:
                 if pts.size:  # scan points on a heard neighbour's disc move with it
                     dd = np.hypot(*(pts[:, None, :] - nb[None, :, :2]).transpose(2, 0, 1))
                     k = np.argmin(dd, axis=1)
-                    on = dd[np.arange(pts.shape[0]), k] <= s.neighbour_radius_m + 0.1
-                    pvel[on] = uj[k[on]]
+                    heard = dd[np.arange(pts.shape[0]), k] <= s.neighbour_radius_m + 0.1
+                    pvel[heard] = uj[k[heard]]
+                    unknown = pts[~heard]
                 d = c - nb[:, :2]
                 dist = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
                 near = dist - s.neighbour_radius_m <= s.range_m
@@ -467,7 +473,8 @@ class SafetyFilter:
         self._stalled = stalled
         self.stalls += started
         self.last = SafetyReport(u, u0.copy(), int(a.shape[0]), int(on.sum()), slowdown,
-                                 float(gap.min()) if gap.size else math.inf, relaxed, stalled, started, pts, pts[on])
+                                 float(gap.min()) if gap.size else math.inf, relaxed, stalled, started, pts,
+                                 pts[on], unknown)
         self.modified_steps += self.last.modified
         return self.last
 

@@ -452,6 +452,7 @@ def plan_with_fallback(
     seed: int | None = 0,
     smooth: bool = False,
     exact_ends: bool = True,
+    obstacles: ArrayLike | None = None,
 ) -> FallbackPlan:
     """:func:`plan` at each inflation radius in turn until one succeeds.
 
@@ -476,6 +477,11 @@ def plan_with_fallback(
         ``inflate(radius) -> GridMap``, e.g. a cache of inflated grids;
         default :func:`agv_common.clearance.planning_grid` (a free cell's centre at least
         the radius from the obstacles and the map's edge).
+    obstacles : array_like (M, 2), optional
+        World points the map does not show (a stalled leader's scan
+        returns); every try keeps the radius from them too
+        (:func:`~agv_common.clearance.planning_grid`; ``inflate`` is not
+        used then, its grids do not know the points).
 
     Returns
     -------
@@ -492,7 +498,11 @@ def plan_with_fallback(
     rs = [float(r) for r in np.asarray(radii, dtype=float).reshape(-1)]
     if not rs:
         raise ValueError("radii must name at least one inflation radius")
-    grow = inflate if inflate is not None else (lambda r: planning_grid(raw_grid, r))
+    extra = None if obstacles is None else np.asarray(obstacles, dtype=float).reshape(-1, 2)
+    if extra is not None and extra.size:
+        grow = lambda r: planning_grid(raw_grid, r, extra)  # noqa: E731 - one line, used below
+    else:
+        grow = inflate if inflate is not None else (lambda r: planning_grid(raw_grid, r))
     attempts: list[tuple[float, PlanResult]] = []
     prev_grid: GridMap | None = None
     res: PlanResult | None = None

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from agv_common.clearance import clearance
+from agv_common.clearance import clearance, planning_grid
 from agv_common.errors import MapError
 from agv_common.grid import GridMap
 
@@ -148,3 +148,18 @@ def test_bad_points_raise_map_error(bad):
 def test_bad_grid_raises_map_error():
     with pytest.raises(MapError):
         clearance(np.zeros((2, 2), bool), [[0.5, 0.5]])
+
+
+def test_planning_grid_keeps_clear_of_obstacle_points():
+    g = GridMap.from_rows([".....", ".....", "....."])
+    # radius 0: only the cell holding the point is blocked
+    np.testing.assert_array_equal(planning_grid(g, 0.0, [[2.5, 1.5]]).occupied,
+                                  [[0, 0, 0, 0, 0], [0, 0, 1, 0, 0], [0, 0, 0, 0, 0]])
+    # 0.9 m: the edge blocks rows 0 and 2 (0.5 m), the point its own cell only (neighbours 1 m away)
+    np.testing.assert_array_equal(planning_grid(g, 0.9, [[2.5, 1.5]]).occupied,
+                                  [[1, 1, 1, 1, 1], [1, 0, 1, 0, 1], [1, 1, 1, 1, 1]])
+    # 1.1 m: the neighbours go too; a point off the map changes nothing
+    assert planning_grid(g, 1.1, [[2.5, 1.5]]).occupied.all()
+    np.testing.assert_array_equal(planning_grid(g, 0.4, [[-3.0, 1.0]]).occupied, planning_grid(g, 0.4).occupied)
+    with pytest.raises(MapError):
+        planning_grid(g, 0.4, [[np.nan, 1.0]])

@@ -26,7 +26,10 @@ def _fleet(path: pathlib.Path, **control):
 @pytest.fixture(scope="module")
 def parked_runs():
     path = HERE / "scenarios" / "parked_aisle.yaml"
-    return {on: run_offline(_fleet(path, safety=on), t_max_s=60.0) for on in (True, False)}
+    runs = {on: run_offline(_fleet(path, safety=on), t_max_s=60.0) for on in (True, False)}
+    runs["no replan"] = run_offline(_fleet(path, replan_on_stall=False), t_max_s=60.0)
+    runs["full"] = run_offline(_fleet(path))  # to the goal (600 s limit)
+    return runs
 
 
 def test_parked_agv_is_in_the_sim_not_in_the_plan(parked_runs):
@@ -45,17 +48,26 @@ def test_without_the_layer_the_leader_hits_the_parked_agv(parked_runs):
 
 
 def test_with_the_layer_nobody_touches_it_and_the_stall_is_reported(parked_runs):
-    run = parked_runs[True]
+    run = parked_runs["no replan"]  # the layer alone: it stops the leader in front of the parked AGV
     assert run.collisions == []
     gap = np.hypot(*(run.pose[:, :, :2] - run.parked[0]).transpose(2, 0, 1)).min() - 2 * run.radius_m
     assert gap >= 0.1 - 0.02  # the margin, to 2 cm (scan noise 1 cm)
     assert run.stalls[0] >= 1 and run.safety_steps[0] > 0
+    assert not run.reached and run.replans == []
 
 
-@pytest.mark.xfail(strict=True, reason="issue 11 item 4 is open: a stall is detected and reported, "
-                   "not yet resolved (no re-plan around the scanned obstacle)")
-def test_the_formation_gets_past_the_parked_agv(parked_runs):
-    assert parked_runs[True].reached
+def test_the_stalled_leader_replans_round_the_parked_agv_and_arrives(parked_runs):
+    run = parked_runs["full"]
+    assert run.reached and run.collisions == []
+    assert len(run.replans) >= 1 and run.replans[0].ok
+    # the new path no longer runs through the parked AGV (the first one passed within 0.3 m of its centre)
+    path = run.replans[0].path
+    a, b = path[:-1], path[1:]
+    p = run.parked[0]
+    u = np.clip(np.sum((p - a) * (b - a), axis=1) / np.maximum(np.sum((b - a) ** 2, axis=1), 1e-12), 0.0, 1.0)
+    assert np.hypot(*(a + u[:, None] * (b - a) - p).T).min() > 0.6
+    gap = np.hypot(*(run.pose[:, :, :2] - p).transpose(2, 0, 1)).min() - 2 * run.radius_m
+    assert gap >= 0.1 - 0.02
 
 
 @pytest.fixture(scope="module")

@@ -248,3 +248,34 @@ def test_bad_map_refuses_start(node_processes, tmp_path, case):
     out = proc.output()
     assert "bad map" in out and expect in out, out
     assert "Traceback" not in out, out
+
+
+def test_blocked_leader_gets_a_path_round_the_scanned_points(ros_node, node_processes, test_map):
+    from geometry_msgs.msg import PoseArray
+
+    from agv_ros.conversions import points_to_pose_array
+
+    node, ex = ros_node
+    diags = Recorder(node, DiagnosticArray, "/diagnostics", STATUS)
+    paths = Recorder(node, Path, "/leader_path", LATCHED)
+    odom_pub = node.create_publisher(Odometry, "/agv1/odom", STATE)
+    blocked_pub = node.create_publisher(PoseArray, "/agv1/blocked", 10)
+    node.create_timer(0.1, lambda: odom_pub.publish(
+        odometry_msg(START[0], START[1], 0.0, 0.0, 0.0, sec_to_time(0.0), "agv1/base_link")))
+    proc = node_processes(MODULE, *_planner_args(test_map))
+    assert spin_until(ex, lambda: paths.msgs and blocked_pub.get_subscription_count() > 0, 20.0), proc.describe()
+    first = path_to_array(paths.msgs[0])
+    mid = first[0] + 0.5 * (first[1] - first[0])  # on the first leg, in the open lower half
+    blocked_pub.publish(points_to_pose_array([mid], sec_to_time(0.0)))
+    assert spin_until(ex, lambda: len(paths.msgs) >= 2, 10.0), proc.describe()
+    grid = planning_grid(load_map(test_map).grid(), INFLATION, [mid])
+    assert not grid.is_free(*grid.world_to_cell(*mid))
+    pts = _assert_path_valid(paths.msgs[1], grid, START, GOAL)
+    assert not np.allclose(pts[:2], first[:2])
+    def ok():
+        return [_values(s) for a in diags.msgs for s in a.status
+                if s.name.startswith("/planner") and s.level == DiagnosticStatus.OK]
+
+    assert spin_until(ex, lambda: len(ok()) >= 2, 10.0), proc.describe()
+    assert ok()[-1]["source"] == "blocked" and ok()[-1]["blocked_points"] == "1", ok()[-1]
+    assert "Traceback" not in proc.output()

@@ -226,8 +226,8 @@ class Answer:
         The formation law's command before the safety layer.
     blocked : ndarray (M, 2) or None
         Set when the leader's way is blocked (a stall with
-        ``replan_on_stall``): the scan returns it does not know, in the map
-        frame, for a new path that keeps clear of them.
+        ``replan_on_stall``, at most once per path): the scan returns it does
+        not know, in the map frame, for a new path that keeps clear of them.
     """
 
     cmd: np.ndarray
@@ -315,6 +315,7 @@ class FormationController:
         self._rotate_omega = min(s.limits.max_omega_radps,
                                  0.5 * s.limits.max_speed_mps / r_far if r_far > 0 else math.inf)
         self.safety = SafetyFilter(s.safety, s.limits, s.dt_s)
+        self._asked = False  # the leader asked for a way round (this path)
 
     # ------------------------------------------------------------ inputs
     def set_path(self, points: np.ndarray, start_yaw: float | None = None, end_yaw: float | None = None) -> None:
@@ -331,6 +332,7 @@ class FormationController:
         self._s_leader = None
         self._rotation_checked = False
         self._turned = False
+        self._asked = False
         self.safety.reset()
 
     def neighbour_odometry(self, j: int, pose: np.ndarray, vel: np.ndarray, t: float) -> None:
@@ -366,9 +368,10 @@ class FormationController:
                               min(scan.range_max, s.safety.range_m))
         rep = self.safety.filter(law.cmd, pose, vel, t, pts, self.nb_odom[self._fresh(t)])
         blocked = None
-        if rep.stall_started and s.role == "leader" and s.extras.replan_on_stall and not self.arrived:
+        if rep.stall_started and s.role == "leader" and s.extras.replan_on_stall and not self._asked \
+                and not self.arrived:
             blocked = rep.obstacle_points
-            self.safety.reset()  # watch again: a stall_s later without a way round, ask again
+            self._asked = True  # once per path: the planner answers with a new path (or reports why not)
         return Answer(rep.cmd, law.hold_reason, law.arrived_now, rep, law.cmd, blocked)
 
     def _leader(self, pose: np.ndarray, vel: np.ndarray, t: float) -> Answer:

@@ -278,7 +278,8 @@ def _plots(out: pathlib.Path, grid, mon: _Monitor, times: np.ndarray, traj: np.n
     ax.plot(*mon.goal, "k*", ms=12, label="goal")
     radius = float(mon.fleet.sim.get("radius", 0.3))
     for k, (x, y) in enumerate(mon.parked):
-        ax.add_patch(plt.Circle((x, y), radius, color="0.3", label="parked AGV" if k == 0 else None))
+        ax.add_patch(plt.Circle((x, y), radius, facecolor="gold", edgecolor="k", lw=1.0, zorder=5,
+                                label="parked AGV (not in the map)" if k == 0 else None))
     if mon.safety_points:
         sp = np.array(mon.safety_points)
         ax.plot(sp[:, 0], sp[:, 1], "x", color="crimson", ms=4, mew=1.0,

@@ -4,7 +4,7 @@ Subcommands::
 
     agv-fleet plan   --map FILE --start X,Y --goal X,Y [--planner P] [--seed N]
                      [--ants M] [--iterations N] [--smooth] [--inflate R] [--json]
-    agv-fleet bench  {table3,formation,sim,planners,fleet} [ARGS]
+    agv-fleet bench  {table3,formation,sim,planners,fleet,ablation,scenarios,safety} [ARGS]
     agv-fleet up     FLEET.yaml [ARGS]
     agv-fleet demo   [ARGS]
     agv-fleet topic  {list,echo} [ARGS]
@@ -31,6 +31,7 @@ _BENCHES = {
     "fleet": ("agv_fleet.bench_fleet", "control-loop latency and fleet scale over ROS 2"),
     "ablation": ("agv_fleet.bench_ablation", "fleet files offline with each control addition switched on in turn"),
     "scenarios": ("agv_fleet.bench_scenarios", "random fleets on shipped maps: reached, collisions, errors"),
+    "safety": ("agv_fleet.bench_safety", "collision-avoidance scenarios (formations meeting, parked AGV) on/off"),
 }
 
 

@@ -42,20 +42,25 @@ DEFAULT_FLEET = pathlib.Path(__file__).resolve().parent / "fleets" / "warehouse.
 
 #: What each key of summary.json means.
 SUMMARY_KEYS = {
-    "goal_reached": "formation_control.arrival.formation_arrived: leader at its goal and every follower at its slot "
-                    "(within xy_goal_tolerance), all stopped",
-    "collisions": "collisions reported by the simulator on /diagnostics",
-    "planner": "planner name reported by the planner node",
-    "path_length_m": "length of the published /leader_path",
-    "planning_time_s": "planner's own time for the plan (from its /diagnostics)",
+    "goal_reached": "formation_control.arrival.formation_arrived held for every formation: each leader at its goal "
+                    "and every follower at its slot (within xy_goal_tolerance), all stopped",
+    "collisions": "collisions reported by the simulator on /diagnostics (one report per AGV that hit something)",
+    "formations": "per formation, by leader: agvs, goal_reached, arrived_s, collisions (reports naming its AGVs), "
+                  "planner, path_topic, path_length_m, planning_time_s, path_received_sim_s, "
+                  "time_to_goal_after_path_s, formation_rms_error_m, formation_max_error_m",
+    "planner": "planner name reported by the (first formation's) planner node",
+    "path_length_m": "length of the published leader path (with several formations, the sum of theirs)",
+    "planning_time_s": "planner's own time for the plan, from its /diagnostics (several formations: the longest)",
     "formation_rms_error_m": "RMS over followers and steps of |x_i - D_i| (see error_definition)",
     "formation_max_error_m": "max over followers and steps of the same error",
     "formation_rms_error_after_10s_m": "the same RMS, steps after t = 10 s (start transient excluded)",
     "formation_final_error_m": "each follower's error at the last step",
     "formation_oscillation_m": "the error's part above 0.3 Hz, as a peak-to-peak amplitude (formation_control.metrics)",
     "sim_time_s": "sim time at the end",
-    "path_received_sim_s": "sim time when the path reached the monitor (the leader holds until then)",
-    "time_to_goal_after_path_s": "the leader's arrival time minus path_received_sim_s",
+    "path_received_sim_s": "sim time when the path reached the monitor (the leader holds until then; several "
+                           "formations: the latest)",
+    "time_to_goal_after_path_s": "the leader's arrival time minus path_received_sim_s (several formations: the "
+                                 "longest)",
     "wall_time_s": "wall time of the whole demo, process start-up included",
     "wall_run_s": "wall time from the first odometry to the end",
     "steps": "simulator steps observed (leader odometry messages)",
@@ -94,6 +99,36 @@ def _parser() -> argparse.ArgumentParser:
     return p
 
 
+class _View:
+    """What the monitor knows of one formation: its path, reference and planner report."""
+
+    def __init__(self, form, names: list[str]) -> None:
+        self.fleet = form
+        self.leader_name = form.leader.name
+        self.members = np.array([names.index(n) for n in form.names], dtype=int)
+        self.leader = names.index(self.leader_name)  # index among every AGV
+        self.li = int(np.flatnonzero(self.members == self.leader)[0])  # within members
+        self.goal = np.array(form.leader.goal[:2], dtype=float)
+        self.topic = form.path_topic
+        self.frame = self.shape = None
+        self.mode = "path"
+        self.path = None
+        self.path_t = None  # sim time of the last complete step when the path arrived
+        self.planner = None
+        self.path_length = None
+        self.planning_time = None
+        self.arrived_t = None  # first sim time formation_arrived held
+
+    def desired(self, row: np.ndarray) -> np.ndarray:
+        """Its AGVs' slot positions (k, 2) for its leader's pose in ``row``
+        (the leader's own position before a path)."""
+        from formation_control.arrival import desired_positions
+
+        if self.frame is None:
+            return np.repeat(row[self.leader:self.leader + 1, :2], len(self.members), axis=0)
+        return desired_positions(self.frame, self.shape, row[self.leader, :3], self.mode)
+
+
 class _Monitor:
     """Subscriptions and recorded data of the demo's monitor node."""
 
@@ -110,22 +145,16 @@ class _Monitor:
 
         self.node = node
         self.fleet = fleet
-        self.frame = self.shape = None
-        self.mode = "path"
         self.names = fleet.names
         self.n = len(self.names)
-        self.leader = self.names.index(fleet.leader.name)
-        self.slots = np.array([a.slot for a in fleet.agvs], dtype=float)
-        self.goal = np.array(fleet.leader.goal[:2], dtype=float)
+        self.views = [_View(f, self.names) for f in fleet.formations]
+        self.view_of = {n: v for v in self.views for n in v.fleet.names}
+        self.leaders = [v.leader for v in self.views]
         self.tol = float(fleet.control.get("xy_goal_tolerance", 0.25))
         self._partial: dict[int, np.ndarray] = {}
         self.t_rows: list[float] = []
         self.rows: list[np.ndarray] = []  # (n, 5) per complete step
-        self.path = None
-        self.path_t = None  # sim time of the last complete step when the path arrived
-        self.planner = None
-        self.path_length = None
-        self.planning_time = None
+        self.desired_rows: list[np.ndarray] = []  # (n, 2) per complete step, for the path of that step
         self.collisions: list[dict] = []
         self.arrival = {n: None for n in self.names}
         self.first_wall = None
@@ -135,7 +164,8 @@ class _Monitor:
         for i, name in enumerate(self.names):
             node.create_subscription(Odometry, f"/{name}/odom", self._odom_cb(i), deep)
             node.create_subscription(MarkerArray, f"/{name}/safety_markers", self._on_safety, 10)
-        node.create_subscription(Path, "/leader_path", self._on_path, LATCHED)
+        for v in self.views:
+            node.create_subscription(Path, v.topic, self._path_cb(v), LATCHED)
         node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, STATUS)
 
     def _odom_cb(self, i: int):
@@ -165,18 +195,21 @@ class _Monitor:
 
         return cb
 
-    def _on_path(self, msg) -> None:
+    def _path_cb(self, view: _View):
         from agv_fleet.offline import reference_frame
         from agv_ros.conversions import MessageError, path_start_yaw, path_to_array
 
-        try:
-            self.path = path_to_array(msg)
-            start_yaw = path_start_yaw(msg)
-        except MessageError:
-            return
-        self.frame, self.shape, self.mode = reference_frame(self.fleet, self.path, start_yaw)
-        if self.path_t is None:
-            self.path_t = self.t_rows[-1] if self.t_rows else 0.0
+        def cb(msg) -> None:
+            try:
+                view.path = path_to_array(msg)
+                start_yaw = path_start_yaw(msg)
+            except MessageError:
+                return
+            view.frame, view.shape, view.mode = reference_frame(view.fleet, view.path, start_yaw)
+            if view.path_t is None:
+                view.path_t = self.t_rows[-1] if self.t_rows else 0.0
+
+        return cb
 
     def _on_safety(self, msg) -> None:
         for m in msg.markers:
@@ -191,51 +224,57 @@ class _Monitor:
             if st.name == "agv_sim: collision":
                 self.collisions.append({"message": st.message, **vals})
             elif st.name.endswith(": global path") and st.level in (0, b"\x00"):
-                self.planner = vals.get("planner")
-                self.path_length = float(vals["length_m"]) if "length_m" in vals else None
-                self.planning_time = float(vals["time_s"]) if "time_s" in vals else None
+                node = st.name[: -len(": global path")]  # /planner or /<leader>/planner
+                view = next((v for v in self.views
+                             if node == (f"/{v.fleet.namespace}/planner" if v.fleet.namespace else "/planner")),
+                            self.views[0])
+                view.planner = vals.get("planner")
+                view.path_length = float(vals["length_m"]) if "length_m" in vals else None
+                view.planning_time = float(vals["time_s"]) if "time_s" in vals else None
 
     def desired(self, row: np.ndarray) -> np.ndarray:
-        """Every AGV's slot position (n, 2) for the leader's pose in ``row``, as
-        the followers aim at it (the leader's own position before a path)."""
-        from formation_control.arrival import desired_positions
-
-        if self.frame is None:
-            return np.repeat(row[self.leader:self.leader + 1, :2], self.n, axis=0)
-        return desired_positions(self.frame, self.shape, row[self.leader, :3], self.mode)
+        """Every AGV's slot position (n, 2) for its leader's pose in ``row``."""
+        d = np.zeros((self.n, 2))
+        for v in self.views:
+            d[v.members] = v.desired(row)
+        return d
 
     def errors(self, row: np.ndarray) -> np.ndarray:
         from formation_control.arrival import slot_errors
 
         e = slot_errors(row[:, :2], self.desired(row))
-        e[self.leader] = 0.0
+        e[self.leaders] = 0.0
         return e
 
     def _check_arrival(self, t: float) -> None:
-        from formation_control.arrival import leader_arrived
+        from formation_control.arrival import formation_arrived, leader_arrived, slot_errors
 
         row = self.rows[-1]
-        err = self.errors(row)
-        lead = self.names[self.leader]
-        if self.arrival[lead] is None and leader_arrived(row[self.leader, :2], self.goal, self.tol):
-            self.arrival[lead] = t
-        if self.arrival[lead] is not None:
-            for i, name in enumerate(self.names):
-                if i != self.leader and self.arrival[name] is None and err[i] <= self.tol:
-                    self.arrival[name] = t
+        desired = self.desired(row)
+        self.desired_rows.append(desired)
+        err = slot_errors(row[:, :2], desired)
+        err[self.leaders] = 0.0
+        for v in self.views:
+            if self.arrival[v.leader_name] is None and leader_arrived(row[v.leader, :2], v.goal, self.tol):
+                self.arrival[v.leader_name] = t
+            if self.arrival[v.leader_name] is not None:
+                for i in v.members:
+                    if i != v.leader and self.arrival[self.names[i]] is None and err[i] <= self.tol:
+                        self.arrival[self.names[i]] = t
+            m = v.members
+            if v.arrived_t is None and formation_arrived(row[m, :2], row[m, 3:], desired[m], v.li, v.goal,
+                                                         self.tol):
+                v.arrived_t = t
 
     def status(self) -> tuple[float, float, float, bool]:
-        """(sim time, leader distance to goal, max follower error, arrived)."""
-        from formation_control.arrival import formation_arrived
-
+        """(sim time, largest leader distance to its goal, max follower error,
+        every formation has arrived)."""
         if not self.rows:
             return 0.0, math.nan, math.nan, False
         row = self.rows[-1]
-        desired = self.desired(row)
         err = self.errors(row)
-        dist = float(np.hypot(*(row[self.leader, :2] - self.goal)))
-        arrived = formation_arrived(row[:, :2], row[:, 3:], desired, self.leader, self.goal, self.tol)
-        return self.t_rows[-1], dist, float(err.max()), arrived
+        dist = max(float(np.hypot(*(row[v.leader, :2] - v.goal))) for v in self.views)
+        return self.t_rows[-1], dist, float(err.max()), all(v.arrived_t is not None for v in self.views)
 
 
 def _clearances(grid, traj: np.ndarray, radius: float, parked: np.ndarray) -> tuple[float, float]:
@@ -263,19 +302,26 @@ def _plots(out: pathlib.Path, grid, mon: _Monitor, times: np.ndarray, traj: np.n
     fig, ax = plt.subplots(figsize=(8, 8))
     ext = grid.extent
     ax.imshow(grid.occupied, origin="lower", extent=ext, cmap="Greys", vmin=0, vmax=1.5, interpolation="nearest")
-    if mon.path is not None:
-        ax.plot(mon.path[:, 0], mon.path[:, 1], "k--", lw=1.2, label="planned path (leader)")
+    several = len(mon.views) > 1
+    for v in mon.views:
+        if v.path is not None:
+            ax.plot(v.path[:, 0], v.path[:, 1], "k--", lw=1.2,
+                    label=f"planned path ({v.leader_name})" if several else "planned path (leader)")
     colours = ["tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:brown"]
     for i, name in enumerate(mon.names):
         c = colours[i % len(colours)]
-        role = "leader" if i == mon.leader else "follower"
+        role = "leader" if i in mon.leaders else "follower"
         ax.plot(traj[:, i, 0], traj[:, i, 1], "-", color=c, lw=1.2, label=f"{name} ({role})")
         ax.plot(traj[0, i, 0], traj[0, i, 1], "o", color=c, ms=5)
         ax.plot(traj[-1, i, 0], traj[-1, i, 1], "s", color=c, ms=5)
     if len(times):
         for k in np.linspace(0, len(times) - 1, 8).astype(int):
-            ax.plot(traj[k, :, 0], traj[k, :, 1], "-", color="0.4", lw=0.6)
-    ax.plot(*mon.goal, "k*", ms=12, label="goal")
+            for v in mon.views:  # each formation's outline
+                ax.plot(traj[k, v.members, 0], traj[k, v.members, 1], "-", color="0.4", lw=0.6)
+    for j, v in enumerate(mon.views):
+        ax.plot(*v.goal, "k*", ms=12, label="goal" if j == 0 else None)
+        if several:
+            ax.annotate(v.leader_name, v.goal, textcoords="offset points", xytext=(6, 6), fontsize=8)
     radius = float(mon.fleet.sim.get("radius", 0.3))
     for k, (x, y) in enumerate(mon.parked):
         ax.add_patch(plt.Circle((x, y), radius, facecolor="gold", edgecolor="k", lw=1.0, zorder=5,
@@ -297,7 +343,7 @@ def _plots(out: pathlib.Path, grid, mon: _Monitor, times: np.ndarray, traj: np.n
 
     fig, ax = plt.subplots(figsize=(8, 3.5))
     for i, name in enumerate(mon.names):
-        if i != mon.leader:
+        if i not in mon.leaders:
             ax.plot(times, err[:, i], label=name)
     ax.axhline(mon.tol, color="k", ls=":", lw=0.8, label="arrival tolerance")
     ax.set_xlabel("sim time (s)")
@@ -391,12 +437,13 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
     try:
         group.start()
         next_print = 0.0
+        lead_label = "leader to goal" if len(mon.views) == 1 else "farthest leader to goal"
         while True:
             ex.spin_once(timeout_sec=0.05)
             t, dist, emax, arrived = mon.status()
             if t >= next_print and mon.rows:
                 next_print = t + progress_s
-                say(f"[demo] t={t:6.1f} s  leader to goal {dist:6.2f} m  max formation error {emax:5.2f} m  "
+                say(f"[demo] t={t:6.1f} s  {lead_label} {dist:6.2f} m  max formation error {emax:5.2f} m  "
                     f"(wall {time.monotonic() - wall0:5.1f} s)")
             if arrived:
                 reason = "arrived"
@@ -422,11 +469,11 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
 
     times = np.array(mon.t_rows)
     rows = np.array(mon.rows).reshape(-1, mon.n, 5)
-    desired = np.array([mon.desired(r) for r in rows]).reshape(-1, mon.n, 2)
+    desired = np.array(mon.desired_rows).reshape(-1, mon.n, 2)  # each step's, for the path of that step
     err = np.hypot(*(rows[:, :, :2] - desired).transpose(2, 0, 1)) if len(rows) else np.zeros((0, mon.n))
-    err[:, mon.leader] = 0.0
-    figures = error_figures(times, rows[:, :, :2], desired, mon.leader)
-    foll = [i for i in range(mon.n) if i != mon.leader]
+    err[:, mon.leaders] = 0.0
+    figures = error_figures(times, rows[:, :, :2], desired, mon.leaders)
+    foll = [i for i in range(mon.n) if i not in mon.leaders]
     ef = err[:, foll]
     late = ef[times > 10.0] if len(times) else ef
     grid = load_map(fleet.map_yaml).grid()
@@ -436,22 +483,54 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
     run_s = wall_end_run - mon.first_wall if mon.first_wall is not None else math.nan
     n_steps = len(times)
 
-    if mon.planner is None:
-        mon.planner, mon.planning_time = _planner_from_log(out / "logs" / "planner.log")
-    if mon.path_length is None and mon.path is not None and len(mon.path) > 1:
-        mon.path_length = float(np.sum(np.hypot(*np.diff(mon.path, axis=0).T)))
+    for v in mon.views:
+        if v.planner is None:
+            log = f"{v.fleet.namespace}_planner.log" if v.fleet.namespace else "planner.log"
+            v.planner, v.planning_time = _planner_from_log(out / "logs" / log)
+        if v.path_length is None and v.path is not None and len(v.path) > 1:
+            v.path_length = float(np.sum(np.hypot(*np.diff(v.path, axis=0).T)))
 
     def r6(v):
         return None if v is None or not np.isfinite(v) else round(float(v), 4)
 
+    def after_path(v: _View):
+        t = mon.arrival.get(v.leader_name)
+        return None if v.path_t is None or t is None else t - v.path_t
+
+    def rms(e):
+        return r6(float(np.sqrt(np.mean(e ** 2)))) if e.size else None
+
+    per = {}
+    for v in mon.views:
+        own = [i for i in v.members.tolist() if i != v.leader]
+        names = set(v.fleet.names)
+        per[v.leader_name] = {
+            "agvs": v.fleet.names,
+            "goal_reached": v.arrived_t is not None,
+            "arrived_s": r6(v.arrived_t),
+            "collisions": sum(1 for c in mon.collisions if c.get("agent") in names),
+            "planner": v.planner,
+            "path_topic": v.topic,
+            "path_length_m": r6(v.path_length),
+            "planning_time_s": r6(v.planning_time),
+            "path_received_sim_s": r6(v.path_t),
+            "time_to_goal_after_path_s": r6(after_path(v)),
+            "formation_rms_error_m": rms(err[:, own]),
+            "formation_max_error_m": r6(float(err[:, own].max())) if err[:, own].size else None,
+        }
+    lengths = [v.path_length for v in mon.views]
+    times_p = [v.planning_time for v in mon.views]
+    received = [v.path_t for v in mon.views]
+    to_goal = [after_path(v) for v in mon.views]
     summary = {
         "goal_reached": reason == "arrived",
         "end_reason": reason,
         "collisions": len(mon.collisions),
         "collision_reports": mon.collisions,
-        "planner": mon.planner,
-        "path_length_m": r6(mon.path_length),
-        "planning_time_s": r6(mon.planning_time),
+        "formations": per,
+        "planner": mon.views[0].planner,
+        "path_length_m": r6(sum(lengths)) if None not in lengths else None,
+        "planning_time_s": r6(max(times_p)) if None not in times_p else None,
         "formation_rms_error_m": r6(float(np.sqrt(np.mean(ef ** 2)))) if ef.size else None,
         "formation_max_error_m": r6(float(ef.max())) if ef.size else None,
         "formation_rms_error_after_10s_m": r6(float(np.sqrt(np.mean(late ** 2)))) if late.size else None,
@@ -460,9 +539,8 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
         "sim_time_s": r6(t_end),
         # lock-step runs faster than real time, so the leader's wait for its
         # path (planning_time_s of wall time) shows as this much sim time
-        "path_received_sim_s": r6(mon.path_t) if mon.path_t is not None else None,
-        "time_to_goal_after_path_s": r6(mon.arrival[fleet.leader.name] - mon.path_t)
-        if mon.path_t is not None and mon.arrival.get(fleet.leader.name) is not None else None,
+        "path_received_sim_s": r6(max(received)) if None not in received else None,
+        "time_to_goal_after_path_s": r6(max(to_goal)) if None not in to_goal else None,
         "wall_time_s": r6(wall_total),
         "wall_run_s": r6(run_s),
         "steps": n_steps,

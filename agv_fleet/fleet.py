@@ -24,21 +24,29 @@ Rules (every violation raises :class:`FleetError` naming the key at fault):
   :data:`SIM_PARAMS` (integers are accepted for doubles and converted, so
   the ``--params-file`` types always match the nodes' declarations).
 * ``agvs``: a non-empty list; each entry has ``name`` (a ROS namespace
-  token: ``[A-Za-z_][A-Za-z0-9_]*``, unique), ``role`` (``leader`` or
-  ``follower``; exactly one leader), ``start`` ``[x, y, yaw]`` (3 finite
-  numbers, metres/radians, on the map and in a free cell), the leader's
-  ``goal`` ``[x, y]`` or ``[x, y, yaw]`` (required, on the map, free), and
-  for a follower ``slot`` ``[x, y]`` (required; its place in the leader's
-  body frame). A leader may give ``slot: [0, 0]`` only. ``role: parked``
+  token: ``[A-Za-z_][A-Za-z0-9_]*``, unique), ``role`` (``leader``,
+  ``follower`` or ``parked``; at least one leader), ``start`` ``[x, y, yaw]``
+  (3 finite numbers, metres/radians, on the map and in a free cell), a
+  leader's ``goal`` ``[x, y]`` or ``[x, y, yaw]`` (required, on the map,
+  free), and for a follower ``slot`` ``[x, y]`` (required; its place in its
+  leader's body frame). A leader may give ``slot: [0, 0]`` only. ``role: parked``
   is an AGV with no node (a parked vehicle, a pallet the map does not
   show): a disc of the simulator's radius at ``start`` that never moves,
   collides and shows in every scan, but is not in the planner's map, in
   the graph, or given a slot or goal.
 * ``graph``: ``{receiver: [senders]}``; robots not listed listen to nobody.
-  Omitted: every follower listens to the leader (a star). The graph must
-  have a spanning tree rooted at the leader and the consensus gain
-  ``control.epsilon`` must be stable on it (checked with
-  :class:`formation_control.graph.CommGraph`).
+  Omitted (one leader only): every follower listens to the leader (a star).
+  **Formations** are the graph's connected parts (edges taken both ways):
+  each must hold exactly one leader, and within each the graph must have a
+  spanning tree rooted at that leader with ``control.epsilon`` stable on it
+  (checked with :class:`formation_control.graph.CommGraph`). Slots are
+  unique within a formation and free round its leader's start.
+* Several formations: each has its own planner node ``/<leader>/planner``
+  publishing ``/<leader>/leader_path`` (:attr:`Fleet.path_topic`); a fleet
+  with one formation keeps ``/planner`` and ``/leader_path``. Formations
+  hear nothing of each other: they avoid each other through their scans.
+  ``sim.hold_until_path`` (a topic or a list of topics) may name only the
+  fleet's path topics.
 
 :func:`node_commands` then writes one ``--params-file`` per node process
 and returns the command lines (:class:`NodeSpec`).
@@ -52,6 +60,7 @@ import re
 import sys
 from collections.abc import Mapping
 from dataclasses import dataclass, field
+from functools import cached_property
 
 import yaml
 
@@ -114,9 +123,9 @@ class AgvSpec:
     start : tuple of float
         Start pose (x, y, yaw) in the map frame, metres and radians.
     slot : tuple of float
-        Place (x, y) in the leader's body frame, metres; (0, 0) for the leader.
+        Place (x, y) in its leader's body frame, metres; (0, 0) for a leader.
     goal : tuple of float or None
-        The leader's goal (x, y) or (x, y, yaw); None for a follower.
+        A leader's goal (x, y) or (x, y, yaw); None for a follower.
     """
 
     name: str
@@ -145,6 +154,12 @@ class Fleet:
         The fleet file the description came from ("" for an in-memory one).
     parked : tuple of AgvSpec
         The ``role: parked`` entries (no node; discs in the simulator only).
+    groups : tuple of tuple of str
+        The AGV names of each formation (file order), formations in their
+        leaders' file order; empty: one formation of every AGV.
+    namespace : str
+        For one formation of a fleet of several (:attr:`formations`), its
+        leader's name, the namespace of its planner; "" otherwise.
     """
 
     map_yaml: str
@@ -155,16 +170,61 @@ class Fleet:
     sim: Mapping[str, object] = field(default_factory=dict)
     source: str = ""
     parked: tuple[AgvSpec, ...] = ()
+    groups: tuple[tuple[str, ...], ...] = ()
+    namespace: str = ""
 
     @property
     def names(self) -> list[str]:
         """AGV names in file order."""
         return [a.name for a in self.agvs]
 
+    @cached_property
+    def formations(self) -> tuple[Fleet, ...]:
+        """One fleet per formation (its AGVs, its graph, no parked discs),
+        in the leaders' file order; ``(self,)`` for a fleet of one formation."""
+        if len(self.groups) <= 1:
+            return (self,)
+        out = []
+        for names in self.groups:
+            members = tuple(a for a in self.agvs if a.name in names)
+            lead = next(a.name for a in members if a.role == "leader")
+            out.append(Fleet(self.map_yaml, members, {n: self.graph.get(n, ()) for n in names}, self.planner,
+                             self.control, self.sim, self.source, (), (tuple(names),), lead))
+        return tuple(out)
+
+    def formation_of(self, name: str) -> Fleet:
+        """The formation (:attr:`formations`) AGV ``name`` belongs to (KeyError if none)."""
+        for f in self.formations:
+            if any(a.name == name for a in f.agvs):
+                return f
+        raise KeyError(name)
+
     @property
     def leader(self) -> AgvSpec:
-        """The leader AGV."""
+        """The leader AGV of a fleet of one formation.
+
+        Raises
+        ------
+        ValueError
+            For a fleet of several formations (use :attr:`formations`).
+        """
+        if len(self.formations) > 1:
+            raise ValueError(f"the fleet has {len(self.formations)} formations (leaders "
+                             f"{', '.join(f.leader.name for f in self.formations)}): use Fleet.formations")
         return next(a for a in self.agvs if a.role == "leader")
+
+    @property
+    def path_topic(self) -> str:
+        """The topic of the leader's path (``/leader_path``, or
+        ``/<leader>/leader_path`` for one formation of several)."""
+        if len(self.formations) > 1:
+            raise ValueError("a fleet of several formations has one path topic per formation: path_topics")
+        return f"/{self.namespace}/leader_path" if self.namespace else "/leader_path"
+
+    @property
+    def path_topics(self) -> list[str]:
+        """Every formation's path topic (:attr:`path_topic`)."""
+        return [f.path_topic for f in self.formations]
 
     @property
     def edges(self) -> list[str]:
@@ -243,6 +303,8 @@ def _section(doc: Mapping, name: str, table: Mapping[str, Param]) -> dict:
     _check_keys(d, tuple(table), f"{name}.")
     out = {}
     for k, v in d.items():
+        if table[k].type == "string[]" and isinstance(v, str):
+            v = [v]  # one topic for a list of topics (sim.hold_until_path)
         try:
             out[k] = table[k].check(v)
         except ParamError as exc:
@@ -326,24 +388,22 @@ def _agv(entry, i: int, grid, seen: dict[str, int]) -> AgvSpec:
     return AgvSpec(name=name, role=role, start=start, slot=slot, goal=goal)
 
 
-def _agvs(raw, grid) -> tuple[list[AgvSpec], dict[str, int], int]:
-    """Every AGV, the index of each name, and the leader's index."""
+def _agvs(raw, grid) -> tuple[list[AgvSpec], dict[str, int]]:
+    """Every AGV and the index of each name."""
     if not isinstance(raw, list) or not raw:
         raise _err("agvs", f"must be a non-empty list of AGVs, got {raw!r}")
     seen: dict[str, int] = {}
     agvs = [_agv(entry, i, grid, seen) for i, entry in enumerate(raw)]
     if all(a.role == "parked" for a in agvs):
         raise _err("agvs", "every AGV is parked: a fleet needs a leader")
-    leaders = [i for i, a in enumerate(agvs) if a.role == "leader"]
-    if len(leaders) != 1:
-        raise _err("agvs", f"exactly one AGV must have role 'leader', found {len(leaders)}"
-                   + (f" (agvs{leaders})" if leaders else ""))
-    return agvs, seen, leaders[0]
+    if not any(a.role == "leader" for a in agvs):
+        raise _err("agvs", "no AGV has role 'leader': every formation needs one")
+    return agvs, seen
 
 
-def _check_starts_and_slots(agvs: list[AgvSpec], radius: float, sim_grid) -> None:
-    """Starts apart and free (parked discs included); slots unique and free
-    round the leader's start pose. ``agvs`` in file order (indices of messages)."""
+def _check_starts(agvs: list[AgvSpec], radius: float, sim_grid) -> None:
+    """Starts apart and free (parked discs included). ``agvs`` in file order
+    (indices of messages)."""
     for i, a in enumerate(agvs):
         for j in range(i):
             b = agvs[j]
@@ -359,30 +419,34 @@ def _check_starts_and_slots(agvs: list[AgvSpec], radius: float, sim_grid) -> Non
         m = re.search(r"AGVs? (\d+)", str(exc))
         i = int(m.group(1)) if m else 0
         raise _err(f"agvs[{i}].start", f"{agvs[i].name}: {exc}") from None
+
+
+def _check_slots(every: list[AgvSpec], group: tuple[str, ...], radius: float, sim_grid) -> None:
+    """One formation's slots: unique, and free round its leader's start pose
+    (walls and parked discs). ``every`` is the file's list (indices of messages)."""
+    idx = [i for i, a in enumerate(every) if a.name in group]
     slots: dict[tuple[float, float], str] = {}
-    for i, a in enumerate(agvs):
-        if a.role == "parked":
-            continue
+    for i in idx:
+        a = every[i]
         if a.slot in slots:
             raise _err(f"agvs[{i}].slot", f"{a.name} has the same slot as {slots[a.slot]}")
         slots[a.slot] = a.name
     # every slot around the leader's start pose must be free: the formation forms there
-    lead = next(a for a in agvs if a.role == "leader")
+    lead = next(every[i] for i in idx if every[i].role == "leader")
     x0, y0, th = lead.start
     c, s = math.cos(th), math.sin(th)
-    driven = [i for i, a in enumerate(agvs) if a.role != "parked"]
-    at = [(x0 + c * agvs[i].slot[0] - s * agvs[i].slot[1], y0 + s * agvs[i].slot[0] + c * agvs[i].slot[1], th)
-          for i in driven]
+    at = [(x0 + c * every[i].slot[0] - s * every[i].slot[1], y0 + s * every[i].slot[0] + c * every[i].slot[1], th)
+          for i in idx]
     try:
         make_state(at, check=collision_map_for(sim_grid, radius), cfg=SimConfig(radius_m=radius))
     except SimParameterError as exc:
         m = re.search(r"AGVs? (\d+)", str(exc))
         k = int(m.group(1)) if m else 0
-        raise _slot_not_free(agvs, driven[k], at[k], "") from None
-    for k, i in enumerate(driven):
-        for p in (a for a in agvs if a.role == "parked"):
+        raise _slot_not_free(every, idx[k], at[k], "") from None
+    for k, i in enumerate(idx):
+        for p in (a for a in every if a.role == "parked"):
             if math.hypot(at[k][0] - p.start[0], at[k][1] - p.start[1]) < 2.0 * radius:
-                raise _slot_not_free(agvs, i, at[k], f" (parked {p.name} stands there)")
+                raise _slot_not_free(every, i, at[k], f" (parked {p.name} stands there)")
 
 
 def _slot_not_free(agvs: list[AgvSpec], i: int, xy, why: str) -> FleetError:
@@ -405,9 +469,15 @@ def _check_inflated(grid, lead: AgvSpec, i_lead: int, inflation: float) -> None:
                        f"{inflation:g} m (AGV radius + margin, or planner.min_inflation_radius)")
 
 
-def _graph(raw, names: list[str], seen: Mapping[str, int], leader: str) -> dict[str, tuple[str, ...]]:
+def _graph(raw, agvs: list[AgvSpec], seen: Mapping[str, int]) -> dict[str, tuple[str, ...]]:
+    """The ``graph`` section: receiver -> senders for every driven AGV."""
+    names = [a.name for a in agvs]
+    leaders = [a.name for a in agvs if a.role == "leader"]
     if raw is None:
-        return {n: (() if n == leader else (leader,)) for n in names}
+        if len(leaders) > 1:
+            raise _err("graph", f"required with several leaders ({', '.join(leaders)}): say whom each "
+                       f"follower listens to; the graph's connected parts are the formations")
+        return {n: (() if n == leaders[0] else (leaders[0],)) for n in names}
     g = _mapping(raw, "graph")
     graph: dict[str, tuple[str, ...]] = {n: () for n in names}
     for recv, senders in g.items():
@@ -426,11 +496,52 @@ def _graph(raw, names: list[str], seen: Mapping[str, int], leader: str) -> dict[
         if len(set(senders)) != len(senders):
             raise _err(key, f"lists a sender twice: {senders!r}")
         graph[recv] = tuple(senders)
-    try:
-        CommGraph(tuple(names), tuple((r, s) for r in names for s in graph[r]), leader)
-    except GraphError as exc:
-        raise _err("graph", str(exc)) from None
     return graph
+
+
+def _formations(agvs: list[AgvSpec], graph: Mapping[str, tuple[str, ...]]) -> tuple[tuple[str, ...], ...]:
+    """The graph's connected parts (edges both ways), each with exactly one
+    leader and a spanning tree rooted at it; in the leaders' file order."""
+    names = [a.name for a in agvs]
+    part = {n: n for n in names}  # union-find over the undirected edges
+
+    def root(n: str) -> str:
+        while part[n] != n:
+            part[n] = part[part[n]]
+            n = part[n]
+        return n
+
+    for r, senders in graph.items():
+        for s in senders:
+            part[root(r)] = root(s)
+    groups: dict[str, list[str]] = {}
+    for n in names:
+        groups.setdefault(root(n), []).append(n)
+    role = {a.name: a.role for a in agvs}
+    out = []
+    for members in groups.values():
+        leads = [n for n in members if role[n] == "leader"]
+        if not leads:
+            raise _err("graph", f"{', '.join(members)} hear no leader and no leader hears them: every "
+                       f"formation (connected part of the graph) needs one leader")
+        if len(leads) > 1:
+            raise _err("graph", f"leaders {' and '.join(leads)} are in one connected part of the graph "
+                       f"({', '.join(members)}): a formation has one leader; remove the edges that join them")
+        try:
+            CommGraph(tuple(members), tuple((r, s) for r in members for s in graph[r]), leads[0])
+        except GraphError as exc:
+            raise _err("graph", str(exc)) from None
+        out.append((names.index(leads[0]), tuple(members)))
+    return tuple(m for _, m in sorted(out))
+
+
+def _check_hold(fleet: Fleet) -> None:
+    """``sim.hold_until_path`` may only name path topics of the fleet."""
+    topics = fleet.path_topics
+    for t in fleet.sim.get("hold_until_path", ()):
+        if t not in topics:
+            raise _err("sim.hold_until_path", f"{t!r} is not a path topic of this fleet; its planners "
+                       f"publish {', '.join(topics)}")
 
 
 #: Where a refusal of a node parameter that the bring-up derives from the
@@ -439,21 +550,23 @@ _DERIVED_KEYS = {"goal": "agvs[{leader}].goal", "edges": "graph", "agents": "agv
                  "start_poses": "agvs", "leader": "agvs", "role": "agvs"}
 
 
-def _check_nodes(fleet: Fleet, leader_index: int) -> None:
+def _check_nodes(fleet: Fleet, index: Mapping[str, int]) -> None:
     """Run every node's own configuration on the parameters the bring-up will
     give it (:func:`planner_parameters`, :func:`formation_parameters`,
-    :func:`sim_parameters`), so that no node refuses a fleet that loaded."""
-    jobs = [("planner", PLANNER, planner_parameters(fleet))]
-    jobs += [("control", FORMATION, {**formation_parameters(fleet, a.name), "agent": a.name}) for a in fleet.agvs]
-    jobs.append(("sim", SIM, sim_parameters(fleet)))
-    for section, schema, params in jobs:
+    :func:`sim_parameters`), so that no node refuses a fleet that loaded.
+    ``index``: each AGV's position in the file (for the key at fault)."""
+    jobs = [("planner", PLANNER, planner_parameters(f), f.leader.name) for f in fleet.formations]
+    jobs += [("control", FORMATION, {**formation_parameters(fleet, a.name), "agent": a.name},
+              fleet.formation_of(a.name).leader.name) for a in fleet.agvs]
+    jobs.append(("sim", SIM, sim_parameters(fleet), fleet.formations[0].leader.name))
+    for section, schema, params, lead in jobs:
         try:
             schema.configure(params)
         except ParamError as exc:
             if exc.param in getattr(fleet, section):
                 key = f"{section}.{exc.param}"
             else:
-                key = _DERIVED_KEYS.get(exc.param, section).format(leader=leader_index)
+                key = _DERIVED_KEYS.get(exc.param, section).format(leader=index[lead])
             raise _err(key, exc.reason) from None
 
 
@@ -462,10 +575,11 @@ def parse_fleet(doc, base_dir=None, source: str = "") -> Fleet:
 
     The checks run in this order: the top-level keys; the map; the
     ``planner``/``control``/``sim`` sections against the nodes' schema rows;
-    every AGV; the starts (apart, free of walls for the simulator's disc) and
-    slots; the leader's start and goal on the planner's inflated grid; the
-    graph; last, every node's own configuration on the parameters the
-    bring-up will pass (so a fleet that loads is one no node refuses).
+    every AGV; the starts (apart, free of walls for the simulator's disc);
+    the graph and its formations; each formation's slots; each leader's
+    start and goal on the planner's inflated grid; ``sim.hold_until_path``;
+    last, every node's own configuration on the parameters the bring-up
+    will pass (so a fleet that loads is one no node refuses).
 
     Parameters
     ----------
@@ -489,20 +603,27 @@ def parse_fleet(doc, base_dir=None, source: str = "") -> Fleet:
     control = _section(doc, "control", CONTROL_PARAMS)
     sim = _section(doc, "sim", SIM_PARAMS)
     grid = loaded.grid(allow_unknown=bool(planner.get("allow_unknown", PLANNER["allow_unknown"].default)))
-    every, seen, i_lead = _agvs(doc["agvs"], grid)
-    _check_starts_and_slots(every, float(sim.get("radius", SIM["radius"].default)), loaded.grid())
+    every, seen = _agvs(doc["agvs"], grid)
+    radius = float(sim.get("radius", SIM["radius"].default))
+    sim_grid = loaded.grid()
+    _check_starts(every, radius, sim_grid)
     agvs = [a for a in every if a.role != "parked"]
     parked = tuple(a for a in every if a.role == "parked")
     for a in parked:
         if doc.get("graph") and a.name in _mapping(doc["graph"], "graph"):
             raise _err(f"graph.{a.name}", f"{a.name} is parked: it has no node to listen")
-    names = [a.name for a in agvs]
-    driven_seen = {n: i for n, i in seen.items() if n in names}
-    graph = _graph(doc.get("graph"), names, driven_seen, every[i_lead].name)
+    driven_seen = {n: i for n, i in seen.items() if any(a.name == n for a in agvs)}
+    graph = _graph(doc.get("graph"), agvs, driven_seen)
+    groups = _formations(agvs, graph)
+    for g in groups:
+        _check_slots(every, g, radius, sim_grid)
     fleet = Fleet(map_yaml=str(map_path), agvs=tuple(agvs), graph=graph, planner=planner,
-                  control=control, sim=sim, source=source, parked=parked)
-    _check_inflated(grid, agvs[i_lead], i_lead, min(clearances(fleet)))
-    _check_nodes(fleet, i_lead)
+                  control=control, sim=sim, source=source, parked=parked,
+                  groups=groups if len(groups) > 1 else ())
+    for f in fleet.formations:
+        _check_inflated(grid, f.leader, seen[f.leader.name], min(clearances(f)))
+    _check_hold(fleet)
+    _check_nodes(fleet, seen)
     return fleet
 
 
@@ -544,6 +665,8 @@ def clearances(fleet: Fleet) -> tuple[float, float]:
       the planner had to use less than the footprint the formation contracts
       (:mod:`formation_control.pathframe`).
     """
+    if len(fleet.formations) > 1:
+        raise ValueError("clearances are per formation: pass one of Fleet.formations")
     radius = float(fleet.sim.get("radius", SIM["radius"].default))
     margin = float(fleet.control.get("margin", FORMATION["margin"].default))
     preferred = footprint_radius([a.slot for a in fleet.agvs], radius, margin)
@@ -553,8 +676,9 @@ def clearances(fleet: Fleet) -> tuple[float, float]:
 
 
 def planner_parameters(fleet: Fleet) -> dict[str, object]:
-    """Parameters of the planner node (``/planner``); the inflations from
-    :func:`clearances` unless the fleet file sets them."""
+    """Parameters of the planner node of a formation (``/planner``, or
+    ``/<leader>/planner`` for one of :attr:`Fleet.formations` of several);
+    the inflations from :func:`clearances` unless the fleet file sets them."""
     lead = fleet.leader
     inflation, fallback = clearances(fleet)
     params: dict[str, object] = {"map_yaml": fleet.map_yaml, "leader": lead.name,
@@ -567,18 +691,20 @@ def planner_parameters(fleet: Fleet) -> dict[str, object]:
 
 
 def formation_parameters(fleet: Fleet, name: str) -> dict[str, object]:
-    """Parameters of AGV ``name``'s formation node (``/<name>/formation``)."""
+    """Parameters of AGV ``name``'s formation node (``/<name>/formation``):
+    the AGVs, graph, slots, leader and path topic of its formation only."""
     agv = fleet.agv(name)
+    form = fleet.formation_of(name)
     slots: list[float] = []
-    for a in fleet.agvs:
+    for a in form.agvs:
         slots += [float(a.slot[0]), float(a.slot[1])]
     params: dict[str, object] = {
         "role": agv.role,
-        "agents": fleet.names,
-        "edges": fleet.edges,
+        "agents": form.names,
+        "edges": form.edges,
         "slots": slots,
-        "leader": fleet.leader.name,
-        "path_topic": "/leader_path",
+        "leader": form.leader.name,
+        "path_topic": form.path_topic,
         "map_yaml": fleet.map_yaml,
         "radius": float(fleet.sim.get("radius", SIM["radius"].default)),
     }
@@ -631,7 +757,9 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
     Returns
     -------
     list of NodeSpec
-        The simulator first, then the planner, then one formation node per AGV.
+        The simulator first, then the planner of each formation (label
+        ``planner``, or ``<leader>/planner`` with several formations), then
+        one formation node per AGV.
     """
     wd = pathlib.Path(workdir)
     wd.mkdir(parents=True, exist_ok=True)
@@ -639,16 +767,19 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
     base = child_env(env)
     sim_time = "true" if use_sim_time else "false"
 
-    jobs = [("agv_sim", "agv_ros.sim_node", "agv_sim", "/", sim_parameters(fleet)),
-            ("planner", "agv_ros.planner_node", "planner", "/", planner_parameters(fleet))]
+    jobs = [("agv_sim", "agv_ros.sim_node", "agv_sim", "/", sim_parameters(fleet), [])]
+    for f in fleet.formations:  # a namespaced planner still publishes the one /map
+        ns = f"/{f.namespace}" if f.namespace else "/"
+        jobs.append((f"{f.namespace}/planner" if f.namespace else "planner", "agv_ros.planner_node", "planner", ns,
+                     planner_parameters(f), ["-r", "map:=/map"] if f.namespace else []))
     jobs += [(f"{a.name}/formation", "agv_ros.formation_node", "formation", f"/{a.name}",
-              formation_parameters(fleet, a.name)) for a in fleet.agvs]
+              formation_parameters(fleet, a.name), []) for a in fleet.agvs]
     specs = []
-    for label, module, node, ns, params in jobs:
+    for label, module, node, ns, params, remaps in jobs:
         full = f"{ns.rstrip('/')}/{node}"
         pf = wd / f"{label.replace('/', '_')}.params.yaml"
         _write_params(pf, full, params)
-        argv = [py, "-m", module, "--ros-args", "-r", f"__node:={node}", "-r", f"__ns:={ns}",
+        argv = [py, "-m", module, "--ros-args", "-r", f"__node:={node}", "-r", f"__ns:={ns}", *remaps,
                 "--params-file", str(pf), "-p", f"use_sim_time:={sim_time}"]
         specs.append(NodeSpec(name=label, argv=argv, env=dict(base), params_file=str(pf)))
     return specs

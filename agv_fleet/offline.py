@@ -41,7 +41,37 @@ from formation_control.safety import Scan
 from formation_planner.maps import load_map
 from formation_planner.planning import PlanResult, fallback_radii, plan_with_fallback
 
-__all__ = ["OfflineRun", "plan_for_fleet", "reference_frame", "run_offline"]
+__all__ = ["FormationRun", "OfflineRun", "plan_for_fleet", "reference_frame", "run_offline"]
+
+
+@dataclass
+class FormationRun:
+    """One formation's part of an :class:`OfflineRun`.
+
+    Attributes
+    ----------
+    leader : str
+    members : ndarray of int
+        Indices (into :attr:`OfflineRun.names`) of its AGVs, the leader among them.
+    plan : PlanResult
+        The planner's first answer for it.
+    sigma : ndarray (T,)
+        Its shape over the run (2 the user's formation, 0 a column).
+    reached : bool
+        :func:`formation_control.arrival.formation_arrived` held for it at some step.
+    t_reached : float
+        Sim time it first held (nan if never).
+    replans : list of PlanResult
+        The re-plans its stalled leader asked for, in order.
+    """
+
+    leader: str
+    members: np.ndarray
+    plan: PlanResult
+    sigma: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    reached: bool = False
+    t_reached: float = math.nan
+    replans: list[PlanResult] = field(default_factory=list)
 
 
 @dataclass
@@ -51,18 +81,15 @@ class OfflineRun:
     Attributes
     ----------
     names : list of str
-    leader_index : int
-    plan : PlanResult
-        The planner's answer (``ok`` False: nothing was driven).
+    formations : list of FormationRun
+        Each formation's plan, shape and arrival, in the leaders' file order.
     t : ndarray (T,)
         Sim time of each recorded step.
     pose : ndarray (T, N, 3)
     vel : ndarray (T, N, 2)
     desired : ndarray (T, N, 2)
-        Every AGV's slot position for the leader's actual pose
+        Every AGV's slot position for its leader's actual pose
         (:func:`formation_control.arrival.desired_positions`).
-    sigma : ndarray (T,)
-        The shape (2 the user's formation, 0 a column).
     collisions : list of Collision
         (``other`` >= N: a parked disc, ``parked[other - N]``.)
     parked : ndarray (M, 2)
@@ -72,22 +99,18 @@ class OfflineRun:
     stalls : ndarray (N,)
         Per AGV, the stalls the safety layer reported.
     reached : bool
-        :func:`formation_control.arrival.formation_arrived` held at the end.
+        Every formation arrived.
     t_reached : float
-        Sim time of arrival (nan if never).
+        Sim time when the last one did (nan if not all did).
     radius_m : float
-    replans : list of PlanResult
-        The re-plans a stalled leader asked for, in order.
     """
 
     names: list[str]
-    leader_index: int
-    plan: PlanResult
+    formations: list[FormationRun]
     t: np.ndarray
     pose: np.ndarray
     vel: np.ndarray
     desired: np.ndarray
-    sigma: np.ndarray
     collisions: list[Collision] = field(default_factory=list)
     parked: np.ndarray = field(default_factory=lambda: np.zeros((0, 2)))
     safety_steps: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
@@ -95,18 +118,44 @@ class OfflineRun:
     reached: bool = False
     t_reached: float = math.nan
     radius_m: float = 0.3
-    replans: list[PlanResult] = field(default_factory=list)
+
+    # the first formation's record, for a fleet of one (most callers)
+    @property
+    def leader_index(self) -> int:
+        """Index of the first formation's leader."""
+        return self.names.index(self.formations[0].leader)
+
+    @property
+    def leader_indices(self) -> list[int]:
+        """Index of every formation's leader."""
+        return [self.names.index(f.leader) for f in self.formations]
+
+    @property
+    def plan(self) -> PlanResult:
+        """The first formation's plan."""
+        return self.formations[0].plan
+
+    @property
+    def sigma(self) -> np.ndarray:
+        """The first formation's shape over the run."""
+        return self.formations[0].sigma
+
+    @property
+    def replans(self) -> list[PlanResult]:
+        """Every formation's re-plans."""
+        return [r for f in self.formations for r in f.replans]
 
     @property
     def errors(self) -> np.ndarray:
-        """Slot error (T, N) of every AGV (0 for the leader)."""
+        """Slot error (T, N) of every AGV (0 for the leaders)."""
         e = np.hypot(*(self.pose[:, :, :2] - self.desired).transpose(2, 0, 1))
-        e[:, self.leader_index] = 0.0
+        e[:, self.leader_indices] = 0.0
         return e
 
 
 def reference_frame(fleet: Fleet, path: np.ndarray, start_yaw: float | None):
-    """The path frame, shape and slot mode every follower of ``fleet`` builds
+    """The path frame, shape and slot mode every follower of a formation
+    (``fleet`` of one formation, e.g. one of :attr:`Fleet.formations`) builds
     for ``path`` (the leader's node's own configuration: shape settings, map
     clearance), for monitors that measure formation errors as the followers
     see them: ``(PathFrame, FormationShape, mode)``."""
@@ -118,7 +167,8 @@ def reference_frame(fleet: Fleet, path: np.ndarray, start_yaw: float | None):
 
 
 def plan_for_fleet(fleet: Fleet, start_xy=None, obstacles=None) -> PlanResult:
-    """The leader's path as the planner node plans it for this fleet: from
+    """The leader's path as the planner node plans it for a formation
+    (``fleet`` of one formation, e.g. one of :attr:`Fleet.formations`): from
     the leader's start (or ``start_xy``), round ``obstacles`` (M, 2) when a
     stalled leader reported them (the planner node's ``/<leader>/blocked``)."""
     cfg = PLANNER.configure(planner_parameters(fleet))
@@ -130,9 +180,43 @@ def plan_for_fleet(fleet: Fleet, start_xy=None, obstacles=None) -> PlanResult:
                               seed=cfg.seed, smooth=cfg.smooth, obstacles=obstacles).result
 
 
+class _Formation:
+    """A formation's controllers and reference during an offline run."""
+
+    def __init__(self, form: Fleet, names: list[str], ctls: list[FormationController], plan: PlanResult) -> None:
+        self.fleet = form
+        self.members = np.array([names.index(n) for n in form.names], dtype=int)
+        self.li = int(np.flatnonzero(self.members == names.index(form.leader.name))[0])  # within members
+        self.ctls = [ctls[i] for i in self.members]
+        self.goal = form.leader.goal
+        self.record = FormationRun(form.leader.name, self.members, plan)
+        self.sigmas: list[float] = []
+        self.t_lead = math.nan
+        self.set_path(plan.path, float(form.leader.start[2]))
+
+    @property
+    def lead(self) -> FormationController:
+        return self.ctls[self.li]
+
+    def set_path(self, path: np.ndarray, start_yaw: float) -> None:  # as every node on a new latched path
+        seg = path[-1] - path[-2] if len(path) > 1 else np.zeros(2)
+        end_yaw = float(self.goal[2]) if len(self.goal) == 3 else float(np.arctan2(seg[1], seg[0]))  # the last pose's
+        for c in self.ctls:
+            c.set_path(path, start_yaw, end_yaw)
+
+    def desired(self, pose: np.ndarray) -> np.ndarray:
+        lead = self.lead
+        return desired_positions(lead.frame, lead.shape, pose[self.members[self.li]], lead.settings.frame)
+
+    def arrived(self, pose: np.ndarray, vel: np.ndarray, d: np.ndarray) -> bool:
+        m = self.members
+        return formation_arrived(pose[m], vel[m], d[m], self.li, np.asarray(self.goal[:2], dtype=float),
+                                 self.lead.settings.leader.xy_goal_tolerance)
+
+
 def run_offline(fleet: Fleet, *, t_max_s: float = 600.0, settle_s: float = 30.0,
                 path_plan: PlanResult | None = None) -> OfflineRun:
-    """Drive ``fleet`` to its goal offline (see the module docstring).
+    """Drive every formation of ``fleet`` to its goal offline (see the module docstring).
 
     Parameters
     ----------
@@ -141,19 +225,25 @@ def run_offline(fleet: Fleet, *, t_max_s: float = 600.0, settle_s: float = 30.0,
     t_max_s : float, optional
         Sim-time limit (default 600 s, the demo's).
     settle_s : float, optional
-        After the leader has arrived, how long the followers may take to
-        reach their slots before the run ends unreached (default 30 s).
+        After a leader has arrived, how long its followers may take to reach
+        their slots before the run ends unreached (default 30 s).
     path_plan : PlanResult, optional
-        Use this plan instead of planning (e.g. one plan for several runs).
+        Use this plan instead of planning (e.g. one plan for several runs);
+        a fleet of one formation only.
 
     Returns
     -------
     OfflineRun
+        The run ends when every formation has arrived (each stays where it
+        arrived meanwhile), at ``t_max_s``, or ``settle_s`` after a leader's
+        arrival without its formation's.
     """
-    res = plan_for_fleet(fleet) if path_plan is None else path_plan
+    forms = fleet.formations
+    if path_plan is not None and len(forms) > 1:
+        raise ValueError("path_plan is for a fleet of one formation")
+    plans = [plan_for_fleet(f) for f in forms] if path_plan is None else [path_plan]
     names = fleet.names
     n = len(names)
-    li = names.index(fleet.leader.name)
     sim = SIM.configure(sim_parameters(fleet))
     cfg = sim.config
     grid = load_map(fleet.map_yaml).grid() if sim.map_yaml not in ("", "none") else None
@@ -162,34 +252,22 @@ def run_offline(fleet: Fleet, *, t_max_s: float = 600.0, settle_s: float = 30.0,
     m = parked.shape[0]
     stopped = np.r_[np.zeros(n, dtype=bool), np.ones(m, dtype=bool)]
     state = make_state(np.vstack([sim.start_poses, parked]), check=cmap, cfg=cfg, stopped=stopped)
-    empty = OfflineRun(names, li, res, np.zeros(0), np.zeros((0, n, 3)), np.zeros((0, n, 2)),
-                       np.zeros((0, n, 2)), np.zeros(0), radius_m=cfg.radius_m, parked=parked[:, :2])
-    if not res.ok:
-        return empty
+    if not all(p.ok for p in plans):
+        records = [FormationRun(f.leader.name, np.array([names.index(x) for x in f.names]), p)
+                   for f, p in zip(forms, plans, strict=True)]
+        return OfflineRun(names, records, np.zeros(0), np.zeros((0, n, 3)), np.zeros((0, n, 2)),
+                          np.zeros((0, n, 2)), radius_m=cfg.radius_m, parked=parked[:, :2])
     ctls = []
     for name in names:
         values = {**formation_parameters(fleet, name), "agent": name}
         ctls.append(FormationController(FORMATION.configure(FORMATION.resolve(values)).controller))
-    def set_path(path: np.ndarray, start_yaw: float) -> None:  # as every node on a new latched path
-        goal = fleet.leader.goal
-        seg = path[-1] - path[-2] if len(path) > 1 else np.zeros(2)
-        end_yaw = float(goal[2]) if len(goal) == 3 else float(np.arctan2(seg[1], seg[0]))  # the last pose's
-        for c in ctls:
-            c.set_path(path, start_yaw, end_yaw)
-
-    set_path(res.path, float(fleet.leader.start[2]))
-    replans: list[PlanResult] = []
-    lead = ctls[li]
-    frame, shape, mode = lead.frame, lead.shape, lead.settings.frame
+    groups = [_Formation(f, names, ctls, p) for f, p in zip(forms, plans, strict=True)]
+    group_of = {int(i): g for g in groups for i in g.members}
     nb_idx = [np.array([names.index(m) for m in c.neighbours], dtype=int) for c in ctls]
-    goal = np.asarray(fleet.leader.goal[:2], dtype=float)
-    tol = lead.settings.leader.xy_goal_tolerance
-    ts, poses, vels, des, sig = [], [], [], [], []
+    ts, poses, vels, des = [], [], [], []
     collisions: list[Collision] = []
     cmd = np.zeros((n + m, 2))
     zero_age = np.zeros(n + m)
-    t_lead = math.nan
-    reached = False
     scan_cfg = sim.scan
     scanning = sim.scan_enabled and any(c.settings.safety.enabled for c in ctls)
     smap = scan_map_for(grid) if scanning and grid is not None else None
@@ -211,31 +289,39 @@ def run_offline(fleet: Fleet, *, t_max_s: float = 600.0, settle_s: float = 30.0,
             ans = c.answer(pose[i], vel[i], t, scan)  # as the node: the latest scan
             cmd[i] = ans.cmd
             if ans.blocked is not None:  # the planner node's answer to /<leader>/blocked
-                again = plan_for_fleet(fleet, pose[i, :2], ans.blocked)
-                replans.append(again)
+                g = group_of[i]
+                again = plan_for_fleet(g.fleet, pose[i, :2], ans.blocked)
+                g.record.replans.append(again)
                 if again.ok:
-                    set_path(again.path, float(pose[i, 2]))
-                    frame, shape = lead.frame, lead.shape
-        d = desired_positions(frame, shape, pose[li], mode)
+                    g.set_path(again.path, float(pose[i, 2]))
+        d = np.zeros((n, 2))
+        for g in groups:
+            d[g.members] = g.desired(pose)
+            lead = g.lead
+            g.sigmas.append(lead.frame.sigma(lead.frame.project(pose[g.members[g.li], :2])))
         ts.append(t)
         poses.append(pose.copy())
         vels.append(vel.copy())
         des.append(d)
-        sig.append(frame.sigma(frame.project(pose[li, :2])))
-        if formation_arrived(pose, vel, d, li, goal, tol):
-            reached = True
+        for g in groups:
+            if not g.record.reached and g.arrived(pose, vel, d):
+                g.record.reached, g.record.t_reached = True, t
+            if g.lead.arrived and math.isnan(g.t_lead):
+                g.t_lead = t
+        if all(g.record.reached for g in groups):
             break
-        if lead.arrived and math.isnan(t_lead):
-            t_lead = t
-        if t >= t_max_s or (not math.isnan(t_lead) and t - t_lead > settle_s):
+        late = any(not g.record.reached and not math.isnan(g.t_lead) and t - g.t_lead > settle_s for g in groups)
+        if t >= t_max_s or late:
             break
         state, cols = step(state, cmd, zero_age, cmap, cfg)
         collisions.extend(cols)
-    return OfflineRun(names, li, res, np.array(ts), np.array(poses), np.array(vels), np.array(des),
-                      np.array(sig), collisions, parked[:, :2],
+    for g in groups:
+        g.record.sigma = np.array(g.sigmas)
+    reached = all(g.record.reached for g in groups)
+    return OfflineRun(names, [g.record for g in groups], np.array(ts), np.array(poses), np.array(vels),
+                      np.array(des), collisions, parked[:, :2],
                       np.array([c.safety.modified_steps for c in ctls]), np.array([c.safety.stalls for c in ctls]),
-                      reached,
-                      ts[-1] if reached else math.nan, cfg.radius_m, replans)
+                      reached, max(g.record.t_reached for g in groups) if reached else math.nan, cfg.radius_m)
 
 
 def wall_clearance(run: OfflineRun, grid) -> float:

@@ -436,7 +436,7 @@ class SimSettings:
     dead_after_steps: int
     wait_for_agents: float
     odom_subscribers: tuple[int, ...]
-    hold_until_path: str
+    hold_until_path: tuple[str, ...]
     hold_republish: float
     diagnostics_period: float
     parked_names: tuple[str, ...]
@@ -500,7 +500,7 @@ def _sim_config(v: dict[str, Any]) -> SimSettings:
                        lockstep_timeout=v["lockstep_timeout"], dead_after_steps=v["dead_after_steps"],
                        wait_for_agents=v["wait_for_agents"],
                        odom_subscribers=tuple(subs) if subs else (1,) * len(agents),
-                       hold_until_path=v["hold_until_path"], hold_republish=v["hold_republish"],
+                       hold_until_path=tuple(v["hold_until_path"]), hold_republish=v["hold_republish"],
                        diagnostics_period=v["diagnostics_period"], parked_names=tuple(parked),
                        parked_poses=parked_poses, scan_enabled=v["scan_enabled"], scan=scan,
                        scan_seed=v["scan_seed"])
@@ -536,8 +536,9 @@ SIM = Schema("agv_sim", [
           "and odom subscriber", "s", min=0.0, max=3600.0, fleet="sim"),
     Param("odom_subscribers", "int[]", None, "per AGV, how many odom subscribers to wait for at start "
           "(empty: 1 each)"),
-    Param("hold_until_path", "string", "", "latched nav_msgs/Path topic; if set, time stands still at t = 0 "
-          "until a path arrives on it ('' = off)", fleet="sim"),
+    Param("hold_until_path", "string[]", None, "latched nav_msgs/Path topics; if set, time stands still at "
+          "t = 0 until a path has arrived on each (empty = off; a fleet file may give one topic as a string)",
+          fleet="sim"),
     Param("hold_republish", "double", 0.5, "wall seconds between re-publications of step 0 while holding", "s",
           min=0.01, max=60.0, fleet="sim"),
     Param("diagnostics_period", "double", 1.0, "sim seconds between periodic /diagnostics reports", "s",

@@ -47,10 +47,11 @@ counts as the AGV's answer for the step but the AGV brakes
 
 Start-up waits up to ``wait_for_agents`` wall seconds for every AGV's
 ``cmd_vel`` publisher and ``odom`` subscriber to be matched before the first
-publish, so that no node misses step 0. With ``hold_until_path`` set to a
-latched nav_msgs/Path topic (the demo uses ``/leader_path``), time then stands
-still at t = 0 (step 0 re-published every ``hold_republish`` wall seconds, so
-the planner can read the leader's start) until a path arrives: a lock-step
+publish, so that no node misses step 0. With ``hold_until_path`` naming
+latched nav_msgs/Path topics (the demo uses ``/leader_path``; a fleet of
+several formations one per leader), time then stands still at t = 0 (step 0
+re-published every ``hold_republish`` wall seconds, so the planners can read
+the leaders' starts) until a path has arrived on each: a lock-step
 run is much faster than real time, and the planner's wall time would
 otherwise pass as tens of seconds of sim time with the leader waiting.
 """
@@ -237,11 +238,11 @@ class SimNode(Node):
             period = min(0.02, self.lockstep_timeout / 4.0)
         self._timer = self.create_timer(period, self._on_timer, clock=steady)
         self._init_wall = time.monotonic()
-        hold_topic = cfg.hold_until_path
-        self._holding = bool(hold_topic)
+        self._waiting_paths = set(cfg.hold_until_path)  # topics with no path yet
+        self._holding = bool(self._waiting_paths)
         self._hold_republish = cfg.hold_republish
-        if hold_topic:
-            self._path_sub = self.create_subscription(Path, hold_topic, self._on_hold_path, LATCHED)
+        self._path_subs = [self.create_subscription(Path, topic, self._on_hold_path(topic), LATCHED)
+                           for topic in cfg.hold_until_path]
         self.get_logger().info(
             f"{n} AGVs, {len(parked)} parked, dt {self.cfg.dt_s} s, mode {self.mode}, map {map_yaml or '(none)'}, "
             f"scans {self._scan_summary()}; waiting up to "
@@ -337,14 +338,22 @@ class SimNode(Node):
                 and not self._holding):
             self._advance()
 
-    def _on_hold_path(self, msg: Path) -> None:
-        if not self._holding:
-            return
-        self._holding = False
-        self.get_logger().info(f"path received ({len(msg.poses)} poses) after "
-                               f"{time.monotonic() - self._init_wall:.2f} s wall: time runs from t = 0")
-        if self._running and self.mode == "lockstep" and self.barrier.complete and not self._stepping:
-            self._advance()
+    def _on_hold_path(self, topic: str):
+        def cb(msg: Path) -> None:
+            if not self._holding or topic not in self._waiting_paths:
+                return
+            self._waiting_paths.discard(topic)
+            if self._waiting_paths:
+                self.get_logger().info(f"path on {topic} received ({len(msg.poses)} poses); still waiting for "
+                                       f"{', '.join(sorted(self._waiting_paths))}")
+                return
+            self._holding = False
+            self.get_logger().info(f"path on {topic} received ({len(msg.poses)} poses) after "
+                                   f"{time.monotonic() - self._init_wall:.2f} s wall: time runs from t = 0")
+            if self._running and self.mode == "lockstep" and self.barrier.complete and not self._stepping:
+                self._advance()
+
+        return cb
 
     def _on_timer(self) -> None:
         now = time.monotonic()

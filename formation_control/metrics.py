@@ -18,6 +18,7 @@ runner and every benchmark.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -65,7 +66,8 @@ def oscillation_m(t: ArrayLike, error_xy: ArrayLike, cutoff_hz: float = OSCILLAT
     return worst
 
 
-def error_figures(t: ArrayLike, positions: ArrayLike, desired: ArrayLike, leader_index: int) -> dict[str, float]:
+def error_figures(t: ArrayLike, positions: ArrayLike, desired: ArrayLike,
+                  leader_index: int | Sequence[int]) -> dict[str, float]:
     """RMS, max and oscillation of the followers' formation error.
 
     Parameters
@@ -73,7 +75,8 @@ def error_figures(t: ArrayLike, positions: ArrayLike, desired: ArrayLike, leader
     t : array_like, shape (T,)
     positions : array_like, shape (T, N, 2) or (T, N, 3)
     desired : array_like, shape (T, N, 2)
-    leader_index : int
+    leader_index : int or sequence of int
+        The leader (or, with several formations, every leader): not a follower.
 
     Returns
     -------
@@ -82,7 +85,8 @@ def error_figures(t: ArrayLike, positions: ArrayLike, desired: ArrayLike, leader
     """
     p = np.asarray(positions, dtype=float)[..., :2]
     d = np.asarray(desired, dtype=float)
-    keep = [i for i in range(p.shape[1]) if i != leader_index]
+    leaders = {leader_index} if isinstance(leader_index, (int, np.integer)) else set(leader_index)
+    keep = [i for i in range(p.shape[1]) if i not in leaders]
     if p.shape[0] == 0 or not keep:
         return {"rms_m": math.nan, "max_m": math.nan, "oscillation_m": math.nan}
     e = p[:, keep] - d[:, keep]

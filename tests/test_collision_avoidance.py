@@ -15,6 +15,7 @@ from agv_fleet.offline import agv_distance, run_offline
 
 HERE = pathlib.Path(__file__).resolve().parent
 SHIPPED = HERE.parent / "agv_fleet" / "fleets" / "warehouse.yaml"
+SCENARIOS = HERE.parent / "agv_fleet" / "scenarios"
 
 
 def _fleet(path: pathlib.Path, **control):
@@ -25,7 +26,7 @@ def _fleet(path: pathlib.Path, **control):
 
 @pytest.fixture(scope="module")
 def parked_runs():
-    path = HERE / "scenarios" / "parked_aisle.yaml"
+    path = SCENARIOS / "parked_aisle.yaml"
     runs = {on: run_offline(_fleet(path, safety=on), t_max_s=60.0) for on in (True, False)}
     runs["no replan"] = run_offline(_fleet(path, replan_on_stall=False), t_max_s=60.0)
     runs["full"] = run_offline(_fleet(path))  # to the goal (600 s limit)
@@ -87,7 +88,7 @@ def test_shipped_demo_costs_at_most_ten_percent_rms(shipped_runs):
 
 
 def test_loader_refuses_bad_parked_entries(tmp_path):
-    doc = yaml.safe_load((HERE / "scenarios" / "parked_aisle.yaml").read_text(encoding="utf-8"))
+    doc = yaml.safe_load((SCENARIOS / "parked_aisle.yaml").read_text(encoding="utf-8"))
     doc["agvs"][3]["slot"] = [1.0, 0.0]
     with pytest.raises(ValueError, match=r"agvs\[3\]\.slot: a parked AGV has no node"):
         parse_fleet(doc, SHIPPED.parent)
@@ -95,5 +96,5 @@ def test_loader_refuses_bad_parked_entries(tmp_path):
     doc["agvs"][3]["start"] = [44.5, 44.3, 0.0]  # on the leader
     with pytest.raises(ValueError, match=r"agvs\[3\]\.start"):
         parse_fleet(doc, SHIPPED.parent)
-    fleet = load_fleet(HERE / "scenarios" / "parked_aisle.yaml")
+    fleet = load_fleet(SCENARIOS / "parked_aisle.yaml")
     assert fleet.names == ["agv1", "agv2", "agv3"] and [a.name for a in fleet.parked] == ["box1"]

@@ -111,7 +111,8 @@ INVALID = [
     (("graph", "agv4"), ["agv1"], "graph.agv4", "unknown robot"),
     (("graph", "agv2"), ["agv9"], "graph.agv2", "unknown robot"),
     (("graph", "agv2"), ["agv2"], "graph.agv2", "itself"),
-    (("graph",), {"agv2": ["agv3"], "agv3": ["agv2"]}, "graph", "no spanning tree"),
+    (("graph",), {"agv2": ["agv3"], "agv3": ["agv2"]}, "graph", "agv2, agv3 hear no leader"),
+    (("graph",), {"agv1": ["agv2"], "agv2": ["agv3"]}, "graph", "no spanning tree"),
 ]
 
 
@@ -126,11 +127,22 @@ def test_invalid_fleet_is_refused(example_doc, path, value, key, text):
     assert text in msg, msg
 
 
-def test_two_leaders_refused(example_doc):
+def test_two_leaders_need_a_graph_that_keeps_them_apart(example_doc):
     doc = copy.deepcopy(example_doc)
-    doc["agvs"][1] = {"name": "agv2", "role": "leader", "start": [1.5, 49.5, 0.0], "goal": [49.5, 1.5]}
-    with pytest.raises(FleetError, match=r"^agvs: exactly one AGV must have role 'leader', found 2"):
+    doc["agvs"][1] = {"name": "agv2", "role": "leader", "start": [2.5, 48.0, 0.0], "goal": [49.5, 1.5]}
+    doc.pop("graph", None)
+    with pytest.raises(FleetError, match=r"^graph: required with several leaders \(agv1, agv2\)"):
         parse_fleet(doc)
+    doc["graph"] = {"agv3": ["agv1", "agv2"]}
+    with pytest.raises(FleetError, match=r"^graph: leaders agv1 and agv2 are in one connected part"):
+        parse_fleet(doc)
+    doc["graph"] = {"agv3": ["agv2"]}  # agv1 alone, agv2 leads agv3
+    fleet = parse_fleet(doc)
+    assert [f.leader.name for f in fleet.formations] == ["agv1", "agv2"]
+    assert [f.names for f in fleet.formations] == [["agv1"], ["agv2", "agv3"]]
+    assert fleet.path_topics == ["/agv1/leader_path", "/agv2/leader_path"]
+    with pytest.raises(ValueError, match="2 formations"):
+        _ = fleet.leader
 
 
 def test_file_errors_and_relative_map(tmp_path, example_doc):

@@ -5,6 +5,9 @@ from __future__ import annotations
 
 import json
 import os
+import pathlib
+
+import pytest
 
 from agv_fleet import demo
 
@@ -26,3 +29,24 @@ def test_warehouse_demo_arrives_without_collision(tmp_path):
     assert all(v is not None for v in summary["arrival_s"].values())
     assert (out / "trajectory.png").stat().st_size > 10_000
     assert (out / "formation_error.png").stat().st_size > 5_000
+
+
+@pytest.mark.slow
+def test_two_formations_head_on_both_arrive(tmp_path):
+    """Two formations meet head-on in one aisle: two planners, one simulator,
+    the summary per formation (agv_fleet/scenarios/head_on.yaml)."""
+    out = tmp_path / "head_on"
+    fleet = pathlib.Path(demo.__file__).resolve().parent / "scenarios" / "head_on.yaml"
+    rc = demo.main(["--fleet", str(fleet), "--out", str(out), "--timeout", "300", "--wall-timeout", "240",
+                    "--domain-id", os.environ["ROS_DOMAIN_ID"], "--progress", "60"])
+    summary = json.loads((out / "summary.json").read_text())
+    assert rc == 0, summary
+    assert summary["goal_reached"] is True and summary["collisions"] == 0
+    per = summary["formations"]
+    assert list(per) == ["agv1", "agv4"]
+    assert per["agv1"]["agvs"] == ["agv1", "agv2"] and per["agv4"]["path_topic"] == "/agv4/leader_path"
+    for f in per.values():
+        assert f["goal_reached"] is True and f["collisions"] == 0 and f["planner"] == "apf-aco"
+        assert f["arrived_s"] <= summary["sim_time_s"]
+    assert summary["min_agv_distance_m"] > 0.6
+    assert (out / "logs" / "agv4_planner.log").exists()

@@ -91,7 +91,7 @@ def test_time_stands_still_until_the_path_arrives(ros_node, node_processes):
         pub.publish(twist_msg(0.2, 0.0))  # answer every step, as a formation node does
 
     node.create_subscription(Odometry, "/a0/odom", answer, STATE)
-    proc = node_processes("agv_ros.sim_node", *_sim_args(hold_until_path="/test_path", hold_republish="0.05"))
+    proc = node_processes("agv_ros.sim_node", *_sim_args(hold_until_path="[/test_path]", hold_republish="0.05"))
     # step 0 is re-published while the simulator holds; time does not move
     assert spin_until(ex, lambda: len(odoms) >= 4, 30.0), proc.describe()
     assert max(odoms) == 0.0

@@ -118,6 +118,7 @@ class _View:
         self.path_length = None
         self.planning_time = None
         self.arrived_t = None  # first sim time formation_arrived held
+        self.before_path: list[int] = []  # monitor rows recorded before its first path (time holds at 0)
 
     def desired(self, row: np.ndarray) -> np.ndarray:
         """Its AGVs' slot positions (k, 2) for its leader's pose in ``row``
@@ -208,6 +209,9 @@ class _Monitor:
             view.frame, view.shape, view.mode = reference_frame(view.fleet, view.path, start_yaw)
             if view.path_t is None:
                 view.path_t = self.t_rows[-1] if self.t_rows else 0.0
+                for k in view.before_path:  # the followers aim at the first path's slots from the start
+                    self.desired_rows[k][view.members] = view.desired(self.rows[k])
+                view.before_path.clear()
 
         return cb
 
@@ -252,6 +256,9 @@ class _Monitor:
         row = self.rows[-1]
         desired = self.desired(row)
         self.desired_rows.append(desired)
+        for v in self.views:
+            if v.frame is None:
+                v.before_path.append(len(self.rows) - 1)
         err = slot_errors(row[:, :2], desired)
         err[self.leaders] = 0.0
         for v in self.views:

@@ -316,6 +316,9 @@ class FormationController:
                                  0.5 * s.limits.max_speed_mps / r_far if r_far > 0 else math.inf)
         self.safety = SafetyFilter(s.safety, s.limits, s.dt_s)
         self._asked = False  # the leader asked for a way round (this path)
+        self._poses: dict[float, np.ndarray] = {}  # own recent poses by sim time (a scan's pose)
+        self._scan_t = math.nan  # stamp of the scan whose points are cached
+        self._scan_pts: np.ndarray | None = None  # its returns in the map frame
 
     # ------------------------------------------------------------ inputs
     def set_path(self, points: np.ndarray, start_yaw: float | None = None, end_yaw: float | None = None) -> None:
@@ -354,18 +357,20 @@ class FormationController:
     # ------------------------------------------------------------ the law
     def answer(self, pose: np.ndarray, vel: np.ndarray, t: float, scan: Scan | None = None) -> Answer:
         """The command for own odometry ``pose`` (3,), ``vel`` (2,) at sim time
-        ``t``; ``scan``: this AGV's latest scan, taken at its pose ``pose``, for
-        the safety layer, which ignores a scan more than ``odom_timeout_s``
-        away from ``t`` (as it ignores stale odometry) and returns beyond its
-        ``range_m``."""
+        ``t``; ``scan``: this AGV's latest scan, for the safety layer, which
+        ignores a scan more than ``odom_timeout_s`` away from ``t`` (as it
+        ignores stale odometry) and returns beyond its ``range_m``.
+
+        A scan's returns are placed in the map frame once, from the own pose
+        of the scan's stamp (the scan of step ``t`` and the odometry of step
+        ``t`` come from the same state; an older scan, with a scan period
+        longer than a step, from the pose of its own step, kept for
+        ``odom_timeout_s``), and reused until the next scan."""
         law = self._leader(pose, vel, t) if self.settings.role == "leader" else self._follower(pose, vel, t)
         s = self.settings
         if not s.safety.enabled:
             return law
-        pts = None
-        if scan is not None and abs(t - scan.t) <= s.odom_timeout_s:
-            pts = scan_points(pose, scan.ranges, scan.angle_min, scan.angle_increment, scan.range_min,
-                              min(scan.range_max, s.safety.range_m))
+        pts = self._scan_world(pose, t, scan)
         rep = self.safety.filter(law.cmd, pose, vel, t, pts, self.nb_odom[self._fresh(t)])
         blocked = None
         if rep.stall_started and s.role == "leader" and s.extras.replan_on_stall and not self._asked \
@@ -373,6 +378,22 @@ class FormationController:
             blocked = rep.obstacle_points
             self._asked = True  # once per path: the planner answers with a new path (or reports why not)
         return Answer(rep.cmd, law.hold_reason, law.arrived_now, rep, law.cmd, blocked)
+
+    def _scan_world(self, pose: np.ndarray, t: float, scan: Scan | None) -> np.ndarray | None:
+        """The latest scan's returns (K, 2) in the map frame (see :meth:`answer`)."""
+        s = self.settings
+        key = round(t, 6)
+        self._poses[key] = np.array(pose[:3], dtype=float)
+        for old in [k for k in self._poses if k < t - s.odom_timeout_s - 1e-9]:
+            del self._poses[old]
+        if scan is None or abs(t - scan.t) > s.odom_timeout_s:
+            return None
+        if scan.t != self._scan_t:  # a new scan: its returns from the pose it was taken at
+            at = self._poses.get(round(scan.t, 6), pose)
+            self._scan_pts = scan_points(at, scan.ranges, scan.angle_min, scan.angle_increment, scan.range_min,
+                                         min(scan.range_max, s.safety.range_m))
+            self._scan_t = scan.t
+        return self._scan_pts
 
     def _leader(self, pose: np.ndarray, vel: np.ndarray, t: float) -> Answer:
         s = self.settings

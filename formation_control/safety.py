@@ -480,7 +480,15 @@ class SafetyFilter:
 
     @staticmethod
     def _solve(u_nom, weight, a, b, lo, hi, vbox_lo, vbox_hi) -> tuple[np.ndarray, str]:
-        """The QP with the acceleration box, else without it, else the strongest brake."""
+        """The QP with the acceleration box, else without it, else the strongest brake.
+
+        The weights are separable, so over the box alone the optimum is the
+        nominal clipped to it; when that point keeps every barrier row it is
+        the optimum of the whole QP (the common case: nothing near), and the
+        enumeration is skipped."""
+        u_box = np.clip(u_nom, lo, hi)
+        if a.size == 0 or bool(np.all(a @ u_box >= b - 1e-9)):
+            return np.clip(u_box, vbox_lo, vbox_hi), ""
         ba, bb = _box_rows(lo, hi)
         u = solve_qp_2d(u_nom, weight, np.vstack([a, ba]), np.concatenate([b, bb]))
         if u is not None:

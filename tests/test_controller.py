@@ -111,3 +111,22 @@ def test_ready_waits_for_every_neighbour_of_the_step():
 def test_settings_refuse_inconsistent_values(kw, words):
     with pytest.raises(ControllerError if "epsilon" not in words else ValueError, match=words):
         _settings("agv2", **kw)
+
+
+def test_an_older_scan_is_placed_from_the_pose_it_was_taken_at():
+    """With a scan period longer than a step, the latest scan is from an
+    earlier step: its returns belong where the AGV stood then, not where it
+    stands now (and they are not recomputed every step)."""
+    from formation_control.safety import Scan
+
+    c = FormationController(_settings("agv1"))
+    c.set_path(np.array([[0.0, 0.0], [20.0, 0.0]]), 0.0)
+    ranges = np.full(8, np.inf)
+    ranges[4] = 1.5  # beam 4 of 8 from -pi: straight ahead
+    scan = Scan(ranges, -math.pi, math.pi / 4, 0.05, 8.0, 1.0)
+    first = c.answer(np.array([0.0, 0.0, 0.0]), np.array([0.5, 0.0]), 1.0, scan).safety
+    np.testing.assert_allclose(first.points, [[1.5, 0.0]], atol=1e-12)
+    later = c.answer(np.array([0.3, 0.1, 0.2]), np.array([0.5, 0.0]), 1.05, scan).safety  # same scan, moved
+    np.testing.assert_allclose(later.points, [[1.5, 0.0]], atol=1e-12)  # the wall did not move with the AGV
+    stale = c.answer(np.array([0.3, 0.1, 0.2]), np.array([0.5, 0.0]), 1.6, scan).safety  # older than 0.5 s
+    assert stale.points.shape == (0, 2)

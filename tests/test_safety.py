@@ -47,6 +47,35 @@ def test_qp_matches_quadprog_on_random_problems():
     assert compared > 800
 
 
+def test_box_shortcut_gives_the_full_qps_answer():
+    """SafetyFilter._solve skips the enumeration when the nominal clipped to
+    the box keeps every barrier row; on random problems it must agree with
+    the enumeration over barrier rows plus box (which it replaces)."""
+    from formation_control.safety import _box_rows
+
+    rng = np.random.default_rng(11)
+    vlo, vhi = np.array([-0.3, -1.5]), np.array([1.0, 1.5])
+    shortcut = 0
+    for _ in range(3000):
+        m = int(rng.integers(0, 12))
+        a = rng.normal(size=(m, 2))
+        b = rng.normal(size=m) - 1.5
+        u_nom = np.clip(rng.normal(size=2), vlo, vhi)
+        vel = np.clip(rng.normal(size=2) * 0.5, vlo, vhi)
+        lo, hi = np.maximum(vlo, vel - [0.05, 0.15]), np.minimum(vhi, vel + [0.05, 0.15])
+        w = np.array([1.0, 0.0025])
+        u, relaxed = SafetyFilter._solve(u_nom, w, a, b, lo, hi, vlo, vhi)
+        ba, bb = _box_rows(lo, hi)
+        ref = solve_qp_2d(u_nom, w, np.vstack([a, ba]), np.concatenate([b, bb]))
+        if ref is None:
+            assert relaxed != ""
+            continue
+        assert relaxed == ""
+        np.testing.assert_allclose(u, np.clip(ref, vlo, vhi), atol=1e-7)
+        shortcut += bool(m == 0 or np.all(a @ np.clip(u_nom, lo, hi) >= b - 1e-9))
+    assert 300 < shortcut < 2900  # both branches were exercised
+
+
 def test_qp_unconstrained_and_single_row():
     np.testing.assert_allclose(solve_qp_2d([1.0, 2.0], [1.0, 1.0], [[1.0, 0.0]], [0.0]), [1.0, 2.0])
     # v >= 3 from v0 = 1: the foot of the perpendicular, omega untouched

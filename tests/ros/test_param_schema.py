@@ -26,7 +26,7 @@ from agv_fleet.fleet import (
     sim_parameters,
 )
 from agv_ros.formation_node import FormationNode, FormationNodeError
-from agv_ros.params import descriptor
+from agv_ros.params import descriptor, value
 from agv_ros.planner_node import PlannerNode
 from agv_ros.sim_node import SimNode, SimNodeError
 
@@ -91,7 +91,7 @@ def test_every_fleet_key_is_declared_by_its_node_as_the_row_says(ros_context, ex
                 assert list(d.floating_point_range) == list(want.floating_point_range), (section, name)
                 assert list(d.integer_range) == list(want.integer_range), (section, name)
                 if name not in params:  # not set by the fleet: the node runs with the row's default
-                    assert node.get_parameter(name).value == row.default, (section, name)
+                    assert value(node, name) == row.default, (section, name)  # None: an array left unset
         finally:
             node.destroy_node()
 

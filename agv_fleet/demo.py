@@ -306,7 +306,7 @@ def _plots(out: pathlib.Path, grid, mon: _Monitor, times: np.ndarray, traj: np.n
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(8, 8))
+    fig, ax = plt.subplots(figsize=(10.5, 8))  # the legend beside the map, not over it
     ext = grid.extent
     ax.imshow(grid.occupied, origin="lower", extent=ext, cmap="Greys", vmin=0, vmax=1.5, interpolation="nearest")
     several = len(mon.views) > 1
@@ -314,7 +314,8 @@ def _plots(out: pathlib.Path, grid, mon: _Monitor, times: np.ndarray, traj: np.n
         if v.path is not None:
             ax.plot(v.path[:, 0], v.path[:, 1], "k--", lw=1.2,
                     label=f"planned path ({v.leader_name})" if several else "planned path (leader)")
-    colours = ["tab:red", "tab:blue", "tab:green", "tab:orange", "tab:purple", "tab:brown"]
+    cmap = plt.get_cmap("tab10" if mon.n <= 10 else "tab20")
+    colours = [cmap(k % cmap.N) for k in range(mon.n)]
     for i, name in enumerate(mon.names):
         c = colours[i % len(colours)]
         role = "leader" if i in mon.leaders else "follower"
@@ -342,8 +343,8 @@ def _plots(out: pathlib.Path, grid, mon: _Monitor, times: np.ndarray, traj: np.n
     ax.set_aspect("equal")
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
-    ax.set_title("Warehouse formation: planned path and AGV trajectories")
-    ax.legend(loc="upper right", fontsize=8)
+    ax.set_title("Planned paths and AGV trajectories" if several else "Planned path and AGV trajectories")
+    ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), fontsize=8, borderaxespad=0.0)
     fig.tight_layout()
     fig.savefig(out / "trajectory.png", dpi=110)
     plt.close(fig)

@@ -20,17 +20,21 @@ Arrival: :func:`formation_control.arrival.formation_arrived` (the leader
 within ``xy_goal_tolerance`` of its goal, every follower within the same
 tolerance of its slot, every AGV stopped), the rule the leader's node and
 every benchmark use. Exit status 0 only if the formation arrived with no
-collision; 1 otherwise; 2 for a bad fleet file.
+collision; 1 otherwise; 2 for a bad fleet file; 130 when stopped by Ctrl-C
+or SIGTERM (the nodes are stopped and what was recorded is written, with
+``end_reason`` "interrupted (SIGINT)").
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import math
 import os
 import pathlib
 import sys
+import threading
 import time
 
 import numpy as np
@@ -411,11 +415,13 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
 
     from agv_fleet.bringup import FleetProcessGroup
     from agv_fleet.fleet import load_fleet, node_commands
     from agv_fleet.processes import child_env, claim_domain_id
     from agv_ros.runtime import shutdown_executor
+    from agv_ros.signals import StopSignals
     from formation_control.metrics import error_figures
     from formation_planner.maps import load_map
 
@@ -432,7 +438,7 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
     _wait_for_monitor(specs, fleet)
     ctx = Context()
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
-    rclpy.init(context=ctx, domain_id=domain_id)
+    rclpy.init(context=ctx, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("demo_monitor", context=ctx,
                              parameter_overrides=[Parameter("use_sim_time", value=True)])
     mon = _Monitor(node, fleet)
@@ -442,37 +448,45 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
     say(f"[demo] {len(specs)} node processes, domain {domain_id}, fleet {fleet_path}")
     reason = "timeout"
     died: list = []
-    try:
-        group.start()
-        next_print = 0.0
-        lead_label = "leader to goal" if len(mon.views) == 1 else "farthest leader to goal"
-        while True:
-            ex.spin_once(timeout_sec=0.05)
-            t, dist, emax, arrived = mon.status()
-            if t >= next_print and mon.rows:
-                next_print = t + progress_s
-                say(f"[demo] t={t:6.1f} s  {lead_label} {dist:6.2f} m  max formation error {emax:5.2f} m  "
-                    f"(wall {time.monotonic() - wall0:5.1f} s)")
-            if arrived:
-                reason = "arrived"
-                break
-            if t >= timeout_s:
-                reason = f"sim-time timeout ({timeout_s:g} s)"
-                break
-            if time.monotonic() - wall0 > wall_timeout_s:
-                reason = f"wall-time timeout ({wall_timeout_s:g} s)"
-                break
-            died = group.poll()
-            if died:
-                reason = f"node process exited: {died}"
-                break
-        for _ in range(5):  # collect in-flight diagnostics
-            ex.spin_once(timeout_sec=0.02)
-    finally:
-        wall_end_run = time.monotonic()
-        group.stop()
-        shutdown_executor(ex, [node])
-        ctx.try_shutdown()
+    # Ctrl-C / SIGTERM: stop the loop, stop the nodes, write what was recorded (no traceback)
+    signals = StopSignals()
+    guard = signals if threading.current_thread() is threading.main_thread() else contextlib.nullcontext()
+    with guard:
+        try:
+            group.start()
+            next_print = 0.0
+            lead_label = "leader to goal" if len(mon.views) == 1 else "farthest leader to goal"
+            while True:
+                ex.spin_once(timeout_sec=0.05)
+                t, dist, emax, arrived = mon.status()
+                if t >= next_print and mon.rows:
+                    next_print = t + progress_s
+                    say(f"[demo] t={t:6.1f} s  {lead_label} {dist:6.2f} m  max formation error {emax:5.2f} m  "
+                        f"(wall {time.monotonic() - wall0:5.1f} s)")
+                if arrived:
+                    reason = "arrived"
+                    break
+                if signals.requested():
+                    reason = f"interrupted ({signals.received})"
+                    say(f"[demo] {signals.received} received: stopping the fleet and writing what was recorded")
+                    break
+                if t >= timeout_s:
+                    reason = f"sim-time timeout ({timeout_s:g} s)"
+                    break
+                if time.monotonic() - wall0 > wall_timeout_s:
+                    reason = f"wall-time timeout ({wall_timeout_s:g} s)"
+                    break
+                died = group.poll()
+                if died:
+                    reason = f"node process exited: {died}"
+                    break
+            for _ in range(5):  # collect in-flight diagnostics
+                ex.spin_once(timeout_sec=0.02)
+        finally:
+            wall_end_run = time.monotonic()
+            group.stop()
+            shutdown_executor(ex, [node])
+            ctx.try_shutdown()
     wall_total = time.monotonic() - wall0
 
     times = np.array(mon.t_rows)
@@ -588,6 +602,8 @@ def main(argv: list[str] | None = None) -> int:
     except FleetError as exc:
         print(f"agv-fleet demo: {exc}", file=sys.stderr)  # noqa: T201
         return 2
+    if summary["end_reason"].startswith("interrupted"):
+        return 130  # 128 + SIGINT, the shell's convention for a run stopped by Ctrl-C
     return 0 if summary["goal_reached"] and summary["collisions"] == 0 else 1
 
 

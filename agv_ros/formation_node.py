@@ -52,6 +52,11 @@ steady-clock timer for the neighbour deadlines and, optionally, one shared
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # run as a program: stop signals are caught from here on (agv_ros.signals)
+    from agv_ros.signals import install_early
+
+    install_early()
+
 import argparse
 import gc
 import math
@@ -68,6 +73,7 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rclpy.signals import SignalHandlerOptions
 from sensor_msgs.msg import LaserScan
 from visualization_msgs.msg import MarkerArray
 
@@ -90,6 +96,7 @@ from agv_ros.params import declare, on_set, overrides, values
 from agv_ros.qos import LATCHED, STATE, STATUS
 from agv_ros.runtime import EXECUTORS, make_executor, run_node, shutdown_executor, spin
 from agv_ros.schemas import FORMATION, FormationConfig, parse_edges
+from agv_ros.signals import StopSignals, early
 from formation_control.controller import FormationController
 
 __all__ = ["FormationNode", "FormationNodeError", "OdomDispatch", "parse_edges", "read_odometry", "run_many",
@@ -470,7 +477,7 @@ def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events"
         subscriptions (as when it runs alone). Same behaviour, fewer
         callbacks: a simulator counting ``odom`` subscribers sees one per topic.
     stop : callable, optional
-        Returns True to end spinning (for tests); default: until shutdown.
+        Returns True to end spinning (a stop signal, a test); default: until shutdown.
 
     Returns
     -------
@@ -548,11 +555,15 @@ def main(args: list[str] | None = None) -> int:
 
     with open(opts.spec_file, encoding="utf-8") as f:
         specs = yaml.safe_load(f)
-    rclpy.init(args=argv)
-    try:
-        return run_many(specs, executor=opts.executor, shared_odom=opts.odom_dispatch == "shared")
-    finally:
-        rclpy.try_shutdown()
+    with early() or StopSignals() as signals:  # as run_node: a signal ends the loop between callbacks
+        if signals.requested():
+            return 0
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            return run_many(specs, executor=opts.executor, shared_odom=opts.odom_dispatch == "shared",
+                            stop=signals.requested)
+        finally:
+            rclpy.try_shutdown()
 
 
 if __name__ == "__main__":

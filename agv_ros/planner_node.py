@@ -41,6 +41,11 @@ arrives while a plan runs replaces any goal still waiting (latest wins).
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # run as a program: stop signals are caught from here on (agv_ros.signals)
+    from agv_ros.signals import install_early
+
+    install_early()
+
 import math
 import sys
 import threading

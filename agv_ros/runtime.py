@@ -2,9 +2,13 @@
 
 One implementation of the Jazzy ``main`` idiom for the three node modules
 (:func:`run_node`): ``rclpy.init``, build the node, spin, return 0 on Ctrl-C /
-SIGTERM (``KeyboardInterrupt``, ``ExternalShutdownException``), 1 when the
-node refuses to start (a bad map or parameter: one logged line, no
-traceback), and always destroy the node and ``rclpy.try_shutdown()``.
+SIGTERM, 1 when the node refuses to start (a bad map or parameter: one
+logged line, no traceback), and always destroy the node and
+``rclpy.try_shutdown()``.
+
+Signals: :func:`run_node` uses the handlers of :mod:`agv_ros.signals`
+instead of rclpy's, so a stop never interrupts a callback (no FATAL, no
+traceback, exit 0).
 
 Its two parts are used by every other process that spins (several nodes in
 one process, the benches): :func:`spin`, the one spin loop (optionally until
@@ -23,6 +27,9 @@ from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescri
 from rclpy.exceptions import ParameterException, ParameterUninitializedException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _impl
+from rclpy.signals import SignalHandlerOptions
+
+from agv_ros.signals import StopSignals, early
 
 __all__ = ["EXECUTORS", "SHUTDOWN_TIMEOUT_S", "make_executor", "spin", "shutdown_executor", "run_node",
            "param_descriptor", "param_value"]
@@ -164,32 +171,31 @@ def run_node(argv: list[str], factory: Callable[[], object], *, logger_name: str
     describe : callable, optional
         Text of a refusal (default ``str(exc)``).
     """
-    # rclpy.init installs its SIGINT and SIGTERM handlers (Jazzy's default
-    # SignalHandlerOptions.ALL): both shut the context down and end spin()
-    rclpy.init(args=argv)
-    node = None
-    ex = None
-    try:
+    # our handlers, not rclpy's (agv_ros.signals): a signal asks the loop to stop
+    # between callbacks; they stay installed until the context is shut down
+    with early() or StopSignals() as stop:
+        if stop.requested():  # stopped while the program was still importing
+            return 0
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+        node = None
+        ex = None
         try:
-            node = factory()
-        except logged:
-            return 1
-        except (*refuse, ParameterException) as exc:
-            text = describe(exc) if describe else str(exc)
-            rclpy.logging.get_logger(logger_name).fatal(f"refusing to start: {text}")
-            return 1
-        ex = make_executor(executor)
-        ex.add_node(node)
-        spin(ex)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except _impl.RCLError:
-        # a signal shut the context down between two waits: a normal shutdown
-        if rclpy.ok():
-            raise
-    finally:
-        try:
-            shutdown_executor(ex, [node])
+            try:
+                node = factory()
+            except logged:
+                return 1
+            except (*refuse, ParameterException) as exc:
+                text = describe(exc) if describe else str(exc)
+                rclpy.logging.get_logger(logger_name).fatal(f"refusing to start: {text}")
+                return 1
+            ex = make_executor(executor)
+            ex.add_node(node)
+            spin(ex, stop=stop.requested)
+        except (KeyboardInterrupt, ExternalShutdownException):
+            pass
         finally:
-            rclpy.try_shutdown()
+            try:
+                shutdown_executor(ex, [node])
+            finally:
+                rclpy.try_shutdown()
     return 0

@@ -58,6 +58,11 @@ otherwise pass as tens of seconds of sim time with the leader waiting.
 
 from __future__ import annotations
 
+if __name__ == "__main__":  # run as a program: stop signals are caught from here on (agv_ros.signals)
+    from agv_ros.signals import install_early
+
+    install_early()
+
 import argparse
 import math
 import re

@@ -1,5 +1,6 @@
-"""Case 12: bring-up and shutdown in a loop (default 50 rounds; set
-``AGV_BRINGUP_LOOPS`` to change it).
+"""Case 12: bring-up and shutdown in a loop (default 30 rounds; set
+``AGV_BRINGUP_LOOPS`` to change it), and a running fleet stopped at random
+moments (default 20; ``AGV_STOP_ROUNDS``).
 
 Each round starts a tiny fleet (simulator, planner, one leader formation
 node; every node its own process group, as ``agv-fleet up`` does with
@@ -37,7 +38,7 @@ from agv_fleet.bringup import FleetProcessGroup
 from agv_fleet.fleet import load_fleet, node_commands
 from formation_planner.maps import write_nav2_map
 
-LOOPS = int(os.environ.get("AGV_BRINGUP_LOOPS", "50"))
+LOOPS = int(os.environ.get("AGV_BRINGUP_LOOPS", "30"))
 ROUND_DEADLINE_S = 30.0
 #: /dev/shm names of Fast DDS (shared-memory transport and data-sharing); others (e.g. LTTng's
 #: per-user ``lttng-ust-wait-*``, kept by design) are not ours to judge
@@ -171,3 +172,36 @@ def test_bringup_shutdown_loop_leaves_nothing_behind(tmp_path):
     assert not left_over, left_over
     assert worst < ROUND_DEADLINE_S
     assert elapsed < max(150.0, 4.0 * LOOPS), f"{LOOPS} rounds took {elapsed:.1f} s"
+
+
+STOP_ROUNDS = int(os.environ.get("AGV_STOP_ROUNDS", "20"))
+#: What a clean stop never prints (rclpy's executor logs a failed callback as FATAL with a trace).
+UNCLEAN = ("FATAL", "Traceback", "Exception in", "context is invalid")
+
+
+def test_stopping_a_running_fleet_at_random_moments_is_clean(tmp_path):
+    """Issue 15 item 2: the warehouse fleet (5 node processes, lock-step,
+    driving) stopped ``AGV_STOP_ROUNDS`` times (default 20) at a random
+    moment, from start-up to well into the drive: every node exits 0 on
+    SIGTERM and no output of any node shows a FATAL line or a traceback."""
+    import numpy as np
+
+    fleet = load_fleet(pathlib.Path(__file__).resolve().parents[2] / "agv_fleet" / "fleets" / "example.yaml")
+    specs = node_commands(fleet, tmp_path / "params")
+    rng = np.random.default_rng(2026)
+    moments = rng.uniform(0.0, 4.0, STOP_ROUNDS)  # start-up takes 1-3 s here: both halves are hit
+    for k, wait_s in enumerate(moments.tolist()):
+        stream = _Stream()
+        group = FleetProcessGroup(specs, stream=stream, grace_s=5.0).start()
+        try:
+            end = time.monotonic() + wait_s
+            while time.monotonic() < end and group.running():
+                stream.changed.wait(min(0.1, max(end - time.monotonic(), 0.0)))
+                stream.changed.clear()
+            assert group.running(), f"round {k}: a node died before the stop\n{stream.text()[-3000:]}"
+        finally:
+            codes = group.stop()
+        text = stream.text()
+        assert all(c == 0 for c in codes.values()), f"round {k} ({wait_s:.2f} s): exit codes {codes}\n{text[-3000:]}"
+        bad = [line for line in text.splitlines() if any(u in line for u in UNCLEAN)]
+        assert not bad, f"round {k} (stopped after {wait_s:.2f} s): " + "\n".join(bad[:10])

@@ -50,3 +50,42 @@ def test_two_formations_head_on_both_arrive(tmp_path):
         assert f["arrived_s"] <= summary["sim_time_s"]
     assert summary["min_agv_distance_m"] > 0.6
     assert (out / "logs" / "agv4_planner.log").exists()
+
+
+@pytest.mark.slow
+def test_ctrl_c_stops_the_demo_cleanly(tmp_path):
+    """Issue 15 item 2: SIGINT while the formation drives: the demo stops its
+    nodes, writes what it recorded, exits 130 (the shell's code for Ctrl-C),
+    and neither it nor any node prints a traceback or a FATAL line."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from agv_fleet.processes import child_env
+
+    out = tmp_path / "demo"
+    proc = subprocess.Popen([sys.executable, "-m", "agv_fleet", "demo", "--out", str(out), "--progress", "5",
+                             "--domain-id", os.environ["ROS_DOMAIN_ID"]],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=child_env())
+    lines = []
+    try:
+        deadline = time.monotonic() + 120.0
+        for line in proc.stdout:  # the second progress line: the formation is driving
+            lines.append(line)
+            if sum(1 for x in lines if x.startswith("[demo] t=")) >= 2 or time.monotonic() > deadline:
+                break
+        proc.send_signal(signal.SIGINT)
+        rest, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    text = "".join(lines) + rest
+    assert proc.returncode == 130, text
+    assert "SIGINT received" in text and "Traceback" not in text
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["end_reason"] == "interrupted (SIGINT)" and summary["goal_reached"] is False
+    assert summary["steps"] > 0
+    for log in (out / "logs").glob("*.log"):
+        body = log.read_text(errors="replace")
+        assert "FATAL" not in body and "Traceback" not in body, (log.name, body[-2000:])

@@ -8,6 +8,7 @@ Subcommands::
     agv-fleet up     FLEET.yaml [ARGS]
     agv-fleet demo   [ARGS]
     agv-fleet topic  {list,echo} [ARGS]
+    agv-fleet goal   X,Y[,YAW] [--leader NAME] [ARGS]
 
 Exit status: 0 success, 1 the job ran and failed (no path, goal not
 reached), 2 bad usage or bad input files.
@@ -165,9 +166,12 @@ def main(argv: list[str] | None = None) -> int:
     sub.add_parser("up", help="bring a fleet up from a fleet YAML file", add_help=False)
     sub.add_parser("demo", help="the warehouse demo (the main job)", add_help=False)
     sub.add_parser("topic", help="list topics or echo one (ros2 topic for the pip world)", add_help=False)
+    sub.add_parser("goal", help="send a running fleet a new goal and print the planner's answer", add_help=False)
 
-    if argv and argv[0] in ("up", "demo", "topic"):
-        module = {"up": "agv_fleet.bringup", "demo": "agv_fleet.demo", "topic": "agv_fleet.topic_tool"}[argv[0]]
+    delegated = {"up": "agv_fleet.bringup", "demo": "agv_fleet.demo", "topic": "agv_fleet.topic_tool",
+                 "goal": "agv_fleet.goal_tool"}
+    if argv and argv[0] in delegated:
+        module = delegated[argv[0]]
         return _delegate(module, argv[1:])
     if argv and argv[0] == "bench":
         if len(argv) < 2 or argv[1] not in _BENCHES:

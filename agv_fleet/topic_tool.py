@@ -1,7 +1,9 @@
 """``agv-fleet topic list|echo``: a small ``ros2 topic`` for the pip world (no ros2cli).
 
-* ``agv-fleet topic list [-t] [--wait S] [--expect TOPIC]``: topic names (and types with
-  ``-t``) seen in the graph after ``S`` seconds of discovery (default 1).
+* ``agv-fleet topic list [-t] [--wait S] [--settle S] [--expect TOPIC]``: topic
+  names (and types with ``-t``) once the graph is stable (:func:`settle_graph`:
+  no new topic or node for ``--settle`` seconds, default 1, after at least
+  2 s; at most ``--wait`` seconds, default 10).
 * ``agv-fleet topic echo TOPIC [--once] [--timeout S] [--no-arr]``: waits
   for a publisher of TOPIC, takes the message type from the graph, subscribes
   with the publishers' reliability and durability (so a latched topic such
@@ -24,7 +26,36 @@ import time
 import numpy as np
 import yaml
 
-__all__ = ["main", "message_to_dict", "message_class", "matching_qos"]
+__all__ = ["main", "message_to_dict", "message_class", "matching_qos", "settle_graph"]
+
+#: Shortest discovery before a graph counts as stable (an empty graph is listed after this).
+MIN_DISCOVERY_S = 2.0
+
+
+def settle_graph(node, executor, *, max_s: float, settle_s: float = 1.0, min_s: float = MIN_DISCOVERY_S,
+                 until=None) -> bool:
+    """Spin ``executor`` until the ROS graph node ``node`` sees is stable:
+    its topic names and node names unchanged for ``settle_s``, after at
+    least ``min(min_s, max_s)``; at most ``max_s`` seconds. ``until()``
+    (optional) ends the wait as soon as it is true. Returns whether the
+    graph settled (or ``until`` held) before ``max_s``."""
+    t0 = time.monotonic()
+    end = t0 + max(0.0, max_s)
+    seen = None
+    changed = t0
+    while True:
+        now = time.monotonic()
+        snap = (frozenset(n for n, _ in node.get_topic_names_and_types()),
+                frozenset(node.get_node_names_and_namespaces()))
+        if snap != seen:
+            seen, changed = snap, now
+        if until is not None and until():
+            return True
+        if now - t0 >= min(min_s, max_s) and now - changed >= settle_s:
+            return True
+        if now >= end:
+            return False
+        executor.spin_once(timeout_sec=min(0.1, max(0.0, end - now)))
 
 
 def message_class(type_name: str):
@@ -82,9 +113,12 @@ def _parser() -> argparse.ArgumentParser:
     sub = ap.add_subparsers(dest="cmd", required=True)
     ls = sub.add_parser("list", help="list the topics in the graph")
     ls.add_argument("-t", "--show-types", action="store_true", help="also print each topic's type(s)")
-    ls.add_argument("--wait", type=float, default=1.0, help="seconds of discovery before listing (default 1)")
+    ls.add_argument("--wait", type=float, default=10.0,
+                    help="longest discovery before listing, seconds (default 10)")
+    ls.add_argument("--settle", type=float, default=1.0,
+                    help="list once no topic or node has appeared for this long, seconds (default 1)")
     ls.add_argument("--expect", action="append", default=[], metavar="TOPIC",
-                    help="list as soon as TOPIC is seen (repeatable); --wait is then the most to wait")
+                    help="list as soon as TOPIC is seen (repeatable)")
     ec = sub.add_parser("echo", help="print the messages of a topic as YAML")
     ec.add_argument("topic", help="topic name, e.g. /map or /agv1/odom")
     ec.add_argument("--once", action="store_true", help="exit after the first message")
@@ -95,12 +129,12 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _list(node, executor, args) -> int:
-    deadline = time.monotonic() + max(0.0, args.wait)
     expect = {t if t.startswith("/") else "/" + t for t in args.expect}
-    while time.monotonic() < deadline:
-        if expect and expect <= {name for name, _ in node.get_topic_names_and_types()}:
-            break
-        executor.spin_once(timeout_sec=min(0.1, max(0.0, deadline - time.monotonic())))
+
+    def seen_all() -> bool:
+        return bool(expect) and expect <= {name for name, _ in node.get_topic_names_and_types()}
+
+    settle_graph(node, executor, max_s=args.wait, settle_s=args.settle, until=seen_all)
     for name, types in sorted(node.get_topic_names_and_types()):
         sys.stdout.write(f"{name} [{', '.join(types)}]\n" if args.show_types else f"{name}\n")
     sys.stdout.flush()

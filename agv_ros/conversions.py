@@ -35,6 +35,7 @@ __all__ = [
     "path_end_yaw",
     "path_start_yaw",
     "pose_stamped_to_xy_yaw",
+    "goal_pose_msg",
     "path_to_array",
     "array_to_path",
     "grid_to_occupancy",
@@ -120,6 +121,16 @@ def pose_stamped_to_xy_yaw(msg: PoseStamped, frame_id: str | None = "map") -> tu
     p = msg.pose.position
     _finite("pose position", p.x, p.y, p.z)
     return float(p.x), float(p.y), quaternion_to_yaw(msg.pose.orientation)
+
+
+def goal_pose_msg(x: float, y: float, yaw: float | None, stamp: Time, frame_id: str = "map") -> PoseStamped:
+    """A goal as the planner reads it from ``goal_pose``: ``yaw`` None gives
+    the identity orientation, which the planner takes as "no yaw" (the
+    path's last pose then keeps its last segment's heading)."""
+    msg = PoseStamped(header=Header(stamp=stamp, frame_id=frame_id))
+    msg.pose.position = Point(x=float(x), y=float(y), z=0.0)
+    msg.pose.orientation = yaw_to_quaternion(0.0) if yaw is None else yaw_to_quaternion(yaw)
+    return msg
 
 
 def _pose(x: float, y: float, yaw: float) -> Pose:

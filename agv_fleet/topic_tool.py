@@ -1,4 +1,4 @@
-"""``agv-fleet topic list|echo``: a small ``ros2 topic`` for the pip world (no ros2cli).
+"""``agv-fleet topic list|echo|pub``: a small ``ros2 topic`` for the pip world (no ros2cli).
 
 * ``agv-fleet topic list [-t] [--wait S] [--settle S] [--expect TOPIC]``: topic
   names (and types with ``-t``) once the graph is stable (:func:`settle_graph`:
@@ -10,6 +10,13 @@
   as ``/map`` or ``/leader_path`` reaches a late joiner) and prints each
   message as YAML followed by ``---``. ``--once`` exits 0 after the first
   message; ``--timeout`` exits 1 if none arrived within S seconds.
+* ``agv-fleet topic pub TOPIC TYPE [YAML] [--once | --rate HZ [--times N]]
+  [--latched]``: publishes a message of TYPE (``geometry_msgs/msg/Twist``)
+  built from the YAML mapping (unset fields keep their defaults), after
+  waiting up to ``--wait`` seconds (default 5) for a subscriber; ``--once``
+  (the default) one message, ``--rate`` HZ until Ctrl-C or ``--times``
+  messages. Exit 2 for an unknown type, bad YAML or a field the type does
+  not have.
 
 Uses the environment's ``ROS_DOMAIN_ID`` and ``ROS_AUTOMATIC_DISCOVERY_RANGE``.
 """
@@ -26,7 +33,7 @@ import time
 import numpy as np
 import yaml
 
-__all__ = ["main", "message_to_dict", "message_class", "matching_qos", "settle_graph"]
+__all__ = ["main", "message_to_dict", "message_from_dict", "message_class", "matching_qos", "settle_graph"]
 
 #: Shortest discovery before a graph counts as stable (an empty graph is listed after this).
 MIN_DISCOVERY_S = 2.0
@@ -91,6 +98,80 @@ def message_to_dict(msg, no_arr: bool = False):
     return msg
 
 
+def message_from_dict(cls, data):
+    """A message of class ``cls`` with the fields given in ``data`` (a
+    mapping, nested for nested messages, lists for sequences); fields not
+    given keep their defaults.
+
+    Raises
+    ------
+    ValueError
+        For a field the type does not have or a value of the wrong type (the
+        message names the field).
+    """
+    from rosidl_parser.definition import AbstractNestedType, NamespacedType
+
+    def cls_of(t) -> type:
+        return getattr(importlib.import_module(".".join(t.namespaces)), t.name)
+
+    def build(c, d, where: str):
+        msg = c()
+        if d is None:
+            return msg
+        if not isinstance(d, dict):
+            raise ValueError(f"{where or c.__name__}: expected a mapping of fields, got {d!r}")
+        fields = list(c.get_fields_and_field_types())
+        for key, value in d.items():
+            if key not in fields:
+                raise ValueError(f"{where + '.' if where else ''}{key}: {c.__name__} has no such field; "
+                                 f"its fields are {', '.join(fields)}")
+            slot = c.SLOT_TYPES[fields.index(key)]
+            name = f"{where + '.' if where else ''}{key}"
+            if isinstance(slot, NamespacedType):
+                value = build(cls_of(slot), value, name)
+            elif isinstance(slot, AbstractNestedType) and isinstance(slot.value_type, NamespacedType):
+                if not isinstance(value, list):
+                    raise ValueError(f"{name}: expected a list, got {value!r}")
+                value = [build(cls_of(slot.value_type), v, f"{name}[{k}]") for k, v in enumerate(value)]
+            else:
+                value = _primitive(c.get_fields_and_field_types()[key], value, name)
+            try:
+                setattr(msg, key, value)
+            except (AssertionError, TypeError, ValueError) as exc:
+                raise ValueError(f"{name}: {value!r} does not fit {c.get_fields_and_field_types()[key]}"
+                                 f"{': ' + str(exc) if str(exc) else ''}") from None
+        return msg
+
+    return build(cls, data, "")
+
+
+_INTS = ("int8", "uint8", "int16", "uint16", "int32", "uint32", "int64", "uint64", "byte", "octet", "char")
+
+
+def _primitive(ftype: str, value, name: str):
+    """``value`` checked against a primitive field type (``double``,
+    ``int32``, ``string``, ``boolean``, ``sequence<double>``, ``double[3]``
+    ...): rclpy's own setter checks are off by default."""
+    base = ftype
+    if ftype.startswith("sequence<"):
+        base = ftype[len("sequence<"):].split(",")[0].rstrip(">")
+    elif "[" in ftype:
+        base = ftype.split("[")[0]
+    if base != ftype:
+        if not isinstance(value, list):
+            raise ValueError(f"{name}: {value!r} does not fit {ftype} (a list)")
+        return [_primitive(base, v, f"{name}[{k}]") for k, v in enumerate(value)]
+    base = base.split("<")[0]  # string<=10
+    ok = {"double": lambda v: isinstance(v, (int, float)) and not isinstance(v, bool),
+          "float": lambda v: isinstance(v, (int, float)) and not isinstance(v, bool),
+          "boolean": lambda v: isinstance(v, bool),
+          "string": lambda v: isinstance(v, str), "wstring": lambda v: isinstance(v, str)}
+    check = ok.get(base, (lambda v: isinstance(v, int) and not isinstance(v, bool)) if base in _INTS else None)
+    if check is not None and not check(value):
+        raise ValueError(f"{name}: {value!r} does not fit {ftype}")
+    return float(value) if base in ("double", "float") else value
+
+
 def matching_qos(infos, depth: int = 10):
     """A subscription QoS compatible with every publisher in ``infos``
     (``Node.get_publishers_info_by_topic``): reliable only if all are,
@@ -125,14 +206,25 @@ def _parser() -> argparse.ArgumentParser:
     ec.add_argument("--timeout", type=float, default=None,
                     help="exit 1 if no message arrived within this many seconds")
     ec.add_argument("--no-arr", action="store_true", help="print array fields as their length only")
+    pb = sub.add_parser("pub", help="publish a message built from YAML")
+    pb.add_argument("topic", help="topic name, e.g. /goal_pose")
+    pb.add_argument("type", help="message type, e.g. geometry_msgs/msg/PoseStamped")
+    pb.add_argument("values", nargs="?", default="{}", help="YAML mapping of the fields to set (default {})")
+    how = pb.add_mutually_exclusive_group()
+    how.add_argument("--once", action="store_true", help="publish one message (the default)")
+    how.add_argument("--rate", type=float, default=None, metavar="HZ", help="publish at HZ until Ctrl-C")
+    pb.add_argument("--times", type=int, default=None, metavar="N", help="with --rate: stop after N messages")
+    pb.add_argument("--wait", type=float, default=5.0, metavar="S",
+                    help="wait up to S seconds for a subscriber before publishing (default 5)")
+    pb.add_argument("--latched", action="store_true", help="transient-local durability (a late joiner gets it)")
     return ap
 
 
-def _list(node, executor, args) -> int:
+def _list(node, executor, args, stop) -> int:
     expect = {t if t.startswith("/") else "/" + t for t in args.expect}
 
     def seen_all() -> bool:
-        return bool(expect) and expect <= {name for name, _ in node.get_topic_names_and_types()}
+        return stop.requested() or (bool(expect) and expect <= {name for name, _ in node.get_topic_names_and_types()})
 
     settle_graph(node, executor, max_s=args.wait, settle_s=args.settle, until=seen_all)
     for name, types in sorted(node.get_topic_names_and_types()):
@@ -141,7 +233,7 @@ def _list(node, executor, args) -> int:
     return 0
 
 
-def _echo(node, executor, args) -> int:
+def _echo(node, executor, args, stop) -> int:
     topic = args.topic if args.topic.startswith("/") else "/" + args.topic
     deadline = None if args.timeout is None else time.monotonic() + args.timeout
 
@@ -149,7 +241,7 @@ def _echo(node, executor, args) -> int:
         return 0.1 if deadline is None else min(0.1, deadline - time.monotonic())
 
     infos = []
-    while not infos:
+    while not infos and not stop.requested():
         infos = [i for i in node.get_publishers_info_by_topic(topic) if i.node_name != node.get_name()]
         if infos:
             break
@@ -157,6 +249,8 @@ def _echo(node, executor, args) -> int:
             sys.stderr.write(f"agv-fleet topic echo: no publisher of {topic} within {args.timeout:g} s\n")
             return 1
         executor.spin_once(timeout_sec=left())
+    if stop.requested():
+        return 0
     types = sorted({i.topic_type for i in infos})
     if len(types) != 1:
         sys.stderr.write(f"agv-fleet topic echo: {topic} has several types {types}; cannot choose\n")
@@ -176,7 +270,7 @@ def _echo(node, executor, args) -> int:
         sys.stdout.flush()
 
     node.create_subscription(cls, topic, on_msg, matching_qos(infos))
-    while not (args.once and got):
+    while not (args.once and got) and not stop.requested():
         if left() <= 0:
             if not got:
                 sys.stderr.write(f"agv-fleet topic echo: no message on {topic} within {args.timeout:g} s\n")
@@ -186,25 +280,85 @@ def _echo(node, executor, args) -> int:
     return 0
 
 
+def _pub_message(args):
+    """The message ``pub`` sends, or the reason it cannot (a string)."""
+    try:
+        cls = message_class(args.type)
+    except ValueError as exc:
+        return str(exc)
+    try:
+        data = yaml.safe_load(args.values)
+    except yaml.YAMLError as exc:
+        return f"the values are not valid YAML: {exc}"
+    try:
+        return message_from_dict(cls, data)
+    except ValueError as exc:
+        return str(exc)
+
+
+def _pub(node, executor, args, msg, stop) -> int:
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    topic = args.topic if args.topic.startswith("/") else "/" + args.topic
+    qos = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL if args.latched else DurabilityPolicy.VOLATILE)
+    pub = node.create_publisher(type(msg), topic, qos)
+    end = time.monotonic() + max(0.0, args.wait)
+    while pub.get_subscription_count() == 0 and time.monotonic() < end and not stop.requested():
+        executor.spin_once(timeout_sec=0.05)
+    if pub.get_subscription_count() == 0:
+        sys.stderr.write(f"agv-fleet topic pub: no subscriber of {topic} after {args.wait:g} s; publishing anyway\n")
+    sent = 0
+    period = 1.0 / args.rate if args.rate else None
+    while not stop.requested():
+        pub.publish(msg)
+        sent += 1
+        sys.stdout.write(f"publishing #{sent}: {message_to_dict(msg, no_arr=True)}\n")
+        sys.stdout.flush()
+        if period is None or (args.times is not None and sent >= args.times):
+            break
+        due = time.monotonic() + period
+        while time.monotonic() < due and not stop.requested():
+            executor.spin_once(timeout_sec=max(0.0, min(0.05, due - time.monotonic())))
+    for _ in range(10):  # let the last message leave before the node goes
+        executor.spin_once(timeout_sec=0.02)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``agv-fleet topic``; returns the exit code."""
     args_list = list(sys.argv[1:] if argv is None else argv)
     if args_list[:1] == ["topic"]:
         args_list = args_list[1:]
     args = _parser().parse_args(args_list)
+    msg = None
+    if args.cmd == "pub":
+        if args.rate is not None and not args.rate > 0:
+            sys.stderr.write(f"agv-fleet topic pub: --rate must be > 0, got {args.rate:g}\n")
+            return 2
+        msg = _pub_message(args)
+        if isinstance(msg, str):
+            sys.stderr.write(f"agv-fleet topic pub: {msg}\n")
+            return 2
 
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
+    from agv_ros.signals import StopSignals
 
     ctx = Context()
-    rclpy.init(args=[], context=ctx)
+    rclpy.init(args=[], context=ctx, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node(f"_agv_fleet_topic_{os.getpid()}", context=ctx,
                              start_parameter_services=False)
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
     try:
-        return _list(node, executor, args) if args.cmd == "list" else _echo(node, executor, args)
+        with StopSignals() as stop:
+            if args.cmd == "pub":
+                return _pub(node, executor, args, msg, stop)
+            return (_list if args.cmd == "list" else _echo)(node, executor, args, stop)
     except KeyboardInterrupt:
         return 0
     finally:

@@ -50,3 +50,28 @@ def test_echo_clock_and_list(ros_node, node_processes):
     assert c["clock"]["sec"] >= 100 and 0 <= c["clock"]["nanosec"] < 10**9
     assert ls.proc.returncode == 0, ls.describe()
     assert "/clock [rosgraph_msgs/msg/Clock]" in ls.output().splitlines()
+
+
+def test_pub_builds_the_message_from_yaml(ros_node, node_processes):
+    from geometry_msgs.msg import PoseStamped
+
+    from agv_ros.qos import STATE
+
+    node, ex = ros_node
+    got: list = []
+    node.create_subscription(PoseStamped, "/tool_goal", got.append, STATE)
+    pub = node_processes(TOOL, "pub", "/tool_goal", "geometry_msgs/msg/PoseStamped",
+                         "{header: {frame_id: map}, pose: {position: {x: 3.5, y: -1.0}, orientation: {w: 1.0}}}",
+                         "--once", "--wait", "20")
+    assert spin_until(ex, lambda: got and pub.proc.poll() is not None, 30.0), pub.describe()
+    assert pub.proc.returncode == 0, pub.describe()
+    (m,) = got
+    assert m.header.frame_id == "map" and (m.pose.position.x, m.pose.position.y) == (3.5, -1.0)
+    bad = node_processes(TOOL, "pub", "/tool_goal", "geometry_msgs/msg/PoseStamped", "{pose: {positon: {x: 1}}}")
+    assert bad.wait(20.0) == 2, bad.describe()
+    assert "pose.positon: Pose has no such field" in bad.output(), bad.describe()
+    wrong = node_processes(TOOL, "pub", "/tool_goal", "geometry_msgs/msg/PoseStamped", "{pose: {position: {x: abc}}}")
+    assert wrong.wait(20.0) == 2 and "pose.position.x: 'abc' does not fit double" in wrong.output(), wrong.describe()
+    rate = node_processes(TOOL, "pub", "/tool_twist", "geometry_msgs/msg/Twist", "{linear: {x: 0.5}}",
+                          "--rate", "20", "--times", "3", "--wait", "0")
+    assert rate.wait(20.0) == 0 and rate.output().count("publishing #") == 3, rate.describe()

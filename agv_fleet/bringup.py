@@ -13,6 +13,7 @@ that died is reported and ``up`` returns 1.
 from __future__ import annotations
 
 import argparse
+import os
 import pathlib
 import shutil
 import signal
@@ -20,6 +21,7 @@ import subprocess
 import sys
 import tempfile
 import threading
+import time
 from collections.abc import Mapping, Sequence
 from typing import TextIO
 
@@ -113,9 +115,50 @@ def _parser() -> argparse.ArgumentParser:
                     help="ROS_AUTOMATIC_DISCOVERY_RANGE (default: inherited, else LOCALHOST)")
     ap.add_argument("--log-dir", default=None,
                     help="write each node's output and parameter file here (default: a temporary directory)")
+    ap.add_argument("--record", default=None, metavar="FILE.mcap",
+                    help="record every topic to this MCAP file until the fleet stops (agv-fleet bag info, "
+                         "Foxglove, ros2 bag)")
     ap.add_argument("--grace", type=float, default=DEFAULT_GRACE_S,
                     help=f"seconds between SIGTERM and SIGKILL on stop (default {DEFAULT_GRACE_S:g})")
     return ap
+
+
+class _Recording:
+    """``--record``: a recorder node in this process, on the fleet's domain."""
+
+    def __init__(self, fleet, path, env: dict) -> None:
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.signals import SignalHandlerOptions
+
+        from agv_fleet.recording import fleet_recorder
+        from agv_ros.runtime import make_executor
+
+        if env.get("ROS_AUTOMATIC_DISCOVERY_RANGE"):  # the nodes' discovery, for this process too
+            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=int(env.get("ROS_DOMAIN_ID") or 0),
+                   signal_handler_options=SignalHandlerOptions.NO)
+        self.node = rclpy.create_node("agv_fleet_recorder", context=self.ctx, start_parameter_services=False)
+        self.ex = make_executor("events", context=self.ctx)
+        self.ex.add_node(self.node)
+        self.rec = fleet_recorder(self.node, fleet, path)
+        sys.stderr.write(f"agv-fleet up: recording every topic to {self.rec.path}\n")
+
+    def spin(self, seconds: float) -> None:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            self.ex.spin_once(timeout_sec=0.05)
+        self.rec.poll()
+
+    def close(self) -> None:
+        from agv_ros.runtime import shutdown_executor
+
+        self.rec.close()
+        shutdown_executor(self.ex, [self.node])
+        self.ctx.try_shutdown()
+        n = sum(self.rec.counts.values())
+        sys.stderr.write(f"agv-fleet up: recorded {n} messages on {len(self.rec.counts)} topics to {self.rec.path}\n")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -149,10 +192,12 @@ def main(argv: list[str] | None = None) -> int:
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     rc = 0
+    env = fleet_env(ns.domain_id, ns.discovery_range)
     group = FleetProcessGroup(
-        node_commands(fleet, workdir, env=fleet_env(ns.domain_id, ns.discovery_range)),
+        node_commands(fleet, workdir, env=env, odom_watchers=1 if ns.record else 0),
         stream=sys.stdout, log_dir=ns.log_dir, grace_s=ns.grace,
     )
+    rec = _Recording(fleet, ns.record, env) if ns.record else None
     try:
         group.start()
         sys.stderr.write(f"agv-fleet up: started {len(group.procs)} nodes "
@@ -165,11 +210,16 @@ def main(argv: list[str] | None = None) -> int:
                                      "stopping the fleet\n")
                 rc = 1
                 break
-            stop.wait(0.2)
+            if rec is not None:
+                rec.spin(0.2)
+            else:
+                stop.wait(0.2)
         if received:
             sys.stderr.write(f"agv-fleet up: {signal.Signals(received[0]).name} received, stopping the fleet\n")
     finally:
         codes = group.stop()
+        if rec is not None:
+            rec.close()
         for s, h in old.items():
             signal.signal(s, h)
         if tmp is not None:

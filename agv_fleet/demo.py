@@ -9,7 +9,10 @@ sim-time timeout, stops everything and writes to ``--out``:
 * ``summary.json`` (keys documented in :data:`SUMMARY_KEYS`);
 * ``trajectory.png``: map, planned path, every AGV's trajectory, formation
   snapshots;
-* ``formation_error.png``: each follower's formation error over time.
+* ``formation_error.png``: each follower's formation error over time;
+* ``run.mcap`` (``--record FILE`` elsewhere, ``--no-record`` none): every
+  topic of the run (:mod:`agv_fleet.recording`), for Foxglove, ``ros2 bag``
+  and ``agv-fleet bag info``.
 
 Formation error of a follower at a step: the distance between its position
 and its slot position for the leader's actual pose, as the followers aim at
@@ -76,6 +79,7 @@ SUMMARY_KEYS = {
     "safety_modified_steps": "per AGV: steps in which its safety layer changed the formation law's command "
                              "(its last /diagnostics report)",
     "stalls": "stalls reported by the safety layers (a command held back for stall_time)",
+    "recording": "the MCAP file every topic was recorded to, with its message and topic counts (null: none)",
     "error_definition": "text of the formation error definition",
 }
 
@@ -100,6 +104,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--progress", type=float, default=10.0, metavar="SIM_SECONDS",
                    help="sim seconds between progress lines (default 10)")
     p.add_argument("--verbose", action="store_true", help="echo the nodes' output")
+    p.add_argument("--record", default=None, metavar="FILE.mcap",
+                   help="record every topic to this MCAP file (default: OUT/run.mcap; read it with "
+                        "agv-fleet bag info, Foxglove or ros2 bag)")
+    p.add_argument("--no-record", action="store_true", help="do not record")
     return p
 
 
@@ -160,6 +168,7 @@ class _Monitor:
         self.t_rows: list[float] = []
         self.rows: list[np.ndarray] = []  # (n, 5) per complete step
         self.desired_rows: list[np.ndarray] = []  # (n, 2) per complete step, for the path of that step
+        self._status: tuple[int, tuple] | None = None  # (rows, status()) of the last answer
         self.collisions: list[dict] = []
         self.arrival = {n: None for n in self.names}
         self.first_wall = None
@@ -279,13 +288,21 @@ class _Monitor:
 
     def status(self) -> tuple[float, float, float, bool]:
         """(sim time, largest leader distance to its goal, max follower error,
-        every formation has arrived)."""
+        every formation has arrived), computed once per new step (the loop
+        asks after every callback)."""
         if not self.rows:
             return 0.0, math.nan, math.nan, False
+        if self._status is not None and self._status[0] == len(self.rows):
+            return self._status[1]
+        from formation_control.arrival import slot_errors
+
         row = self.rows[-1]
-        err = self.errors(row)
+        err = slot_errors(row[:, :2], self.desired_rows[-1])
+        err[self.leaders] = 0.0
         dist = max(float(np.hypot(*(row[v.leader, :2] - v.goal))) for v in self.views)
-        return self.t_rows[-1], dist, float(err.max()), all(v.arrived_t is not None for v in self.views)
+        out = (self.t_rows[-1], dist, float(err.max()), all(v.arrived_t is not None for v in self.views))
+        self._status = (len(self.rows), out)
+        return out
 
 
 def _clearances(grid, traj: np.ndarray, radius: float, parked: np.ndarray) -> tuple[float, float]:
@@ -368,23 +385,6 @@ def _plots(out: pathlib.Path, grid, mon: _Monitor, times: np.ndarray, traj: np.n
     plt.close(fig)
 
 
-def _wait_for_monitor(specs, fleet) -> None:
-    """Make the simulator wait, before its first step, until every odom
-    topic also has this monitor as a subscriber (so no step goes unrecorded):
-    sets ``odom_subscribers`` = own node + graph listeners + planner (leader)
-    + monitor in the simulator's parameters file."""
-    import yaml
-
-    sim = next(s for s in specs if s.name == "agv_sim")
-    doc = yaml.safe_load(pathlib.Path(sim.params_file).read_text(encoding="utf-8"))
-    counts = []
-    for a in fleet.agvs:
-        listeners = sum(1 for r, senders in fleet.graph.items() if a.name in senders)
-        counts.append(1 + listeners + (1 if a.role == "leader" else 0) + 1)
-    next(iter(doc.values()))["ros__parameters"]["odom_subscribers"] = counts
-    pathlib.Path(sim.params_file).write_text(yaml.safe_dump(doc, sort_keys=False), encoding="utf-8")
-
-
 def _planner_from_log(path: pathlib.Path) -> tuple[str | None, float | None]:
     """(planner name, planning time s) from the planner's log line, a
     fallback when its /diagnostics report was published before the monitor
@@ -401,8 +401,9 @@ def _planner_from_log(path: pathlib.Path) -> tuple[str | None, float | None]:
 
 def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float = 600.0,
              domain_id: int | None = None, progress_s: float = 10.0, verbose: bool = False,
-             stream=sys.stdout) -> dict:
+             stream=sys.stdout, record: str | os.PathLike | None = None) -> dict:
     """Run the demo and write its outputs; returns the summary dict.
+    ``record``: an MCAP file to record every topic to (None: no recording).
 
     Raises
     ------
@@ -413,14 +414,14 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
 
     import rclpy
     from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
 
     from agv_fleet.bringup import FleetProcessGroup
     from agv_fleet.fleet import load_fleet, node_commands
     from agv_fleet.processes import child_env, claim_domain_id
-    from agv_ros.runtime import shutdown_executor
+    from agv_fleet.recording import fleet_recorder
+    from agv_ros.runtime import make_executor, shutdown_executor
     from agv_ros.signals import StopSignals
     from formation_control.metrics import error_figures
     from formation_planner.maps import load_map
@@ -434,15 +435,16 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
     env = child_env(domain_id=domain_id)
     say = (lambda s: print(s, file=stream, flush=True)) if stream is not None else (lambda s: None)  # noqa: T201
     workdir = tempfile.mkdtemp(prefix="agv-demo-")
-    specs = node_commands(fleet, workdir, env=env)
-    _wait_for_monitor(specs, fleet)
+    # the simulator waits for the monitor (and the recorder) too: no step goes unrecorded
+    specs = node_commands(fleet, workdir, env=env, odom_watchers=2 if record is not None else 1)
     ctx = Context()
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
     rclpy.init(context=ctx, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("demo_monitor", context=ctx,
                              parameter_overrides=[Parameter("use_sim_time", value=True)])
     mon = _Monitor(node, fleet)
-    ex = SingleThreadedExecutor(context=ctx)
+    rec = fleet_recorder(node, fleet, record) if record is not None else None
+    ex = make_executor("events", context=ctx)  # far cheaper per callback than SingleThreadedExecutor
     ex.add_node(node)
     group = FleetProcessGroup(specs, stream=stream if verbose else None, log_dir=out / "logs", grace_s=5.0)
     say(f"[demo] {len(specs)} node processes, domain {domain_id}, fleet {fleet_path}")
@@ -458,6 +460,8 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
             lead_label = "leader to goal" if len(mon.views) == 1 else "farthest leader to goal"
             while True:
                 ex.spin_once(timeout_sec=0.05)
+                if rec is not None:
+                    rec.poll()
                 t, dist, emax, arrived = mon.status()
                 if t >= next_print and mon.rows:
                     next_print = t + progress_s
@@ -485,6 +489,8 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
         finally:
             wall_end_run = time.monotonic()
             group.stop()
+            if rec is not None:
+                rec.close()
             shutdown_executor(ex, [node])
             ctx.try_shutdown()
     wall_total = time.monotonic() - wall0
@@ -575,6 +581,8 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
         "safety_modified_steps": {n: int(v.get("safety_modified_steps", 0)) for n, v in sorted(mon.safety.items())},
         "stalls": sum(int(v.get("stalls", 0)) for v in mon.safety.values()),
         "fleet": str(fleet_path),
+        "recording": None if rec is None else {"file": str(rec.path), "messages": sum(rec.counts.values()),
+                                                "topics": len(rec.counts)},
         "domain_id": domain_id,
         "error_definition": ERROR_DEFINITION,
         "keys": SUMMARY_KEYS,
@@ -597,8 +605,10 @@ def main(argv: list[str] | None = None) -> int:
 
     args = _parser().parse_args(argv)
     try:
+        record = None if args.no_record else (args.record or pathlib.Path(args.out) / "run.mcap")
         summary = run_demo(args.fleet, args.out, timeout_s=args.timeout, wall_timeout_s=args.wall_timeout,
-                           domain_id=args.domain_id, progress_s=args.progress, verbose=args.verbose)
+                           domain_id=args.domain_id, progress_s=args.progress, verbose=args.verbose,
+                           record=record)
     except FleetError as exc:
         print(f"agv-fleet demo: {exc}", file=sys.stderr)  # noqa: T201
         return 2

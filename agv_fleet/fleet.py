@@ -712,12 +712,19 @@ def formation_parameters(fleet: Fleet, name: str) -> dict[str, object]:
     return params
 
 
-def sim_parameters(fleet: Fleet) -> dict[str, object]:
-    """Parameters of the simulator node (``/agv_sim``)."""
+def sim_parameters(fleet: Fleet, odom_watchers: int = 0) -> dict[str, object]:
+    """Parameters of the simulator node (``/agv_sim``). ``odom_watchers`` > 0:
+    that many more subscribers of every ``/<agv>/odom`` (a monitor, a
+    recorder) that the simulator waits for before its first step, besides
+    the AGV's own node, its graph listeners and (for a leader) its planner."""
     poses: list[float] = []
     for a in fleet.agvs:
         poses += [float(v) for v in a.start]
     params: dict[str, object] = {"map_yaml": fleet.map_yaml, "agents": fleet.names, "start_poses": poses}
+    if odom_watchers > 0:
+        params["odom_subscribers"] = [
+            1 + sum(1 for senders in fleet.graph.values() if a.name in senders) + (a.role == "leader")
+            + odom_watchers for a in fleet.agvs]
     if fleet.parked:
         params["parked_names"] = [a.name for a in fleet.parked]
         params["parked_poses"] = [float(v) for a in fleet.parked for v in a.start]
@@ -731,7 +738,8 @@ def _write_params(path: pathlib.Path, full_name: str, params: Mapping[str, objec
 
 
 def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
-                  env: Mapping[str, str] | None = None, use_sim_time: bool = True) -> list[NodeSpec]:
+                  env: Mapping[str, str] | None = None, use_sim_time: bool = True,
+                  odom_watchers: int = 0) -> list[NodeSpec]:
     """Command lines of every node of ``fleet``: simulator, planner, formation nodes.
 
     Writes one ``<label>.params.yaml`` per node into ``workdir`` (keyed by
@@ -753,6 +761,10 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
         ``PYTHONPATH``, so the modules import from any cwd).
     use_sim_time : bool
         Value of every node's ``use_sim_time`` (default True).
+    odom_watchers : int
+        Subscribers of every odometry topic outside the fleet that the
+        simulator waits for (:func:`sim_parameters`): the demo's monitor,
+        a recorder.
 
     Returns
     -------
@@ -767,7 +779,7 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
     base = child_env(env)
     sim_time = "true" if use_sim_time else "false"
 
-    jobs = [("agv_sim", "agv_ros.sim_node", "agv_sim", "/", sim_parameters(fleet), [])]
+    jobs = [("agv_sim", "agv_ros.sim_node", "agv_sim", "/", sim_parameters(fleet, odom_watchers), [])]
     for f in fleet.formations:  # a namespaced planner still publishes the one /map
         ns = f"/{f.namespace}" if f.namespace else "/"
         jobs.append((f"{f.namespace}/planner" if f.namespace else "planner", "agv_ros.planner_node", "planner", ns,

@@ -199,7 +199,7 @@ def _parser() -> argparse.ArgumentParser:
     ls.add_argument("--settle", type=float, default=1.0,
                     help="list once no topic or node has appeared for this long, seconds (default 1)")
     ls.add_argument("--expect", action="append", default=[], metavar="TOPIC",
-                    help="list as soon as TOPIC is seen (repeatable)")
+                    help="list as soon as TOPIC is seen (repeatable; the graph need not be stable)")
     ec = sub.add_parser("echo", help="print the messages of a topic as YAML")
     ec.add_argument("topic", help="topic name, e.g. /map or /agv1/odom")
     ec.add_argument("--once", action="store_true", help="exit after the first message")
@@ -226,7 +226,8 @@ def _list(node, executor, args, stop) -> int:
     def seen_all() -> bool:
         return stop.requested() or (bool(expect) and expect <= {name for name, _ in node.get_topic_names_and_types()})
 
-    settle_graph(node, executor, max_s=args.wait, settle_s=args.settle, until=seen_all)
+    # with --expect, only the expected topics (or --wait) end the wait
+    settle_graph(node, executor, max_s=args.wait, settle_s=float("inf") if expect else args.settle, until=seen_all)
     for name, types in sorted(node.get_topic_names_and_types()):
         sys.stdout.write(f"{name} [{', '.join(types)}]\n" if args.show_types else f"{name}\n")
     sys.stdout.flush()

@@ -7,6 +7,7 @@ import json
 import os
 import pathlib
 
+import numpy as np
 import pytest
 
 from agv_fleet import demo
@@ -29,6 +30,30 @@ def test_warehouse_demo_arrives_without_collision(tmp_path):
     assert all(v is not None for v in summary["arrival_s"].values())
     assert (out / "trajectory.png").stat().st_size > 10_000
     assert (out / "formation_error.png").stat().st_size > 5_000
+    _check_recording(out / "run.mcap", summary)
+
+
+def _check_recording(path, summary):
+    """Issue 15 item 4: the run's MCAP file holds every step's odometry (decoded
+    with the schemas written in it, as Foxglove and ros2 bag would) with the
+    sim-time stamps of the run, and bag_info agrees with the summary."""
+    from mcap_ros2.reader import read_ros2_messages
+
+    from agv_fleet.recording import bag_info
+
+    info = bag_info(path)
+    assert summary["recording"]["file"] == str(path) and summary["recording"]["messages"] == info.messages
+    assert info.topics["/agv1/odom"][0] == "nav_msgs/msg/Odometry" and info.topics["/map"][1] == 1
+    assert info.topics["/leader_path"][1] >= 1 and info.topics["/agv2/scan"][1] > 0
+    stamps = {}
+    for m in read_ros2_messages(str(path), topics=["/agv1/odom", "/agv2/odom", "/agv3/odom"]):
+        t = m.ros_msg.header.stamp
+        stamps.setdefault(m.channel.topic, []).append(t.sec + 1e-9 * t.nanosec)
+    for topic, ts in stamps.items():
+        steps = np.unique(np.round(np.array(ts) / 0.05)).astype(int)  # step 0 is re-sent while the path is planned
+        np.testing.assert_array_equal(steps, np.arange(steps[-1] + 1), err_msg=topic)  # no step missing
+        assert len(steps) >= summary["steps"], topic
+        np.testing.assert_allclose(ts[-1], summary["sim_time_s"], atol=0.051, err_msg=topic)
 
 
 @pytest.mark.slow

@@ -10,6 +10,7 @@ sim-time timeout, stops everything and writes to ``--out``:
 * ``trajectory.png``: map, planned path, every AGV's trajectory, formation
   snapshots;
 * ``formation_error.png``: each follower's formation error over time;
+* ``run.gif``: the run as an animation (``--no-gif``: not);
 * ``run.mcap`` (``--record FILE`` elsewhere, ``--no-record`` none): every
   topic of the run (:mod:`agv_fleet.recording`), for Foxglove, ``ros2 bag``
   and ``agv-fleet bag info``.
@@ -108,6 +109,7 @@ def _parser() -> argparse.ArgumentParser:
                    help="record every topic to this MCAP file (default: OUT/run.mcap; read it with "
                         "agv-fleet bag info, Foxglove or ros2 bag)")
     p.add_argument("--no-record", action="store_true", help="do not record")
+    p.add_argument("--no-gif", action="store_true", help="do not write the animation run.gif")
     return p
 
 
@@ -321,6 +323,61 @@ def _clearances(grid, traj: np.ndarray, radius: float, parked: np.ndarray) -> tu
     return wall, agv
 
 
+#: Frames of the run's animation (run.gif) and their rate: about 8 s whatever the run's length.
+GIF_FRAMES = 80
+GIF_FPS = 10
+
+
+def _animation(path: pathlib.Path, grid, names: list[str], leaders: list[int], paths: list, times: np.ndarray,
+               traj: np.ndarray, radius: float, parked: np.ndarray) -> None:
+    """The run as a GIF (matplotlib's PillowWriter): map, planned paths, every
+    AGV as a disc of its radius with the last 20 s of its track, the sim time."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.animation import FuncAnimation, PillowWriter
+    from matplotlib.collections import EllipseCollection
+
+    fig, ax = plt.subplots(figsize=(5.0, 5.0), dpi=80)
+    ext = grid.extent
+    ax.imshow(grid.occupied, origin="lower", extent=ext, cmap="Greys", vmin=0, vmax=1.5, interpolation="nearest")
+    for p in paths:
+        if p is not None:
+            ax.plot(p[:, 0], p[:, 1], "k--", lw=0.8)
+    cmap = plt.get_cmap("tab10" if len(names) <= 10 else "tab20")
+    colours = [cmap(k % cmap.N) for k in range(len(names))]
+    trails = [ax.plot([], [], "-", color=c, lw=1.0)[0] for c in colours]
+    d = 2.0 * radius
+    discs = EllipseCollection([d] * len(names), [d] * len(names), 0.0, units="x", offsets=traj[0, :, :2],
+                              offset_transform=ax.transData, facecolors=colours, edgecolors="k", linewidths=0.5)
+    ax.add_collection(discs)
+    for x, y in parked:
+        ax.add_patch(plt.Circle((x, y), radius, facecolor="gold", edgecolor="k", lw=0.5))
+    label = ax.text(0.02, 0.97, "", transform=ax.transAxes, va="top", fontsize=9,
+                    bbox={"facecolor": "white", "alpha": 0.8, "lw": 0})
+    ax.set_xlim(ext[0], ext[1])
+    ax.set_ylim(ext[2], ext[3])
+    ax.set_aspect("equal")
+    ax.set_xticks([])
+    ax.set_yticks([])
+    fig.tight_layout()
+    dt = float(np.median(np.diff(times))) if len(times) > 1 else 0.05
+    keep = max(1, int(round(20.0 / max(dt, 1e-6))))  # 20 s of track
+
+    def draw(k: int):
+        lo = max(0, k - keep)
+        for i, line in enumerate(trails):
+            line.set_data(traj[lo:k + 1, i, 0], traj[lo:k + 1, i, 1])
+        discs.set_offsets(traj[k, :, :2])
+        label.set_text(f"t = {times[k]:6.1f} s")
+        return [*trails, discs, label]
+
+    frames = np.unique(np.linspace(0, len(times) - 1, min(GIF_FRAMES, len(times))).astype(int))
+    FuncAnimation(fig, draw, frames=frames.tolist(), blit=False).save(path, writer=PillowWriter(fps=GIF_FPS))
+    plt.close(fig)
+
+
 def _plots(out: pathlib.Path, grid, mon: _Monitor, times: np.ndarray, traj: np.ndarray, err: np.ndarray) -> None:
     import matplotlib
 
@@ -401,9 +458,10 @@ def _planner_from_log(path: pathlib.Path) -> tuple[str | None, float | None]:
 
 def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float = 600.0,
              domain_id: int | None = None, progress_s: float = 10.0, verbose: bool = False,
-             stream=sys.stdout, record: str | os.PathLike | None = None) -> dict:
+             stream=sys.stdout, record: str | os.PathLike | None = None, gif: bool = True) -> dict:
     """Run the demo and write its outputs; returns the summary dict.
-    ``record``: an MCAP file to record every topic to (None: no recording).
+    ``record``: an MCAP file to record every topic to (None: no recording);
+    ``gif``: also write the animation ``run.gif``.
 
     Raises
     ------
@@ -591,6 +649,9 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
     np.savez_compressed(out / "trajectory.npz", t=times, odom=rows, names=np.array(mon.names))
     if len(rows):
         _plots(out, grid, mon, times, rows, err)
+        if gif:
+            _animation(out / "run.gif", grid, mon.names, mon.leaders, [v.path for v in mon.views], times, rows,
+                       radius, mon.parked)
     ok = summary["goal_reached"] and summary["collisions"] == 0
     say(f"[demo] {'ARRIVED' if ok else 'FAILED'} ({reason}): sim {t_end:.1f} s in {wall_total:.1f} s wall "
         f"({summary['steps_per_s']} steps/s), collisions {summary['collisions']}, path "
@@ -608,7 +669,7 @@ def main(argv: list[str] | None = None) -> int:
         record = None if args.no_record else (args.record or pathlib.Path(args.out) / "run.mcap")
         summary = run_demo(args.fleet, args.out, timeout_s=args.timeout, wall_timeout_s=args.wall_timeout,
                            domain_id=args.domain_id, progress_s=args.progress, verbose=args.verbose,
-                           record=record)
+                           record=record, gif=not args.no_gif)
     except FleetError as exc:
         print(f"agv-fleet demo: {exc}", file=sys.stderr)  # noqa: T201
         return 2

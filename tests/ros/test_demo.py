@@ -31,6 +31,10 @@ def test_warehouse_demo_arrives_without_collision(tmp_path):
     assert (out / "trajectory.png").stat().st_size > 10_000
     assert (out / "formation_error.png").stat().st_size > 5_000
     _check_recording(out / "run.mcap", summary)
+    from PIL import Image
+
+    with Image.open(out / "run.gif") as gif:  # issue 15 item 5: the run as an animation
+        assert gif.n_frames == demo.GIF_FRAMES and gif.size[0] >= 300
 
 
 def _check_recording(path, summary):

@@ -89,3 +89,17 @@ def test_plan_human_summary_prints_optimum(capsys):
     rc = main(["plan", "--map", SIMPLE, "--start", "0.5,0.5", "--goal", "9.5,9.5", "--planner", "astar"])
     assert rc == 0
     assert "exact optimum 12.7279" in capsys.readouterr().out
+
+
+def test_a_ros_command_without_ros_says_how_to_get_it(monkeypatch, capsys):
+    """Issue 15 item 6: on a Python without rclpy (3.12 before sourcing a
+    system ROS 2) a command that needs ROS exits 2 with the way out, not a
+    traceback; the pure commands (plan) still work there."""
+    import sys
+
+    from agv_fleet import cli
+
+    monkeypatch.setitem(sys.modules, "rclpy", None)  # import rclpy -> ModuleNotFoundError
+    assert cli.main(["demo", "--out", "/nonexistent/never-written"]) == 2
+    err = capsys.readouterr().err
+    assert "needs ROS 2 Jazzy (rclpy is missing)" in err and "source /opt/ros/jazzy/setup.bash" in err

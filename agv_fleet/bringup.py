@@ -27,6 +27,7 @@ from typing import TextIO
 
 from agv_fleet.fleet import FleetError, NodeSpec, load_fleet, node_commands
 from agv_fleet.processes import DEFAULT_GRACE_S, ProcessGroup, child_env
+from agv_fleet.supervision import Supervisor
 
 __all__ = ["FleetProcessGroup", "fleet_env", "main"]
 
@@ -91,6 +92,14 @@ class FleetProcessGroup(ProcessGroup):
             self.stop()
             raise
         return self
+
+    def respawn(self, label: str) -> None:
+        """Start the node ``label`` again with its command (its log file is
+        appended to); the exited process is reaped first."""
+        spec = next(s for s in self.specs if s.name == label)
+        self.children.pop(label).stop(grace_s=0.0)  # reaped, and nothing of its process group left
+        self.spawn(label, spec.argv, env=spec.env, append=True,
+                   on_line=self._printer(label) if self.stream is not None else None)
 
     def _printer(self, label: str):
         def write(line: str) -> None:
@@ -198,16 +207,15 @@ def main(argv: list[str] | None = None) -> int:
         stream=sys.stdout, log_dir=ns.log_dir, grace_s=ns.grace,
     )
     rec = _Recording(fleet, ns.record, env) if ns.record else None
+    supervisor = Supervisor(group, fleet.supervision, lambda line: sys.stderr.write(f"agv-fleet up: {line}\n"))
     try:
         group.start()
         sys.stderr.write(f"agv-fleet up: started {len(group.procs)} nodes "
                          f"({', '.join(f'{k} pid {v}' for k, v in group.pids.items())}); Ctrl-C stops them\n")
         while not stop.is_set():
-            dead = group.poll()
-            if dead:
-                for label, code in dead:
-                    sys.stderr.write(f"agv-fleet up: node {label} exited unexpectedly with code {code}; "
-                                     "stopping the fleet\n")
+            why = supervisor.check()  # respawns, ignores or gives up by each node's policy
+            if why:
+                sys.stderr.write(f"agv-fleet up: {why}; stopping the fleet\n")
                 rc = 1
                 break
             if rec is not None:

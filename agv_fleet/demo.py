@@ -80,6 +80,8 @@ SUMMARY_KEYS = {
     "safety_modified_steps": "per AGV: steps in which its safety layer changed the formation law's command "
                              "(its last /diagnostics report)",
     "stalls": "stalls reported by the safety layers (a command held back for stall_time)",
+    "restarts": "per node label: how often the supervisor restarted it (agv_fleet.supervision)",
+    "supervision_events": "every exit, restart and give-up of a node: node, event, exit_code, sim_time_s, wall_s",
     "recording": "the MCAP file every topic was recorded to, with its message and topic counts (null: none)",
     "error_definition": "text of the formation error definition",
 }
@@ -479,6 +481,7 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
     from agv_fleet.fleet import load_fleet, node_commands
     from agv_fleet.processes import child_env, claim_domain_id
     from agv_fleet.recording import fleet_recorder
+    from agv_fleet.supervision import Supervisor
     from agv_ros.runtime import make_executor, shutdown_executor
     from agv_ros.signals import StopSignals
     from formation_control.metrics import error_figures
@@ -507,7 +510,7 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
     group = FleetProcessGroup(specs, stream=stream if verbose else None, log_dir=out / "logs", grace_s=5.0)
     say(f"[demo] {len(specs)} node processes, domain {domain_id}, fleet {fleet_path}")
     reason = "timeout"
-    died: list = []
+    supervisor = Supervisor(group, fleet.supervision, say, lambda: mon.t_rows[-1] if mon.t_rows else None)
     # Ctrl-C / SIGTERM: stop the loop, stop the nodes, write what was recorded (no traceback)
     signals = StopSignals()
     guard = signals if threading.current_thread() is threading.main_thread() else contextlib.nullcontext()
@@ -538,9 +541,9 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
                 if time.monotonic() - wall0 > wall_timeout_s:
                     reason = f"wall-time timeout ({wall_timeout_s:g} s)"
                     break
-                died = group.poll()
-                if died:
-                    reason = f"node process exited: {died}"
+                why = supervisor.check()
+                if why:
+                    reason = f"node process exited: {why}"
                     break
             for _ in range(5):  # collect in-flight diagnostics
                 ex.spin_once(timeout_sec=0.02)
@@ -639,6 +642,8 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
         "safety_modified_steps": {n: int(v.get("safety_modified_steps", 0)) for n, v in sorted(mon.safety.items())},
         "stalls": sum(int(v.get("stalls", 0)) for v in mon.safety.values()),
         "fleet": str(fleet_path),
+        "restarts": dict(supervisor.restarts),
+        "supervision_events": supervisor.events,
         "recording": None if rec is None else {"file": str(rec.path), "messages": sum(rec.counts.values()),
                                                 "topics": len(rec.counts)},
         "domain_id": domain_id,

@@ -59,7 +59,7 @@ import pathlib
 import re
 import sys
 from collections.abc import Mapping
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import cached_property
 
 import yaml
@@ -68,6 +68,7 @@ from agv_common.clearance import planning_grid
 from agv_common.errors import MapError
 from agv_common.schema import Param, ParamError
 from agv_fleet.processes import child_env
+from agv_fleet.supervision import Supervision, SupervisionError, parse_supervision
 from agv_ros.schemas import FORMATION, PLANNER, SIM, agv_name_problem
 from agv_sim.collisions import collision_map_for
 from agv_sim.errors import SimParameterError
@@ -102,7 +103,7 @@ PLANNER_PARAMS: dict[str, Param] = {r.name: r for r in PLANNER.fleet_rows("plann
 CONTROL_PARAMS: dict[str, Param] = {r.name: r for r in FORMATION.fleet_rows("control")}
 SIM_PARAMS: dict[str, Param] = {r.name: r for r in SIM.fleet_rows("sim")}
 
-_TOP_KEYS = ("map", "planner", "control", "sim", "agvs", "graph")
+_TOP_KEYS = ("map", "planner", "control", "sim", "agvs", "graph", "supervision")
 _AGV_KEYS = ("name", "role", "start", "goal", "slot")
 
 
@@ -160,6 +161,9 @@ class Fleet:
     namespace : str
         For one formation of a fleet of several (:attr:`formations`), its
         leader's name, the namespace of its planner; "" otherwise.
+    supervision : Supervision
+        What ``agv-fleet up`` and the demo do when a node exits
+        (:mod:`agv_fleet.supervision`).
     """
 
     map_yaml: str
@@ -172,6 +176,7 @@ class Fleet:
     parked: tuple[AgvSpec, ...] = ()
     groups: tuple[tuple[str, ...], ...] = ()
     namespace: str = ""
+    supervision: Supervision = field(default_factory=Supervision)
 
     @property
     def names(self) -> list[str]:
@@ -220,6 +225,14 @@ class Fleet:
         if len(self.formations) > 1:
             raise ValueError("a fleet of several formations has one path topic per formation: path_topics")
         return f"/{self.namespace}/leader_path" if self.namespace else "/leader_path"
+
+    @property
+    def node_labels(self) -> list[str]:
+        """The label of every node process (:func:`node_commands`): ``agv_sim``,
+        each planner (``planner``, or ``<leader>/planner`` with several
+        formations), ``<agv>/formation`` for every AGV."""
+        return (["agv_sim"] + [f"{f.namespace}/planner" if f.namespace else "planner" for f in self.formations]
+                + [f"{a.name}/formation" for a in self.agvs])
 
     @property
     def path_topics(self) -> list[str]:
@@ -620,6 +633,11 @@ def parse_fleet(doc, base_dir=None, source: str = "") -> Fleet:
     fleet = Fleet(map_yaml=str(map_path), agvs=tuple(agvs), graph=graph, planner=planner,
                   control=control, sim=sim, source=source, parked=parked,
                   groups=groups if len(groups) > 1 else ())
+    try:
+        sup = parse_supervision(doc.get("supervision"), fleet.node_labels)
+    except SupervisionError as exc:
+        raise FleetError(str(exc)) from None
+    fleet = replace(fleet, supervision=sup)
     for f in fleet.formations:
         _check_inflated(grid, f.leader, seen[f.leader.name], min(clearances(f)))
     _check_hold(fleet)
@@ -780,10 +798,11 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
     sim_time = "true" if use_sim_time else "false"
 
     jobs = [("agv_sim", "agv_ros.sim_node", "agv_sim", "/", sim_parameters(fleet, odom_watchers), [])]
-    for f in fleet.formations:  # a namespaced planner still publishes the one /map
+    planner_labels = [label for label in fleet.node_labels if label.endswith("planner")]
+    for label, f in zip(planner_labels, fleet.formations, strict=True):  # a namespaced planner still publishes /map
         ns = f"/{f.namespace}" if f.namespace else "/"
-        jobs.append((f"{f.namespace}/planner" if f.namespace else "planner", "agv_ros.planner_node", "planner", ns,
-                     planner_parameters(f), ["-r", "map:=/map"] if f.namespace else []))
+        jobs.append((label, "agv_ros.planner_node", "planner", ns, planner_parameters(f),
+                     ["-r", "map:=/map"] if f.namespace else []))
     jobs += [(f"{a.name}/formation", "agv_ros.formation_node", "formation", f"/{a.name}",
               formation_parameters(fleet, a.name), []) for a in fleet.agvs]
     specs = []

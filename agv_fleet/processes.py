@@ -140,6 +140,8 @@ class ChildProcess:
         output is discarded.
     label : str, optional
         A name for messages (default: the command).
+    append : bool, optional
+        Append to ``log_path`` instead of starting it afresh (a restart).
 
     Examples
     --------
@@ -149,13 +151,15 @@ class ChildProcess:
     """
 
     def __init__(self, argv: Sequence[str], *, env: Mapping[str, str] | None = None, cwd=None,
-                 log_path=None, on_line: Callable[[str], None] | None = None, label: str | None = None) -> None:
+                 log_path=None, on_line: Callable[[str], None] | None = None, label: str | None = None,
+                 append: bool = False) -> None:
         self.argv = [str(a) for a in argv]
         self.env = dict(env) if env is not None else None
         self.cwd = str(cwd) if cwd is not None else None
         self.log_path = pathlib.Path(log_path) if log_path is not None else None
         self.on_line = on_line
         self.label = label or " ".join(self.argv)
+        self.append = append
         self.proc: subprocess.Popen | None = None
         self._log = None
         self._reader: threading.Thread | None = None
@@ -166,7 +170,7 @@ class ChildProcess:
         if self.proc is not None:
             raise RuntimeError(f"{self.label}: already started")
         if self.log_path is not None:
-            self._log = open(self.log_path, "wb")  # noqa: SIM115 - closed in close()
+            self._log = open(self.log_path, "ab" if self.append else "wb")  # noqa: SIM115 - closed in close()
         if self.on_line is not None:
             out = subprocess.PIPE
         else:
@@ -332,14 +336,16 @@ class ProcessGroup:
         return child
 
     def spawn(self, label: str, argv: Sequence[str], *, env: Mapping[str, str] | None = None, cwd=None,
-              on_line: Callable[[str], None] | None = None) -> ChildProcess:
+              on_line: Callable[[str], None] | None = None, append: bool = False) -> ChildProcess:
         """Start ``argv`` as a :class:`ChildProcess` under ``label`` (output to
-        :meth:`log_path` when the group has a ``log_dir``); returns it."""
+        :meth:`log_path` when the group has a ``log_dir``, appended to it with
+        ``append``); returns it."""
         if label in self.children:
             raise ValueError(f"a process labelled {label!r} is already in the group")
         if self.log_dir is not None:
             self.log_dir.mkdir(parents=True, exist_ok=True)
-        child = ChildProcess(argv, env=env, cwd=cwd, log_path=self.log_path(label), on_line=on_line, label=label)
+        child = ChildProcess(argv, env=env, cwd=cwd, log_path=self.log_path(label), on_line=on_line, label=label,
+                             append=append)
         return self.add(label, child)
 
     @property

@@ -118,3 +118,61 @@ def test_ctrl_c_stops_the_demo_cleanly(tmp_path):
     for log in (out / "logs").glob("*.log"):
         body = log.read_text(errors="replace")
         assert "FATAL" not in body and "Traceback" not in body, (log.name, body[-2000:])
+
+
+def _node_pid(module: str, namespace: str, domain: str) -> int | None:
+    """The pid of the node process running ``module`` in ``namespace`` on ROS domain ``domain``."""
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            argv = pathlib.Path(f"/proc/{d}/cmdline").read_bytes().split(b"\0")
+            env = pathlib.Path(f"/proc/{d}/environ").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if module.encode() in argv and f"__ns:={namespace}".encode() in argv \
+                and f"ROS_DOMAIN_ID={domain}".encode() in env:
+            return int(d)
+    return None
+
+
+@pytest.mark.slow
+def test_a_killed_follower_is_respawned_and_the_formation_still_arrives(tmp_path):
+    """Issue 14 item 1: SIGKILL agv2's formation node while the formation
+    drives: the supervisor restarts it (the default policy), the AGV stood
+    braked meanwhile, the restarted node takes up its slot from the latched
+    path and the odometry, and the demo ends arrived with 0 collisions and
+    the restart in its summary."""
+    import signal
+    import subprocess
+    import sys
+
+    from agv_fleet.processes import child_env
+
+    out = tmp_path / "demo"
+    domain = os.environ["ROS_DOMAIN_ID"]
+    proc = subprocess.Popen([sys.executable, "-m", "agv_fleet", "demo", "--out", str(out), "--progress", "10",
+                             "--domain-id", domain, "--no-record", "--no-gif", "--timeout", "400"],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=child_env())
+    lines = []
+    try:
+        for line in proc.stdout:  # t = 20 s: the formation is on its way
+            lines.append(line)
+            if line.startswith("[demo] t=") and float(line.split("t=")[1].split()[0]) >= 20.0:
+                break
+        pid = _node_pid("agv_ros.formation_node", "/agv2", domain)
+        assert pid is not None, "".join(lines)
+        os.kill(pid, signal.SIGKILL)
+        rest, _ = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    text = "".join(lines) + rest
+    assert proc.returncode == 0, text
+    assert "[supervisor] agv2/formation exited with code -9; restarting in 0.5 s (restart 1 of 5)" in text, text
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["goal_reached"] is True and summary["collisions"] == 0
+    assert summary["restarts"] == {"agv2/formation": 1}
+    events = [(e["node"], e["event"], e["exit_code"]) for e in summary["supervision_events"]]
+    assert events == [("agv2/formation", "exit", -9), ("agv2/formation", "restart", None)]
+    assert summary["supervision_events"][0]["sim_time_s"] >= 20.0

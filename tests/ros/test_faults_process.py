@@ -270,7 +270,7 @@ def test_up_reports_the_dead_simulator_and_stops_the_rest(node_processes, tmp_pa
     os.kill(pids["agv_sim"], signal.SIGKILL)
     assert up.wait(30.0) == 1, up.describe()
     out = up.output()
-    assert "node agv_sim exited unexpectedly with code -9" in out, out
+    assert "agv_sim exited with code -9 (policy stop-fleet); stopping the fleet" in out, out
     assert "stopped (" in out
     assert not [lab for lab, p in pids.items() if pid_alive(p)], out
     assert "Traceback" not in out

@@ -137,12 +137,14 @@ def _node_pid(module: str, namespace: str, domain: str) -> int | None:
 
 
 @pytest.mark.slow
-def test_a_killed_follower_is_respawned_and_the_formation_still_arrives(tmp_path):
-    """Issue 14 item 1: SIGKILL agv2's formation node while the formation
-    drives: the supervisor restarts it (the default policy), the AGV stood
-    braked meanwhile, the restarted node takes up its slot from the latched
-    path and the odometry, and the demo ends arrived with 0 collisions and
-    the restart in its summary."""
+def test_a_killed_follower_and_planner_are_respawned_and_the_formation_still_arrives(tmp_path):
+    """Issue 14 items 1-2: SIGKILL agv2's formation node at t >= 20 s and the
+    planner at t >= 40 s while the formation drives: the supervisor restarts
+    both (the default policy); the AGV stood braked meanwhile and its
+    restarted node takes up its slot from the latched path and the
+    odometry; the restarted planner plans again from the leader's pose to
+    the goal; the demo ends arrived with 0 collisions and both restarts in
+    its summary."""
     import signal
     import subprocess
     import sys
@@ -156,13 +158,14 @@ def test_a_killed_follower_is_respawned_and_the_formation_still_arrives(tmp_path
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=child_env())
     lines = []
     try:
-        for line in proc.stdout:  # t = 20 s: the formation is on its way
-            lines.append(line)
-            if line.startswith("[demo] t=") and float(line.split("t=")[1].split()[0]) >= 20.0:
-                break
-        pid = _node_pid("agv_ros.formation_node", "/agv2", domain)
-        assert pid is not None, "".join(lines)
-        os.kill(pid, signal.SIGKILL)
+        for module, ns, at in (("agv_ros.formation_node", "/agv2", 20.0), ("agv_ros.planner_node", "/", 40.0)):
+            for line in proc.stdout:  # the formation is on its way
+                lines.append(line)
+                if line.startswith("[demo] t=") and float(line.split("t=")[1].split()[0]) >= at:
+                    break
+            pid = _node_pid(module, ns, domain)
+            assert pid is not None, "".join(lines)
+            os.kill(pid, signal.SIGKILL)
         rest, _ = proc.communicate(timeout=300)
     finally:
         if proc.poll() is None:
@@ -172,7 +175,10 @@ def test_a_killed_follower_is_respawned_and_the_formation_still_arrives(tmp_path
     assert "[supervisor] agv2/formation exited with code -9; restarting in 0.5 s (restart 1 of 5)" in text, text
     summary = json.loads((out / "summary.json").read_text())
     assert summary["goal_reached"] is True and summary["collisions"] == 0
-    assert summary["restarts"] == {"agv2/formation": 1}
+    assert summary["restarts"] == {"agv2/formation": 1, "planner": 1}
     events = [(e["node"], e["event"], e["exit_code"]) for e in summary["supervision_events"]]
-    assert events == [("agv2/formation", "exit", -9), ("agv2/formation", "restart", None)]
+    assert events == [("agv2/formation", "exit", -9), ("agv2/formation", "restart", None),
+                      ("planner", "exit", -9), ("planner", "restart", None)]
     assert summary["supervision_events"][0]["sim_time_s"] >= 20.0
+    assert summary["supervision_events"][2]["sim_time_s"] >= 40.0
+    assert (out / "logs" / "planner.log").read_text().count(": path of ") == 2  # planned again (the log is appended)

@@ -10,6 +10,7 @@ Subcommands::
     agv-fleet topic  {list,echo} [ARGS]
     agv-fleet goal   X,Y[,YAW] [--leader NAME] [ARGS]
     agv-fleet bag    info FILE.mcap
+    agv-fleet chaos  [FLEET] [--kills N] [--seed S]
 
 Exit status: 0 success, 1 the job ran and failed (no path, goal not
 reached), 2 bad usage or bad input files.
@@ -183,9 +184,11 @@ def main(argv: list[str] | None = None) -> int:
     sub.add_parser("topic", help="list topics or echo one (ros2 topic for the pip world)", add_help=False)
     sub.add_parser("goal", help="send a running fleet a new goal and print the planner's answer", add_help=False)
     sub.add_parser("bag", help="inspect a recorded run (MCAP): agv-fleet bag info FILE", add_help=False)
+    sub.add_parser("chaos", help="the demo with nodes killed at random moments (supervision under test)",
+                   add_help=False)
 
     delegated = {"up": "agv_fleet.bringup", "demo": "agv_fleet.demo", "topic": "agv_fleet.topic_tool",
-                 "goal": "agv_fleet.goal_tool", "bag": "agv_fleet.recording"}
+                 "goal": "agv_fleet.goal_tool", "bag": "agv_fleet.recording", "chaos": "agv_fleet.chaos"}
     if argv and argv[0] in delegated:
         module = delegated[argv[0]]
         return _delegate(module, argv[1:])

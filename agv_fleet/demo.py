@@ -460,10 +460,13 @@ def _planner_from_log(path: pathlib.Path) -> tuple[str | None, float | None]:
 
 def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float = 600.0,
              domain_id: int | None = None, progress_s: float = 10.0, verbose: bool = False,
-             stream=sys.stdout, record: str | os.PathLike | None = None, gif: bool = True) -> dict:
+             stream=sys.stdout, record: str | os.PathLike | None = None, gif: bool = True,
+             on_step=None) -> dict:
     """Run the demo and write its outputs; returns the summary dict.
     ``record``: an MCAP file to record every topic to (None: no recording);
-    ``gif``: also write the animation ``run.gif``.
+    ``gif``: also write the animation ``run.gif``; ``on_step(t, group,
+    supervisor)``: called in the loop with the latest sim time (the chaos
+    run kills nodes from it).
 
     Raises
     ------
@@ -531,6 +534,8 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
                 if arrived:
                     reason = "arrived"
                     break
+                if on_step is not None and mon.rows:
+                    on_step(t, group, supervisor)
                 if signals.requested():
                     reason = f"interrupted ({signals.received})"
                     say(f"[demo] {signals.received} received: stopping the fleet and writing what was recorded")

@@ -69,8 +69,20 @@ def make_executor(kind: str, context=None):
     """An executor by name: ``"events"`` (rclpy.experimental.EventsExecutor)
     or ``"single"`` (SingleThreadedExecutor)."""
     if kind == "events":
+        import sys
+
         from rclpy.experimental import EventsExecutor
 
+        try:
+            sys.stderr.fileno()
+        except (AttributeError, OSError, ValueError):
+            # EventsExecutor calls faulthandler.enable() on sys.stderr, which needs a file
+            # descriptor: not so under a capturing test runner or an embedding program
+            saved, sys.stderr = sys.stderr, sys.__stderr__
+            try:
+                return EventsExecutor(context=context)
+            finally:
+                sys.stderr = saved
         return EventsExecutor(context=context)
     if kind == "single":
         return SingleThreadedExecutor(context=context)

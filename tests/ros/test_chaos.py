@@ -1,0 +1,30 @@
+"""``agv-fleet chaos``: the shipped demo with nodes killed at random moments
+still arrives (issue 14 item 5), and the kill plan is reproducible."""
+
+from __future__ import annotations
+
+import json
+import os
+
+import numpy as np
+import pytest
+
+from agv_fleet import chaos
+
+
+def test_kill_plan_is_seeded_and_spares_the_simulator():
+    labels = ["agv_sim", "planner", "agv1/formation", "agv2/formation"]
+    a = chaos.plan_kills(np.random.default_rng(3), 20, 80.0, labels)
+    assert a == chaos.plan_kills(np.random.default_rng(3), 20, 80.0, labels)
+    assert [t for t, _, _ in a] == sorted(t for t, _, _ in a) and all(5.0 <= t <= 80.0 for t, _, _ in a)
+    assert {lab for _, lab, _ in a} <= set(labels) - {"agv_sim"} and {s for _, _, s in a} == {"SIGKILL", "SIGTERM"}
+
+
+@pytest.mark.slow
+def test_a_short_chaos_run_on_the_shipped_fleet(tmp_path, capsys):
+    rc = chaos.main(["--kills", "3", "--seed", "1", "--no-baseline", "--horizon", "100", "--out", str(tmp_path),
+                     "--domain-id", os.environ["ROS_DOMAIN_ID"]])
+    report = json.loads((tmp_path / "chaos.json").read_text())
+    assert rc == 0, (report, capsys.readouterr().out[-3000:])
+    assert report["goal_reached"] is True and report["collisions"] == 0 and report["orphans"] == []
+    assert len(report["kills"]) == 3 and sum(report["restarts"].values()) == 3

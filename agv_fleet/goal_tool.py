@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import argparse
 import math
-import os
 import sys
 import time
 from dataclasses import dataclass
@@ -138,84 +137,69 @@ def main(argv: list[str] | None = None) -> int:
         print(f"agv-fleet goal: {exc}", file=sys.stderr)  # noqa: T201
         return 2
 
-    import rclpy
     from diagnostic_msgs.msg import DiagnosticArray
     from geometry_msgs.msg import PoseStamped
-    from rclpy.context import Context
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
 
-    from agv_fleet.topic_tool import settle_graph
+    from agv_fleet.topic_tool import settle_graph, tool_node
     from agv_ros.conversions import goal_pose_msg
     from agv_ros.qos import STATUS
-    from agv_ros.signals import StopSignals
 
-    ctx = Context()
-    rclpy.init(args=[], context=ctx, signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node(f"_agv_fleet_goal_{os.getpid()}", context=ctx, start_parameter_services=False)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
     answers: list = []
-    try:
-        with StopSignals() as stop:
-            def found() -> bool:  # the asked-for leader's planner: no need to wait for the rest
-                return stop.requested() or (args.leader is not None and isinstance(
-                    _choose(find_planners(node), args.leader), PlannerEndpoint))
+    with tool_node("goal") as (node, ex, stop):
+        def found() -> bool:  # the asked-for leader's planner: no need to wait for the rest
+            return stop.requested() or (args.leader is not None and isinstance(
+                _choose(find_planners(node), args.leader), PlannerEndpoint))
 
-            t_end = time.monotonic() + max(args.discovery, 0.0)
-            # a stable graph, with a planner in it (a node's endpoints can be seen before its name)
-            while not stop.requested():
-                settle_graph(node, ex, max_s=t_end - time.monotonic(), until=found)
-                if found() or find_planners(node) or time.monotonic() >= t_end:
-                    break
-            if stop.requested():
-                return 130
-            chosen = _choose(find_planners(node), args.leader)
-            if isinstance(chosen, str):
-                print(f"agv-fleet goal: {chosen}", file=sys.stderr)  # noqa: T201
-                return 2
-            diag_name = f"{chosen.node}: global path"
-            want = (x, y) if yaw is None else (x, y, yaw)
+        t_end = time.monotonic() + max(args.discovery, 0.0)
+        # a stable graph, with a planner in it (a node's endpoints can be seen before its name)
+        while not stop.requested():
+            settle_graph(node, ex, max_s=t_end - time.monotonic(), until=found)
+            if found() or find_planners(node) or time.monotonic() >= t_end:
+                break
+        if stop.requested():
+            return 130
+        chosen = _choose(find_planners(node), args.leader)
+        if isinstance(chosen, str):
+            print(f"agv-fleet goal: {chosen}", file=sys.stderr)  # noqa: T201
+            return 2
+        diag_name = f"{chosen.node}: global path"
+        want = (x, y) if yaw is None else (x, y, yaw)
 
-            def on_diag(msg) -> None:  # the planner's report of this goal (not of a re-plan or an older goal)
-                answers.extend(st for st in msg.status if st.name == diag_name and _answers(st, want))
+        def on_diag(msg) -> None:  # the planner's report of this goal (not of a re-plan or an older goal)
+            answers.extend(st for st in msg.status if st.name == diag_name and _answers(st, want))
 
-            node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, STATUS)
-            pub = node.create_publisher(PoseStamped, chosen.goal_topic, 10)
-            end = time.monotonic() + 5.0
-            while pub.get_subscription_count() == 0 and time.monotonic() < end and not stop.requested():
-                ex.spin_once(timeout_sec=0.05)
-            for _ in range(10):  # let the diagnostics subscription match before the answer can come
+        node.create_subscription(DiagnosticArray, "/diagnostics", on_diag, STATUS)
+        pub = node.create_publisher(PoseStamped, chosen.goal_topic, 10)
+        end = time.monotonic() + 5.0
+        while pub.get_subscription_count() == 0 and time.monotonic() < end and not stop.requested():
+            ex.spin_once(timeout_sec=0.05)
+        for _ in range(10):  # let the diagnostics subscription match before the answer can come
+            ex.spin_once(timeout_sec=0.02)
+        pub.publish(goal_pose_msg(x, y, yaw, node.get_clock().now().to_msg()))
+        what = f"[{x:g}, {y:g}" + (f", {yaw:g}]" if yaw is not None else "]")
+        print(f"agv-fleet goal: sent {what} to {chosen.node} on {chosen.goal_topic}"  # noqa: T201
+              + (f" (leader {chosen.leader})" if chosen.leader else ""), flush=True)
+        if args.no_wait:
+            for _ in range(10):  # let the message leave before the node goes
                 ex.spin_once(timeout_sec=0.02)
-            pub.publish(goal_pose_msg(x, y, yaw, node.get_clock().now().to_msg()))
-            what = f"[{x:g}, {y:g}" + (f", {yaw:g}]" if yaw is not None else "]")
-            print(f"agv-fleet goal: sent {what} to {chosen.node} on {chosen.goal_topic}"  # noqa: T201
-                  + (f" (leader {chosen.leader})" if chosen.leader else ""), flush=True)
-            if args.no_wait:
-                for _ in range(10):  # let the message leave before the node goes
-                    ex.spin_once(timeout_sec=0.02)
-                return 0
-            end = time.monotonic() + max(args.timeout, 0.0)
-            while not answers and time.monotonic() < end and not stop.requested():
-                ex.spin_once(timeout_sec=0.1)
-            if stop.requested():
-                return 130
-            if not answers:
-                print(f"agv-fleet goal: no answer from {chosen.node} within {args.timeout:g} s", file=sys.stderr)  # noqa: T201
-                return 1
-            st = answers[0]
-            vals = {kv.key: kv.value for kv in st.values}
-            if st.level in (0, b"\x00"):
-                print(f"agv-fleet goal: {chosen.node}: {st.message} ({vals.get('planner')}, "  # noqa: T201
-                      f"{float(vals.get('time_s', 'nan')):.3f} s)")
-                return 0
-            print(f"agv-fleet goal: {chosen.node} refused: {vals.get('error')} ({vals.get('error_code')}): "  # noqa: T201
-                  f"{vals.get('message', st.message)}", file=sys.stderr)
+            return 0
+        end = time.monotonic() + max(args.timeout, 0.0)
+        while not answers and time.monotonic() < end and not stop.requested():
+            ex.spin_once(timeout_sec=0.1)
+        if stop.requested():
+            return 130
+        if not answers:
+            print(f"agv-fleet goal: no answer from {chosen.node} within {args.timeout:g} s", file=sys.stderr)  # noqa: T201
             return 1
-    finally:
-        ex.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        ctx.try_shutdown()
+        st = answers[0]
+        vals = {kv.key: kv.value for kv in st.values}
+        if st.level in (0, b"\x00"):
+            print(f"agv-fleet goal: {chosen.node}: {st.message} ({vals.get('planner')}, "  # noqa: T201
+                  f"{float(vals.get('time_s', 'nan')):.3f} s)")
+            return 0
+        print(f"agv-fleet goal: {chosen.node} refused: {vals.get('error')} ({vals.get('error_code')}): "  # noqa: T201
+              f"{vals.get('message', st.message)}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":  # pragma: no cover

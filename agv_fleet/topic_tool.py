@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import argparse
 import array
+import contextlib
 import importlib
 import os
 import sys
@@ -33,7 +34,8 @@ import time
 import numpy as np
 import yaml
 
-__all__ = ["main", "message_to_dict", "message_from_dict", "message_class", "matching_qos", "settle_graph"]
+__all__ = ["main", "message_to_dict", "message_from_dict", "message_class", "matching_qos", "settle_graph",
+           "tool_node"]
 
 #: Shortest discovery before a graph counts as stable (an empty graph is listed after this).
 MIN_DISCOVERY_S = 2.0
@@ -342,6 +344,19 @@ def main(argv: list[str] | None = None) -> int:
             sys.stderr.write(f"agv-fleet topic pub: {msg}\n")
             return 2
 
+    with tool_node("topic") as (node, executor, stop):
+        if args.cmd == "pub":
+            return _pub(node, executor, args, msg, stop)
+        return (_list if args.cmd == "list" else _echo)(node, executor, args, stop)
+
+
+@contextlib.contextmanager
+def tool_node(kind: str):
+    """``(node, executor, stop)`` for a command-line tool: a private rclpy
+    context, a hidden node (``_agv_fleet_<kind>_<pid>``, no parameter
+    services) on a SingleThreadedExecutor, and the stop handlers of
+    :mod:`agv_ros.signals` (Ctrl-C ends the tool's loop, no traceback);
+    everything is shut down on exit."""
     import rclpy
     from rclpy.context import Context
     from rclpy.executors import SingleThreadedExecutor
@@ -351,17 +366,12 @@ def main(argv: list[str] | None = None) -> int:
 
     ctx = Context()
     rclpy.init(args=[], context=ctx, signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node(f"_agv_fleet_topic_{os.getpid()}", context=ctx,
-                             start_parameter_services=False)
+    node = rclpy.create_node(f"_agv_fleet_{kind}_{os.getpid()}", context=ctx, start_parameter_services=False)
     executor = SingleThreadedExecutor(context=ctx)
     executor.add_node(node)
     try:
         with StopSignals() as stop:
-            if args.cmd == "pub":
-                return _pub(node, executor, args, msg, stop)
-            return (_list if args.cmd == "list" else _echo)(node, executor, args, stop)
-    except KeyboardInterrupt:
-        return 0
+            yield node, executor, stop
     finally:
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()

@@ -87,30 +87,11 @@ def test_ctrl_c_stops_the_demo_cleanly(tmp_path):
     nodes, writes what it recorded, exits 130 (the shell's code for Ctrl-C),
     and neither it nor any node prints a traceback or a FATAL line."""
     import signal
-    import subprocess
-    import sys
-    import time
 
-    from agv_fleet.processes import child_env
 
     out = tmp_path / "demo"
-    proc = subprocess.Popen([sys.executable, "-m", "agv_fleet", "demo", "--out", str(out), "--progress", "5",
-                             "--domain-id", os.environ["ROS_DOMAIN_ID"]],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=child_env())
-    lines = []
-    try:
-        deadline = time.monotonic() + 120.0
-        for line in proc.stdout:  # the second progress line: the formation is driving
-            lines.append(line)
-            if sum(1 for x in lines if x.startswith("[demo] t=")) >= 2 or time.monotonic() > deadline:
-                break
-        proc.send_signal(signal.SIGINT)
-        rest, _ = proc.communicate(timeout=60)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    text = "".join(lines) + rest
-    assert proc.returncode == 130, text
+    code, text = _demo_process(out, ["--progress", "5"], [(5.0, lambda proc: proc.send_signal(signal.SIGINT))])
+    assert code == 130, text
     assert "SIGINT received" in text and "Traceback" not in text
     summary = json.loads((out / "summary.json").read_text())
     assert summary["end_reason"] == "interrupted (SIGINT)" and summary["goal_reached"] is False
@@ -118,6 +99,33 @@ def test_ctrl_c_stops_the_demo_cleanly(tmp_path):
     for log in (out / "logs").glob("*.log"):
         body = log.read_text(errors="replace")
         assert "FATAL" not in body and "Traceback" not in body, (log.name, body[-2000:])
+
+
+def _demo_process(out, args: list[str], acts) -> tuple[int, str]:
+    """Run ``agv-fleet demo --out OUT ARGS`` as a process; at each ``(t,
+    act)`` of ``acts`` (in order) wait for a progress line at sim time >= t,
+    then ``act(proc)``. Returns the exit code and the whole output."""
+    import subprocess
+    import sys
+
+    from agv_fleet.processes import child_env
+
+    proc = subprocess.Popen([sys.executable, "-m", "agv_fleet", "demo", "--out", str(out),
+                             "--domain-id", os.environ["ROS_DOMAIN_ID"], *args],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=child_env())
+    lines = []
+    try:
+        for at, act in acts:
+            for line in proc.stdout:
+                lines.append(line)
+                if line.startswith("[demo] t=") and float(line.split("t=")[1].split()[0]) >= at:
+                    break
+            act(proc)
+        rest, _ = proc.communicate(timeout=300)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    return proc.returncode, "".join(lines) + rest
 
 
 def _node_pid(module: str, namespace: str, domain: str) -> int | None:
@@ -146,32 +154,23 @@ def test_a_killed_follower_and_planner_are_respawned_and_the_formation_still_arr
     the goal; the demo ends arrived with 0 collisions and both restarts in
     its summary."""
     import signal
-    import subprocess
-    import sys
 
-    from agv_fleet.processes import child_env
 
     out = tmp_path / "demo"
     domain = os.environ["ROS_DOMAIN_ID"]
-    proc = subprocess.Popen([sys.executable, "-m", "agv_fleet", "demo", "--out", str(out), "--progress", "10",
-                             "--domain-id", domain, "--no-record", "--no-gif", "--timeout", "400"],
-                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=child_env())
-    lines = []
-    try:
-        for module, ns, at in (("agv_ros.formation_node", "/agv2", 20.0), ("agv_ros.planner_node", "/", 40.0)):
-            for line in proc.stdout:  # the formation is on its way
-                lines.append(line)
-                if line.startswith("[demo] t=") and float(line.split("t=")[1].split()[0]) >= at:
-                    break
+
+    def kill(module: str, ns: str):
+        def act(_proc) -> None:
             pid = _node_pid(module, ns, domain)
-            assert pid is not None, "".join(lines)
+            assert pid is not None, f"no {module} in {ns}"
             os.kill(pid, signal.SIGKILL)
-        rest, _ = proc.communicate(timeout=300)
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-    text = "".join(lines) + rest
-    assert proc.returncode == 0, text
+
+        return act
+
+    code, text = _demo_process(out, ["--progress", "10", "--no-record", "--no-gif", "--timeout", "400"],
+                               [(20.0, kill("agv_ros.formation_node", "/agv2")),
+                                (40.0, kill("agv_ros.planner_node", "/"))])
+    assert code == 0, text
     assert "[supervisor] agv2/formation exited with code -9; restarting in 0.5 s (restart 1 of 5)" in text, text
     summary = json.loads((out / "summary.json").read_text())
     assert summary["goal_reached"] is True and summary["collisions"] == 0

@@ -8,6 +8,7 @@ import os
 import re
 import signal
 import sys
+import time
 
 import yaml
 
@@ -77,6 +78,9 @@ def test_process_group_prefixes_output_and_reports_a_dead_node():
         assert deadline_ok
         assert group.poll() == [("quitter", 3)]
         assert not group.running()
+        end = time.monotonic() + 20.0  # on a loaded machine the sleeper may not have printed yet
+        while "[agv1/sleeper] up" not in stream.getvalue() and time.monotonic() < end:
+            time.sleep(0.05)
     codes = group.procs["agv1/sleeper"].returncode, group.procs["quitter"].returncode
     assert codes == (-signal.SIGTERM, 3)
     assert not any(pid_alive(p) for p in pids.values())

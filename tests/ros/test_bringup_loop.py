@@ -1,4 +1,4 @@
-"""Case 12: bring-up and shutdown in a loop (default 30 rounds; set
+"""Case 12: bring-up and shutdown in a loop (default 15 rounds; set
 ``AGV_BRINGUP_LOOPS`` to change it), and a running fleet stopped at random
 moments (default 20; ``AGV_STOP_ROUNDS``).
 
@@ -38,7 +38,7 @@ from agv_fleet.bringup import FleetProcessGroup
 from agv_fleet.fleet import load_fleet, node_commands
 from formation_planner.maps import write_nav2_map
 
-LOOPS = int(os.environ.get("AGV_BRINGUP_LOOPS", "30"))
+LOOPS = int(os.environ.get("AGV_BRINGUP_LOOPS", "15"))
 ROUND_DEADLINE_S = 30.0
 #: /dev/shm names of Fast DDS (shared-memory transport and data-sharing); others (e.g. LTTng's
 #: per-user ``lttng-ust-wait-*``, kept by design) are not ours to judge

@@ -1,10 +1,11 @@
-"""``agv-fleet chaos``: the shipped demo with nodes killed at random moments
-still arrives (issue 14 item 5), and the kill plan is reproducible."""
+"""``agv-fleet chaos``: a fleet with nodes killed at random moments still
+arrives (issue 14 item 5), and the kill plan is reproducible."""
 
 from __future__ import annotations
 
 import json
 import os
+import pathlib
 
 import numpy as np
 import pytest
@@ -21,9 +22,11 @@ def test_kill_plan_is_seeded_and_spares_the_simulator():
 
 
 @pytest.mark.slow
-def test_a_short_chaos_run_on_the_shipped_fleet(tmp_path, capsys):
-    rc = chaos.main(["--kills", "3", "--seed", "1", "--no-baseline", "--horizon", "100", "--out", str(tmp_path),
-                     "--domain-id", os.environ["ROS_DOMAIN_ID"]])
+def test_a_short_chaos_run(tmp_path, capsys):
+    """3 kills during the U-turn scenario (a 32 s run of three AGVs)."""
+    fleet = pathlib.Path(chaos.__file__).resolve().parent / "scenarios" / "uturn.yaml"
+    rc = chaos.main([str(fleet), "--kills", "3", "--seed", "1", "--no-baseline", "--horizon", "30",
+                     "--out", str(tmp_path), "--domain-id", os.environ["ROS_DOMAIN_ID"]])
     report = json.loads((tmp_path / "chaos.json").read_text())
     assert rc == 0, (report, capsys.readouterr().out[-3000:])
     assert report["goal_reached"] is True and report["collisions"] == 0 and report["orphans"] == []

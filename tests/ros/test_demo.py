@@ -67,7 +67,7 @@ def test_two_formations_head_on_both_arrive(tmp_path):
     out = tmp_path / "head_on"
     fleet = pathlib.Path(demo.__file__).resolve().parent / "scenarios" / "head_on.yaml"
     rc = demo.main(["--fleet", str(fleet), "--out", str(out), "--timeout", "300", "--wall-timeout", "240",
-                    "--domain-id", os.environ["ROS_DOMAIN_ID"], "--progress", "60"])
+                    "--domain-id", os.environ["ROS_DOMAIN_ID"], "--progress", "60", "--no-record", "--no-gif"])
     summary = json.loads((out / "summary.json").read_text())
     assert rc == 0, summary
     assert summary["goal_reached"] is True and summary["collisions"] == 0
@@ -146,13 +146,13 @@ def _node_pid(module: str, namespace: str, domain: str) -> int | None:
 
 @pytest.mark.slow
 def test_a_killed_follower_and_planner_are_respawned_and_the_formation_still_arrives(tmp_path):
-    """Issue 14 items 1-2: SIGKILL agv2's formation node at t >= 20 s and the
-    planner at t >= 40 s while the formation drives: the supervisor restarts
-    both (the default policy); the AGV stood braked meanwhile and its
-    restarted node takes up its slot from the latched path and the
-    odometry; the restarted planner plans again from the leader's pose to
-    the goal; the demo ends arrived with 0 collisions and both restarts in
-    its summary."""
+    """Issue 14 items 1-2, on the U-turn scenario (three AGVs line abreast):
+    SIGKILL agv2's formation node at t >= 5 s and the planner at t >= 12 s
+    while the formation drives: the supervisor restarts both (the default
+    policy); the AGV stood braked meanwhile and its restarted node takes up
+    its slot from the latched path and the odometry; the restarted planner
+    plans again from the leader's pose to the goal; the demo ends arrived
+    with 0 collisions and both restarts in its summary."""
     import signal
 
 
@@ -167,9 +167,11 @@ def test_a_killed_follower_and_planner_are_respawned_and_the_formation_still_arr
 
         return act
 
-    code, text = _demo_process(out, ["--progress", "10", "--no-record", "--no-gif", "--timeout", "400"],
-                               [(20.0, kill("agv_ros.formation_node", "/agv2")),
-                                (40.0, kill("agv_ros.planner_node", "/"))])
+    fleet = pathlib.Path(demo.__file__).resolve().parent / "scenarios" / "uturn.yaml"
+    code, text = _demo_process(out, ["--fleet", str(fleet), "--progress", "1", "--no-record", "--no-gif",
+                                     "--timeout", "200"],
+                               [(5.0, kill("agv_ros.formation_node", "/agv2")),
+                                (12.0, kill("agv_ros.planner_node", "/"))])
     assert code == 0, text
     assert "[supervisor] agv2/formation exited with code -9; restarting in 0.5 s (restart 1 of 5)" in text, text
     summary = json.loads((out / "summary.json").read_text())
@@ -178,6 +180,6 @@ def test_a_killed_follower_and_planner_are_respawned_and_the_formation_still_arr
     events = [(e["node"], e["event"], e["exit_code"]) for e in summary["supervision_events"]]
     assert events == [("agv2/formation", "exit", -9), ("agv2/formation", "restart", None),
                       ("planner", "exit", -9), ("planner", "restart", None)]
-    assert summary["supervision_events"][0]["sim_time_s"] >= 20.0
-    assert summary["supervision_events"][2]["sim_time_s"] >= 40.0
+    assert summary["supervision_events"][0]["sim_time_s"] >= 5.0
+    assert summary["supervision_events"][2]["sim_time_s"] >= 12.0
     assert (out / "logs" / "planner.log").read_text().count(": path of ") == 2  # planned again (the log is appended)

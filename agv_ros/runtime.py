@@ -207,6 +207,10 @@ def run_node(argv: list[str], factory: Callable[[], object], *, logger_name: str
             pass
         finally:
             try:
+                if stop.requested():
+                    # the teardown order of rclpy's own handlers (context first, then the
+                    # executor and the node), now at a moment no callback runs
+                    rclpy.try_shutdown()
                 shutdown_executor(ex, [node])
             finally:
                 rclpy.try_shutdown()

@@ -5,7 +5,8 @@ The scenarios are shipped fleet files (:data:`SCENARIOS_DIR`, each file's
 comment says what it sets up): two formations whose paths cross at an aisle
 junction (``crossing``), two formations head-on in one aisle
 (``head_on``), a column meeting a parked AGV the map does not show
-(``parked_aisle``), a line abreast through a 180 degree turn (``uturn``).
+(``parked_aisle``), a line abreast that must end facing the other way
+(``uturn``: a 180 degree turn at the goal).
 Each runs with :func:`agv_fleet.offline.run_offline` (the nodes' cores, the
 simulator's step and scans) once per ``--safety`` setting
 (``control.safety`` overridden); the tests in ``tests/test_formations.py``

@@ -1,7 +1,7 @@
-# Issue 11 scenario: a 180 degree turn. A line abreast (slots beside the leader) drives east along
-# the aisle at y = 24.5, turns round the shelf end at x = 33-34 and comes back west along y = 27.5.
-# Slots turned rigidly with the leader's yaw (the paper's Eq. 27) would swing through each other
-# here; on the path frame (control.frame: path, the default) each follows the curve.
+# Issue 11 scenario: a 180 degree turn. A line abreast (slots beside the leader) facing east must end
+# 3 m to the north facing west (goal yaw pi): the planned path is the 3 m straight leg, and the whole
+# turn happens at the goal, where the two outer slots change sides. (Written as a U-turn round a
+# shelf end; the planner found the direct way, so it is a turn at the goal.)
 map: warehouse
 planner: {planner: apf-aco, seed: 0, ants: 30, iterations: 50, smooth: true}
 control: {epsilon: 0.1, desired_speed: 0.8, turn_slowdown: 0.0}

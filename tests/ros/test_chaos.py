@@ -23,9 +23,9 @@ def test_kill_plan_is_seeded_and_spares_the_simulator():
 
 @pytest.mark.slow
 def test_a_short_chaos_run(tmp_path, capsys):
-    """3 kills during the U-turn scenario (a 32 s run of three AGVs)."""
-    fleet = pathlib.Path(chaos.__file__).resolve().parent / "scenarios" / "uturn.yaml"
-    rc = chaos.main([str(fleet), "--kills", "3", "--seed", "1", "--no-baseline", "--horizon", "30",
+    """3 kills during the shipped demo."""
+    fleet = pathlib.Path(chaos.__file__).resolve().parent / "fleets" / "warehouse.yaml"
+    rc = chaos.main([str(fleet), "--kills", "3", "--seed", "1", "--no-baseline", "--horizon", "100",
                      "--out", str(tmp_path), "--domain-id", os.environ["ROS_DOMAIN_ID"]])
     report = json.loads((tmp_path / "chaos.json").read_text())
     assert rc == 0, (report, capsys.readouterr().out[-3000:])

@@ -146,8 +146,8 @@ def _node_pid(module: str, namespace: str, domain: str) -> int | None:
 
 @pytest.mark.slow
 def test_a_killed_follower_and_planner_are_respawned_and_the_formation_still_arrives(tmp_path):
-    """Issue 14 items 1-2, on the U-turn scenario (three AGVs line abreast):
-    SIGKILL agv2's formation node at t >= 5 s and the planner at t >= 12 s
+    """Issue 14 items 1-2, on the shipped demo:
+    SIGKILL agv2's formation node at t >= 20 s and the planner at t >= 40 s
     while the formation drives: the supervisor restarts both (the default
     policy); the AGV stood braked meanwhile and its restarted node takes up
     its slot from the latched path and the odometry; the restarted planner
@@ -167,11 +167,9 @@ def test_a_killed_follower_and_planner_are_respawned_and_the_formation_still_arr
 
         return act
 
-    fleet = pathlib.Path(demo.__file__).resolve().parent / "scenarios" / "uturn.yaml"
-    code, text = _demo_process(out, ["--fleet", str(fleet), "--progress", "1", "--no-record", "--no-gif",
-                                     "--timeout", "200"],
-                               [(5.0, kill("agv_ros.formation_node", "/agv2")),
-                                (12.0, kill("agv_ros.planner_node", "/"))])
+    code, text = _demo_process(out, ["--progress", "10", "--no-record", "--no-gif", "--timeout", "400"],
+                               [(20.0, kill("agv_ros.formation_node", "/agv2")),
+                                (40.0, kill("agv_ros.planner_node", "/"))])
     assert code == 0, text
     assert "[supervisor] agv2/formation exited with code -9; restarting in 0.5 s (restart 1 of 5)" in text, text
     summary = json.loads((out / "summary.json").read_text())
@@ -180,6 +178,6 @@ def test_a_killed_follower_and_planner_are_respawned_and_the_formation_still_arr
     events = [(e["node"], e["event"], e["exit_code"]) for e in summary["supervision_events"]]
     assert events == [("agv2/formation", "exit", -9), ("agv2/formation", "restart", None),
                       ("planner", "exit", -9), ("planner", "restart", None)]
-    assert summary["supervision_events"][0]["sim_time_s"] >= 5.0
-    assert summary["supervision_events"][2]["sim_time_s"] >= 12.0
+    assert summary["supervision_events"][0]["sim_time_s"] >= 20.0
+    assert summary["supervision_events"][2]["sim_time_s"] >= 40.0
     assert (out / "logs" / "planner.log").read_text().count(": path of ") == 2  # planned again (the log is appended)

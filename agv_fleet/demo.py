@@ -260,15 +260,16 @@ class _Monitor:
             d[v.members] = v.desired(row)
         return d
 
-    def errors(self, row: np.ndarray) -> np.ndarray:
+    def errors(self, row: np.ndarray, desired: np.ndarray) -> np.ndarray:
+        """Every follower's distance (n,) from its slot position ``desired`` (0 for the leaders)."""
         from formation_control.arrival import slot_errors
 
-        e = slot_errors(row[:, :2], self.desired(row))
+        e = slot_errors(row[:, :2], desired)
         e[self.leaders] = 0.0
         return e
 
     def _check_arrival(self, t: float) -> None:
-        from formation_control.arrival import formation_arrived, leader_arrived, slot_errors
+        from formation_control.arrival import formation_arrived, leader_arrived
 
         row = self.rows[-1]
         desired = self.desired(row)
@@ -276,8 +277,7 @@ class _Monitor:
         for v in self.views:
             if v.frame is None:
                 v.before_path.append(len(self.rows) - 1)
-        err = slot_errors(row[:, :2], desired)
-        err[self.leaders] = 0.0
+        err = self.errors(row, desired)
         for v in self.views:
             if self.arrival[v.leader_name] is None and leader_arrived(row[v.leader, :2], v.goal, self.tol):
                 self.arrival[v.leader_name] = t
@@ -298,11 +298,8 @@ class _Monitor:
             return 0.0, math.nan, math.nan, False
         if self._status is not None and self._status[0] == len(self.rows):
             return self._status[1]
-        from formation_control.arrival import slot_errors
-
         row = self.rows[-1]
-        err = slot_errors(row[:, :2], self.desired_rows[-1])
-        err[self.leaders] = 0.0
+        err = self.errors(row, self.desired_rows[-1])
         dist = max(float(np.hypot(*(row[v.leader, :2] - v.goal))) for v in self.views)
         out = (self.t_rows[-1], dist, float(err.max()), all(v.arrived_t is not None for v in self.views))
         self._status = (len(self.rows), out)

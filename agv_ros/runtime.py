@@ -185,7 +185,7 @@ def run_node(argv: list[str], factory: Callable[[], object], *, logger_name: str
     """
     # our handlers, not rclpy's (agv_ros.signals): a signal asks the loop to stop
     # between callbacks; they stay installed until the context is shut down
-    with early() or StopSignals() as stop:
+    with early() or StopSignals(label=logger_name) as stop:
         if stop.requested():  # stopped while the program was still importing
             return 0
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
@@ -206,7 +206,8 @@ def run_node(argv: list[str], factory: Callable[[], object], *, logger_name: str
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         finally:
-            watchdog = _teardown_watchdog(logger_name) if stop.requested() else None
+            # after a stop signal the whole stop, teardown included, is bounded by
+            # agv_ros.signals.STOP_LIMIT_S (a deadline armed by the signal itself)
             try:
                 if stop.requested():
                     # the teardown order of rclpy's own handlers (context first, then the
@@ -215,30 +216,4 @@ def run_node(argv: list[str], factory: Callable[[], object], *, logger_name: str
                 shutdown_executor(ex, [node])
             finally:
                 rclpy.try_shutdown()
-                if watchdog is not None:
-                    watchdog.cancel()
     return 0
-
-
-#: Longest teardown after a stop signal before the process exits without it.
-TEARDOWN_LIMIT_S = 3.0
-
-
-def _teardown_watchdog(logger_name: str):
-    """A timer that ends the process (exit 0: it was asked to stop) when the
-    teardown after a stop signal hangs: seen rarely in full test-suite runs,
-    a node past its 5 s SIGTERM grace, cause not found (rclpy or Fast DDS)."""
-    import os
-    import sys
-    import threading
-
-    def give_up() -> None:
-        sys.stderr.write(f"[{logger_name}] teardown did not finish within {TEARDOWN_LIMIT_S:g} s after the stop "
-                         "signal; exiting without it\n")
-        sys.stderr.flush()
-        os._exit(0)
-
-    timer = threading.Timer(TEARDOWN_LIMIT_S, give_up)
-    timer.daemon = True
-    timer.start()
-    return timer

@@ -10,7 +10,9 @@ seen every AGV and the planner has published its path, then stops the group
 ``/proc`` (no psutil):
 
 * no hang: every round finishes within its deadline and every node exits by
-  SIGTERM (exit code 0, so SIGKILL was never needed);
+  SIGTERM (exit code 0, so SIGKILL was never needed); a node that reached
+  its stop deadline (:data:`agv_ros.signals.STOP_LIMIT_S`, a forced exit 0
+  with one stderr line) is reported as a warning, not hidden;
 * no orphan: no process of the nodes' process groups, and no child of
   theirs, is left;
 * no leaked shared memory: every ``/dev/shm`` file the nodes had mapped
@@ -29,6 +31,7 @@ import os
 import pathlib
 import threading
 import time
+import warnings
 
 import pytest
 import yaml
@@ -45,6 +48,16 @@ ROUND_DEADLINE_S = 30.0
 DDS_SHM_PREFIXES = ("fastrtps_", "fast_datasharing", "sem.fastrtps_")
 
 pytestmark = pytest.mark.slow
+
+#: The stderr line of a node that reached its stop deadline (agv_ros.signals).
+FORCED_EXIT = "exiting without finishing the teardown"
+
+
+def _report_forced_exits(lines: list[str]) -> None:
+    """Warn (shown in pytest's summary) about nodes that reached their stop
+    deadline: a clean exit 0, but a teardown that hung."""
+    if lines:
+        warnings.warn(f"{len(lines)} forced exit(s) at the stop deadline: " + " | ".join(lines[:5]), stacklevel=2)
 
 
 class _Stream(io.TextIOBase):
@@ -132,6 +145,7 @@ def test_bringup_shutdown_loop_leaves_nothing_behind(tmp_path):
     t0 = time.monotonic()
     all_shm: set[str] = set()
     worst = 0.0
+    forced: list[str] = []
     for k in range(LOOPS):
         stream = _Stream()
         r0 = time.monotonic()
@@ -155,6 +169,7 @@ def test_bringup_shutdown_loop_leaves_nothing_behind(tmp_path):
             codes = group.stop()
         worst = max(worst, time.monotonic() - r0)
         assert all(c == 0 for c in codes.values()), f"round {k}: exit codes {codes}\n{stream.text()[-3000:]}"
+        forced += [f"round {k}: {line}" for line in stream.text().splitlines() if FORCED_EXIT in line]
         left = [p for p in fam if _stat(p) is not None and _stat(p)[2] != "Z"]
         assert not left, f"round {k}: orphans {left}"
         assert not _family(roots), f"round {k}: processes left in the nodes' groups"
@@ -172,6 +187,7 @@ def test_bringup_shutdown_loop_leaves_nothing_behind(tmp_path):
     assert not left_over, left_over
     assert worst < ROUND_DEADLINE_S
     assert elapsed < max(150.0, 4.0 * LOOPS), f"{LOOPS} rounds took {elapsed:.1f} s"
+    _report_forced_exits(forced)
 
 
 STOP_ROUNDS = int(os.environ.get("AGV_STOP_ROUNDS", "20"))
@@ -190,6 +206,7 @@ def test_stopping_a_running_fleet_at_random_moments_is_clean(tmp_path):
     specs = node_commands(fleet, tmp_path / "params")
     rng = np.random.default_rng(2026)
     moments = rng.uniform(0.0, 4.0, STOP_ROUNDS)  # start-up takes 1-3 s here: both halves are hit
+    forced: list[str] = []
     for k, wait_s in enumerate(moments.tolist()):
         stream = _Stream()
         group = FleetProcessGroup(specs, stream=stream, grace_s=5.0).start()
@@ -205,3 +222,5 @@ def test_stopping_a_running_fleet_at_random_moments_is_clean(tmp_path):
         assert all(c == 0 for c in codes.values()), f"round {k} ({wait_s:.2f} s): exit codes {codes}\n{text[-3000:]}"
         bad = [line for line in text.splitlines() if any(u in line for u in UNCLEAN)]
         assert not bad, f"round {k} (stopped after {wait_s:.2f} s): " + "\n".join(bad[:10])
+        forced += [f"round {k} ({wait_s:.2f} s): {line}" for line in text.splitlines() if FORCED_EXIT in line]
+    _report_forced_exits(forced)

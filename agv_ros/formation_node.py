@@ -96,7 +96,7 @@ from agv_ros.params import declare, on_set, overrides, values
 from agv_ros.qos import LATCHED, STATE, STATUS
 from agv_ros.runtime import EXECUTORS, make_executor, run_node, shutdown_executor, spin
 from agv_ros.schemas import FORMATION, FormationConfig, parse_edges
-from agv_ros.signals import StopSignals, early
+from agv_ros.signals import STOP_LIMIT_S, StopSignals, early
 from formation_control.controller import FormationController
 
 __all__ = ["FormationNode", "FormationNodeError", "OdomDispatch", "parse_edges", "read_odometry", "run_many",
@@ -555,7 +555,8 @@ def main(args: list[str] | None = None) -> int:
 
     with open(opts.spec_file, encoding="utf-8") as f:
         specs = yaml.safe_load(f)
-    with early() or StopSignals() as signals:  # as run_node: a signal ends the loop between callbacks
+    # as run_node: a signal ends the loop between callbacks
+    with early() or StopSignals(STOP_LIMIT_S, label="formation") as signals:
         if signals.requested():
             return 0
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)

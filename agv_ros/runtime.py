@@ -29,7 +29,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _impl
 from rclpy.signals import SignalHandlerOptions
 
-from agv_ros.signals import StopSignals, early
+from agv_ros.signals import STOP_LIMIT_S, StopSignals, early
 
 __all__ = ["EXECUTORS", "SHUTDOWN_TIMEOUT_S", "make_executor", "spin", "shutdown_executor", "run_node",
            "param_descriptor", "param_value"]
@@ -185,7 +185,7 @@ def run_node(argv: list[str], factory: Callable[[], object], *, logger_name: str
     """
     # our handlers, not rclpy's (agv_ros.signals): a signal asks the loop to stop
     # between callbacks; they stay installed until the context is shut down
-    with early() or StopSignals(label=logger_name) as stop:
+    with early() or StopSignals(STOP_LIMIT_S, label=logger_name) as stop:
         if stop.requested():  # stopped while the program was still importing
             return 0
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)

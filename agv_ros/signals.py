@@ -52,15 +52,17 @@ class StopSignals:
     ----------
     limit_s : float or None
         Deadline from the first signal to a forced exit (see the module
-        text); None arms none (for use inside a process that must not be
-        ended, e.g. a test runner).
+        text; node programs use :data:`STOP_LIMIT_S`); None (default) arms
+        none: a tool whose stop takes long on purpose (the demo writes its
+        pictures after Ctrl-C) or a process that must not be ended (a test
+        runner).
     label : str
         Names the process in the forced exit's stderr line.
     """
 
     SIGNALS = (signal.SIGINT, signal.SIGTERM)
 
-    def __init__(self, limit_s: float | None = STOP_LIMIT_S, label: str = "node") -> None:
+    def __init__(self, limit_s: float | None = None, label: str = "node") -> None:
         if limit_s is not None and not limit_s > 0:
             raise ValueError(f"limit_s must be > 0 or None, got {limit_s!r}")
         self.received: str | None = None
@@ -145,7 +147,7 @@ def install_early(label: str | None = None) -> StopSignals:
     forced exit's stderr line."""
     global _EARLY
     if _EARLY is None:
-        _EARLY = StopSignals(label=label or os.path.basename(sys.argv[0] or "node")).__enter__()
+        _EARLY = StopSignals(STOP_LIMIT_S, label=label or os.path.basename(sys.argv[0] or "node")).__enter__()
     return _EARLY
 
 

@@ -27,6 +27,7 @@ from typing import TextIO
 
 from agv_fleet.fleet import FleetError, NodeSpec, load_fleet, node_commands
 from agv_fleet.processes import DEFAULT_GRACE_S, ProcessGroup, child_env
+from agv_fleet.shm import clean_zombie_segments
 from agv_fleet.supervision import Supervisor
 
 __all__ = ["FleetProcessGroup", "fleet_env", "main"]
@@ -94,11 +95,12 @@ class FleetProcessGroup(ProcessGroup):
         return self
 
     def respawn(self, label: str) -> None:
-        """Start the node ``label`` again with its command (its log file is
-        appended to); the exited process is reaped first."""
+        """Start the node ``label`` again with its restart command
+        (:attr:`~agv_fleet.fleet.NodeSpec.restart_argv`, else its command; its
+        log file is appended to); the exited process is reaped first."""
         spec = next(s for s in self.specs if s.name == label)
         self.children.pop(label).stop(grace_s=0.0)  # reaped, and nothing of its process group left
-        self.spawn(label, spec.argv, env=spec.env, append=True,
+        self.spawn(label, spec.restart_argv or spec.argv, env=spec.env, append=True,
                    on_line=self._printer(label) if self.stream is not None else None)
 
     def _printer(self, label: str):
@@ -209,6 +211,10 @@ def main(argv: list[str] | None = None) -> int:
     rec = _Recording(fleet, ns.record, env) if ns.record else None
     supervisor = Supervisor(group, fleet.supervision, lambda line: sys.stderr.write(f"agv-fleet up: {line}\n"))
     try:
+        removed = clean_zombie_segments()
+        if removed:
+            sys.stderr.write(f"agv-fleet up: removed {removed} Fast DDS shared-memory segment(s) left by killed "
+                             f"processes\n")
         group.start()
         sys.stderr.write(f"agv-fleet up: started {len(group.procs)} nodes "
                          f"({', '.join(f'{k} pid {v}' for k, v in group.pids.items())}); Ctrl-C stops them\n")

@@ -5,17 +5,19 @@ The kills: ``N`` moments drawn uniformly (``numpy.random.default_rng(S)``)
 between 5 s of sim time and 80 % of the sim time the same fleet needs
 without faults (a baseline run first; ``--no-baseline``: 80 % of
 ``--horizon``), each killing one node drawn among the formation nodes and
-the planners, with SIGKILL or SIGTERM (one of two). A node that is down
-(waiting for its restart) when its moment comes is killed at the next
-moment it runs. The simulator is not killed: a new one would start from
-the start poses (:mod:`agv_fleet.supervision`). The supervisor restarts
-the killed nodes by the fleet's policy.
+the planners and the simulator, with SIGKILL or SIGTERM (one of two). A
+node that is down (waiting for its restart) when its moment comes is
+killed at the next moment it runs. The supervisor restarts the killed
+nodes by the fleet's policy (a restarted simulator goes on from its state
+file, :mod:`agv_sim.checkpoint`).
 
 Printed, and written to ``OUT/chaos.json``: goal reached, collisions, the
 kills done, restarts, the sim time to the goal against the baseline's
-(time lost), and node processes of the run still alive after it
-(orphans: processes on the run's ROS domain running a node module).
-Exit 0 when the goal was reached with no collision and no orphan.
+(time lost), node processes of the run still alive after it (orphans:
+processes on the run's ROS domain running a node module), and the Fast DDS
+shared-memory segments the killed processes left (:mod:`agv_fleet.shm`;
+removed after they are counted). Exit 0 when the goal was reached with no
+collision and no orphan.
 """
 
 from __future__ import annotations
@@ -34,8 +36,8 @@ __all__ = ["main", "plan_kills"]
 
 def plan_kills(rng: np.random.Generator, kills: int, t_end_s: float, labels: list[str]) -> list[tuple[float, str, str]]:
     """``kills`` (sim time, node label, signal name), sorted by time, times
-    uniform in [5 s, ``t_end_s``]."""
-    targets = [x for x in labels if x != "agv_sim"]
+    uniform in [5 s, ``t_end_s``], nodes uniform among ``labels``."""
+    targets = list(labels)
     times = np.sort(rng.uniform(5.0, max(5.0, t_end_s), kills))
     who = rng.integers(0, len(targets), kills)
     how = rng.integers(0, 2, kills)
@@ -81,6 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     from agv_fleet.demo import run_demo
     from agv_fleet.fleet import FleetError, load_fleet
     from agv_fleet.processes import claim_domain_id
+    from agv_fleet.shm import clean_zombie_segments, shm_report, zombie_segments
 
     args = _parser().parse_args(argv)
     if args.kills < 0:
@@ -118,20 +121,24 @@ def main(argv: list[str] | None = None) -> int:
             done.append({"node": label, "signal": sig, "sim_time_s": round(t, 2)})
             say(f"[chaos] {sig} {label} at t={t:.2f} s")
 
+    shm_before = set(shm_report().zombie_segments)
     summary = run_demo(args.fleet, out / "chaos", domain_id=domain, progress_s=20.0, gif=False, on_step=on_step)
     orphans = _orphans(domain)
+    shm_left = sorted(set(zombie_segments()) - shm_before)
+    clean_zombie_segments()
     lost = (summary["sim_time_s"] - base["sim_time_s"]) if base and summary["goal_reached"] else None
     report = {"fleet": args.fleet, "seed": args.seed, "kills_planned": len(plan), "kills": done,
               "goal_reached": summary["goal_reached"], "collisions": summary["collisions"],
               "restarts": summary["restarts"], "sim_time_s": summary["sim_time_s"],
               "baseline_sim_time_s": base["sim_time_s"] if base else None,
               "time_lost_s": None if lost is None else round(lost, 2), "orphans": orphans,
-              "end_reason": summary["end_reason"]}
+              "shm_segments_left": len(shm_left), "end_reason": summary["end_reason"]}
     (out / "chaos.json").write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
     say(f"[chaos] {'OK' if summary['goal_reached'] and not summary['collisions'] and not orphans else 'FAILED'}: "
         f"goal reached {summary['goal_reached']}, collisions {summary['collisions']}, {len(done)} kills, "
         f"restarts {sum(summary['restarts'].values())}, time lost "
-        f"{'-' if lost is None else f'{lost:.1f} s'}, orphans {len(orphans)} ({summary['end_reason']})")
+        f"{'-' if lost is None else f'{lost:.1f} s'}, orphans {len(orphans)}, shared-memory segments left "
+        f"{len(shm_left)} (removed) ({summary['end_reason']})")
     return 0 if summary["goal_reached"] and not summary["collisions"] and not orphans else 1
 
 

@@ -481,6 +481,7 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
     from agv_fleet.fleet import load_fleet, node_commands
     from agv_fleet.processes import child_env, claim_domain_id
     from agv_fleet.recording import fleet_recorder
+    from agv_fleet.shm import clean_zombie_segments
     from agv_fleet.supervision import Supervisor
     from agv_ros.runtime import make_executor, shutdown_executor
     from agv_ros.signals import StopSignals
@@ -516,6 +517,9 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
     guard = signals if threading.current_thread() is threading.main_thread() else contextlib.nullcontext()
     with guard:
         try:
+            removed = clean_zombie_segments()
+            if removed:
+                say(f"[demo] removed {removed} Fast DDS shared-memory segment(s) left by killed processes")
             group.start()
             next_print = 0.0
             lead_label = "leader to goal" if len(mon.views) == 1 else "farthest leader to goal"

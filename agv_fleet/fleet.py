@@ -266,12 +266,16 @@ class NodeSpec:
         Complete environment for the process.
     params_file : str
         The parameters YAML written for it.
+    restart_argv : list of str
+        Command line of a restart by the supervisor (empty: ``argv``); the
+        simulator's adds ``resume:=true`` (it goes on from its state file).
     """
 
     name: str
     argv: list[str]
     env: dict[str, str]
     params_file: str = ""
+    restart_argv: list[str] = field(default_factory=list)
 
 
 # ----------------------------------------------------------------- parsing
@@ -730,6 +734,10 @@ def formation_parameters(fleet: Fleet, name: str) -> dict[str, object]:
     return params
 
 
+#: The simulator's state file in a run's work folder (:func:`node_commands`).
+SIM_STATE_FILE = "agv_sim.state.json"
+
+
 def sim_parameters(fleet: Fleet, odom_watchers: int = 0) -> dict[str, object]:
     """Parameters of the simulator node (``/agv_sim``). ``odom_watchers`` > 0:
     that many more subscribers of every ``/<agv>/odom`` (a monitor, a
@@ -764,6 +772,9 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
     the node's full name, e.g. ``/agv2/formation``) and passes it with
     ``--ros-args --params-file``; the node name and namespace are set by
     remapping (``-r __node:=... -r __ns:=...``) and ``use_sim_time`` by ``-p``.
+    The simulator keeps its state in ``workdir/agv_sim.state.json`` (one
+    left by an earlier run is removed) and is restarted with
+    ``resume:=true`` (:attr:`NodeSpec.restart_argv`).
 
     Parameters
     ----------
@@ -797,7 +808,10 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
     base = child_env(env)
     sim_time = "true" if use_sim_time else "false"
 
-    jobs = [("agv_sim", "agv_ros.sim_node", "agv_sim", "/", sim_parameters(fleet, odom_watchers), [])]
+    state_file = wd / SIM_STATE_FILE
+    state_file.unlink(missing_ok=True)  # a new run starts from the start poses
+    jobs = [("agv_sim", "agv_ros.sim_node", "agv_sim", "/",
+             {**sim_parameters(fleet, odom_watchers), "state_file": str(state_file)}, [])]
     planner_labels = [label for label in fleet.node_labels if label.endswith("planner")]
     for label, f in zip(planner_labels, fleet.formations, strict=True):  # a namespaced planner still publishes /map
         ns = f"/{f.namespace}" if f.namespace else "/"
@@ -812,5 +826,6 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
         _write_params(pf, full, params)
         argv = [py, "-m", module, "--ros-args", "-r", f"__node:={node}", "-r", f"__ns:={ns}", *remaps,
                 "--params-file", str(pf), "-p", f"use_sim_time:={sim_time}"]
-        specs.append(NodeSpec(name=label, argv=argv, env=dict(base), params_file=str(pf)))
+        restart = [*argv, "-p", "resume:=true"] if label == "agv_sim" else []
+        specs.append(NodeSpec(name=label, argv=argv, env=dict(base), params_file=str(pf), restart_argv=restart))
     return specs

@@ -5,23 +5,24 @@ A fleet file may set a policy per kind of node and per node::
     supervision:
       formation: {policy: respawn, max_restarts: 5, backoff: 0.5}   # every formation node
       planner:   {policy: respawn}                                  # every planner
-      sim:       {policy: stop-fleet}                               # the simulator
+      sim:       {policy: respawn}                                  # the simulator
       nodes:     {agv3/formation: {policy: ignore}}                 # one node, by its label
 
 Policies:
 
-* ``respawn`` (default for formation nodes and planners): start the same
-  command again after ``backoff`` seconds, doubling with each restart of
-  that node up to :data:`MAX_BACKOFF_S`; after ``max_restarts`` restarts
-  (default 5) the next exit stops the fleet. While a formation node is down
-  its AGV brakes (the simulator's ``cmd_timeout``) and lock-step goes on
-  without it; restarted, it reads the latched path and the odometry it
-  listens to and takes up its slot. A restarted planner plans again from
-  the leader's pose to its ``goal`` parameter (a goal sent later on
-  ``goal_pose`` is not remembered).
-* ``stop-fleet`` (default for the simulator, the only policies it takes
-  being this and ``ignore``: a new simulator would start again from the
-  start poses): stop every node.
+* ``respawn`` (the default for every node): start the node again after
+  ``backoff`` seconds, doubling with each restart of that node up to
+  :data:`MAX_BACKOFF_S`; after ``max_restarts`` restarts (default 5) the
+  next exit stops the fleet. While a formation node is down its AGV brakes
+  (the simulator's ``cmd_timeout``) and lock-step goes on without it;
+  restarted, it reads the latched path and the odometry it listens to and
+  takes up its slot. A restarted planner plans again from the leader's pose
+  to its ``goal`` parameter (a goal sent later on ``goal_pose`` is not
+  remembered). While the simulator is down time stands still (no
+  ``/clock``, no odometry: every node holds); a restarted simulator goes on
+  from the last state it published (its state file, ``resume:=true``; see
+  :mod:`agv_sim.checkpoint` for what is lost).
+* ``stop-fleet``: stop every node.
 * ``ignore``: log the exit and go on without the node.
 
 Every exit, restart and give-up is logged with the node's label, its exit
@@ -58,7 +59,7 @@ class NodePolicy:
 
 #: The defaults by kind of node.
 DEFAULT_POLICIES: Mapping[str, NodePolicy] = {"formation": NodePolicy(), "planner": NodePolicy(),
-                                              "sim": NodePolicy("stop-fleet", 0, 0.0)}
+                                              "sim": NodePolicy()}
 
 
 @dataclass(frozen=True)
@@ -91,9 +92,6 @@ def _policy(raw, key: str, base: NodePolicy, kind: str) -> NodePolicy:
     policy = raw.get("policy", base.policy)
     if policy not in POLICIES:
         raise SupervisionError(f"{key}.policy: must be one of {', '.join(POLICIES)}, got {policy!r}")
-    if kind == "sim" and policy == "respawn":
-        raise SupervisionError(f"{key}.policy: the simulator cannot be respawned (a new one would start from the "
-                               f"start poses); use stop-fleet or ignore")
     n = raw.get("max_restarts", base.max_restarts)
     if not isinstance(n, int) or isinstance(n, bool) or n < 0:
         raise SupervisionError(f"{key}.max_restarts: must be an integer >= 0, got {n!r}")

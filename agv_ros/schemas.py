@@ -444,6 +444,8 @@ class SimSettings:
     scan_enabled: bool
     scan: ScanConfig
     scan_seed: int
+    state_file: str
+    resume: bool
 
 
 def _parked(v: dict[str, Any], agents: list[str]) -> tuple[list[str], np.ndarray]:
@@ -503,7 +505,7 @@ def _sim_config(v: dict[str, Any]) -> SimSettings:
                        hold_until_path=tuple(v["hold_until_path"]), hold_republish=v["hold_republish"],
                        diagnostics_period=v["diagnostics_period"], parked_names=tuple(parked),
                        parked_poses=parked_poses, scan_enabled=v["scan_enabled"], scan=scan,
-                       scan_seed=v["scan_seed"])
+                       scan_seed=v["scan_seed"], state_file=v["state_file"].strip(), resume=v["resume"])
 
 
 _S = SimConfig
@@ -564,6 +566,11 @@ SIM = Schema("agv_sim", [
           feeds="ScanConfig.period_s"),
     Param("scan_seed", "int", 0, "seed of the scan noise generator (numpy default_rng): the same seed gives "
           "the same noise in a lock-step run", min=0, max=_INT_MAX, fleet="sim"),
+    Param("state_file", "string", "", "file the state is written to (atomically) before every step is "
+          "published, for a restart (agv_sim.checkpoint; agv-fleet up and the demo set one per run); '' = none"),
+    Param("resume", "bool", False, "start from state_file's state (poses, velocities, stopped discs, sim time) "
+          "instead of start_poses: a restarted simulator (agv-fleet up and the demo restart it so). No file yet "
+          "starts from start_poses; a file that does not fit the fleet refuses to start"),
 ], _sim_config)
 
 #: Every node's schema by fleet-file section.

@@ -65,6 +65,7 @@ if __name__ == "__main__":  # run as a program: stop signals are caught from her
 
 import argparse
 import math
+import os
 import re
 import sys
 import time
@@ -95,6 +96,7 @@ from agv_ros.qos import CLOCK, LATCHED, STATE, STATUS
 from agv_ros.runtime import EXECUTORS, run_node
 from agv_ros.schemas import SIM, SimSettings
 from agv_sim import kinematics
+from agv_sim.checkpoint import SavedState, read_state, write_state
 from agv_sim.collisions import Collision, agv_overlaps, collision_map_for
 from agv_sim.errors import SimParameterError
 from agv_sim.lockstep import LockstepBarrier
@@ -124,10 +126,11 @@ def _fill_odometry(msg: Odometry, stamp: Time, x: float, y: float, qz: float, qw
     msg.twist.twist.angular.z = omega
 
 
-def _named_start_error(msg: str, agents: list[str], parked: list[str]) -> ParamError:
+def _named_start_error(msg: str, agents: list[str], parked: list[str], resumed: bool = False) -> ParamError:
     """The start check's error (:func:`agv_sim.kinematics.make_state`) with
-    fleet state indices replaced by names, blamed on ``parked_poses`` when it
-    names a parked obstacle, else on ``start_poses``."""
+    fleet state indices replaced by names, blamed on ``state_file`` for a
+    resumed state, else on ``parked_poses`` when it names a parked obstacle,
+    else on ``start_poses``."""
     n = len(agents)
     blame = "start_poses"
 
@@ -143,7 +146,8 @@ def _named_start_error(msg: str, agents: list[str], parked: list[str]) -> ParamE
         return first if m.group(2) is None else f"{first} and {label(int(m.group(2)))}"
 
     named = re.sub(r"\bAGVs? (\d+)(?: and (\d+))?", sub, msg)
-    return ParamError(blame, named)
+    return ParamError("state_file", f"the saved state does not fit the map: {named}") if resumed \
+        else ParamError(blame, named)
 
 
 class SimNode(Node):
@@ -183,9 +187,21 @@ class SimNode(Node):
         # the fleet state: the AGVs, then the parked obstacles (pre-stopped AGVs)
         poses = np.vstack([cfg.start_poses, cfg.parked_poses])
         stopped = np.arange(poses.shape[0]) >= n
+        t0, vel, saved = 0.0, None, None
+        self.state_file = cfg.state_file
+        if cfg.resume and not self.state_file:
+            raise ParamError("resume", "needs a state_file to resume from")
+        if cfg.resume and os.path.exists(self.state_file):
+            # a restarted simulator: go on from the last state published (agv_sim.checkpoint)
+            saved = read_state(self.state_file, agents, parked)
+            poses, vel, stopped, t0 = saved.pose, saved.vel, saved.stopped | stopped, saved.t_s
+        elif cfg.resume:
+            self.get_logger().warning(f"resume: no state file {self.state_file} yet (the run had not stepped): "
+                                      f"starting from the start poses")
         try:
-            self.state = kinematics.make_state(poses, check=self.cmap, cfg=self.cfg, stopped=stopped)
-            if self.cmap is None and stopped.any():  # no map, no start check: still keep parked discs clear
+            self.state = kinematics.make_state(poses, t_s=t0, vel=vel, check=self.cmap, cfg=self.cfg,
+                                               stopped=stopped)
+            if self.cmap is None and saved is None and stopped.any():  # no map, no check: keep parked discs clear
                 ov = agv_overlaps(poses[:, :2], self.cfg.radius_m, np.flatnonzero(stopped))
                 if ov.any():
                     k, j = (int(v) for v in np.argwhere(ov)[0])
@@ -194,7 +210,7 @@ class SimNode(Node):
                                             f"{np.hypot(*(poses[i, :2] - poses[j, :2])):.3f} m < 2 * radius = "
                                             f"{2 * self.cfg.radius_m} m")
         except SimParameterError as exc:
-            raise _named_start_error(str(exc), agents, parked) from None
+            raise _named_start_error(str(exc), agents, parked, resumed=saved is not None) from None
 
         self.agents = agents
         self.parked = parked
@@ -215,10 +231,12 @@ class SimNode(Node):
         self._stepping = False
         self._published_wall = 0.0
         # counters
-        self.n_collisions = 0
+        self.n_collisions = saved.n_collisions if saved else 0
         self.n_invalid_cmds = 0
         self.n_lockstep_timeouts = 0
-        self.n_steps = 0
+        self.n_steps = saved.n_steps if saved else 0
+        self._written_step = -1  # the step last written to state_file
+        self._state_file_failed = False
         self.collisions: list[Collision] = []
         self._last_invalid_log = -math.inf
         self._wall_start = 0.0
@@ -248,6 +266,12 @@ class SimNode(Node):
         self._hold_republish = cfg.hold_republish
         self._path_subs = [self.create_subscription(Path, topic, self._on_hold_path(topic), LATCHED)
                            for topic in cfg.hold_until_path]
+        if saved is not None:
+            self.get_logger().warning(
+                f"resumed from {self.state_file} at t={saved.t_s:.3f} s (step {saved.n_steps}, "
+                f"{int(saved.stopped[:n].sum())} AGVs stopped by collisions, {saved.n_collisions} collisions "
+                f"so far); lost: the commands in flight (every AGV brakes until its node answers), the "
+                f"collision list, the dead marks of lock-step")
         self.get_logger().info(
             f"{n} AGVs, {len(parked)} parked, dt {self.cfg.dt_s} s, mode {self.mode}, map {map_yaml or '(none)'}, "
             f"scans {self._scan_summary()}; waiting up to "
@@ -414,7 +438,24 @@ class SimNode(Node):
         finally:
             self._stepping = False
 
+    def _save_state(self) -> None:
+        """Write the state about to be published to ``state_file`` (before
+        publishing it: a restart never sends the clock backwards). A failed
+        write is logged once; the run goes on, a restart would start over."""
+        if not self.state_file or self._written_step == self.n_steps or self._state_file_failed:
+            return
+        st = self.state
+        try:
+            write_state(self.state_file, SavedState(st.t_s, self.n_steps, tuple(self.agents), tuple(self.parked),
+                                                    st.pose, st.vel, st.stopped, self.n_collisions))
+            self._written_step = self.n_steps
+        except OSError as exc:
+            self._state_file_failed = True
+            self.get_logger().error(f"state file {self.state_file} cannot be written ({exc}); no more attempts: "
+                                    f"a restarted simulator would start from the start poses")
+
     def _publish_state(self) -> None:
+        self._save_state()
         st = self.state
         t = st.t_s
         stamp = sec_to_time(t)

@@ -113,7 +113,7 @@ INVALID = [
     (("graph", "agv2"), ["agv2"], "graph.agv2", "itself"),
     (("graph",), {"agv2": ["agv3"], "agv3": ["agv2"]}, "graph", "agv2, agv3 hear no leader"),
     (("graph",), {"agv1": ["agv2"], "agv2": ["agv3"]}, "graph", "no spanning tree"),
-    (("supervision",), {"sim": {"policy": "respawn"}}, "supervision.sim.policy", "cannot be respawned"),
+    (("supervision",), {"sim": {"policy": "restart"}}, "supervision.sim.policy", "must be one of"),
     (("supervision",), {"nodes": {"agv7/formation": {}}}, "supervision.nodes.agv7/formation", "no such node"),
 ]
 

@@ -19,7 +19,7 @@ LABELS = ["agv_sim", "planner", "agv1/formation", "agv2/formation"]
 def test_defaults_and_overrides():
     sup = parse_supervision(None, LABELS)
     assert sup.policy("agv2/formation") == NodePolicy("respawn", 5, 0.5)
-    assert sup.policy("agv4/planner").policy == "respawn" and sup.policy("agv_sim").policy == "stop-fleet"
+    assert sup.policy("agv4/planner").policy == "respawn" and sup.policy("agv_sim").policy == "respawn"
     sup = parse_supervision({"formation": {"max_restarts": 2}, "nodes": {"agv2/formation": {"policy": "ignore"}}},
                             LABELS)
     assert sup.policy("agv1/formation") == NodePolicy("respawn", 2, 0.5)
@@ -27,7 +27,7 @@ def test_defaults_and_overrides():
 
 
 @pytest.mark.parametrize(("raw", "text"), [
-    ({"sim": {"policy": "respawn"}}, "supervision.sim.policy: the simulator cannot be respawned"),
+    ({"sim": {"policy": "restart"}}, "supervision.sim.policy: must be one of respawn, stop-fleet, ignore"),
     ({"planner": {"policy": "retry"}}, "supervision.planner.policy: must be one of respawn, stop-fleet, ignore"),
     ({"formation": {"max_restarts": -1}}, "supervision.formation.max_restarts: must be an integer >= 0"),
     ({"formation": {"backoff": 60}}, "supervision.formation.backoff: must be a number of seconds in [0, 10]"),
@@ -72,7 +72,8 @@ def test_respawn_up_to_the_limit_then_stop(tmp_path):
 
 
 def test_ignore_goes_on_and_stop_fleet_stops(tmp_path):
-    sup = parse_supervision({"nodes": {"agv2/formation": {"policy": "ignore"}}}, LABELS)
+    sup = parse_supervision({"nodes": {"agv2/formation": {"policy": "ignore"}}, "sim": {"policy": "stop-fleet"}},
+                            LABELS)
     group = FleetProcessGroup([_spec("agv2/formation", 0), _spec("agv_sim", -9 % 256, 0.3)], stream=None,
                               log_dir=tmp_path).start()
     try:

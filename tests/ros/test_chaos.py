@@ -13,12 +13,12 @@ import pytest
 from agv_fleet import chaos
 
 
-def test_kill_plan_is_seeded_and_spares_the_simulator():
+def test_kill_plan_is_seeded_and_covers_every_node():
     labels = ["agv_sim", "planner", "agv1/formation", "agv2/formation"]
     a = chaos.plan_kills(np.random.default_rng(3), 20, 80.0, labels)
     assert a == chaos.plan_kills(np.random.default_rng(3), 20, 80.0, labels)
     assert [t for t, _, _ in a] == sorted(t for t, _, _ in a) and all(5.0 <= t <= 80.0 for t, _, _ in a)
-    assert {lab for _, lab, _ in a} <= set(labels) - {"agv_sim"} and {s for _, _, s in a} == {"SIGKILL", "SIGTERM"}
+    assert {lab for _, lab, _ in a} == set(labels) and {s for _, _, s in a} == {"SIGKILL", "SIGTERM"}
 
 
 @pytest.mark.slow

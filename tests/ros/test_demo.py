@@ -6,6 +6,7 @@ from __future__ import annotations
 import json
 import os
 import pathlib
+import re
 
 import numpy as np
 import pytest
@@ -145,16 +146,17 @@ def _node_pid(module: str, namespace: str, domain: str) -> int | None:
 
 
 @pytest.mark.slow
-def test_a_killed_follower_and_planner_are_respawned_and_the_formation_still_arrives(tmp_path):
-    """Issue 14 items 1-2, on the shipped demo:
-    SIGKILL agv2's formation node at t >= 20 s and the planner at t >= 40 s
-    while the formation drives: the supervisor restarts both (the default
-    policy); the AGV stood braked meanwhile and its restarted node takes up
-    its slot from the latched path and the odometry; the restarted planner
-    plans again from the leader's pose to the goal; the demo ends arrived
-    with 0 collisions and both restarts in its summary."""
+def test_killed_nodes_and_simulator_are_respawned_and_the_formation_still_arrives(tmp_path):
+    """Issue 14 items 1-3, on the shipped demo:
+    SIGKILL agv2's formation node at t >= 20 s, the simulator at t >= 30 s
+    and the planner at t >= 40 s while the formation drives: the supervisor
+    restarts all three (the default policy). agv2 stood braked meanwhile and
+    its restarted node takes up its slot from the latched path and the
+    odometry; the restarted simulator goes on from its state file (no jump:
+    the clock never goes backwards); the restarted planner plans again from
+    the leader's pose to the goal; the demo ends arrived with 0 collisions
+    and the three restarts in its summary."""
     import signal
-
 
     out = tmp_path / "demo"
     domain = os.environ["ROS_DOMAIN_ID"]
@@ -169,15 +171,22 @@ def test_a_killed_follower_and_planner_are_respawned_and_the_formation_still_arr
 
     code, text = _demo_process(out, ["--progress", "10", "--no-record", "--no-gif", "--timeout", "400"],
                                [(20.0, kill("agv_ros.formation_node", "/agv2")),
+                                (30.0, kill("agv_ros.sim_node", "/")),
                                 (40.0, kill("agv_ros.planner_node", "/"))])
     assert code == 0, text
     assert "[supervisor] agv2/formation exited with code -9; restarting in 0.5 s (restart 1 of 5)" in text, text
     summary = json.loads((out / "summary.json").read_text())
     assert summary["goal_reached"] is True and summary["collisions"] == 0
-    assert summary["restarts"] == {"agv2/formation": 1, "planner": 1}
+    assert summary["restarts"] == {"agv2/formation": 1, "agv_sim": 1, "planner": 1}
     events = [(e["node"], e["event"], e["exit_code"]) for e in summary["supervision_events"]]
     assert events == [("agv2/formation", "exit", -9), ("agv2/formation", "restart", None),
+                      ("agv_sim", "exit", -9), ("agv_sim", "restart", None),
                       ("planner", "exit", -9), ("planner", "restart", None)]
     assert summary["supervision_events"][0]["sim_time_s"] >= 20.0
-    assert summary["supervision_events"][2]["sim_time_s"] >= 40.0
+    assert 30.0 <= summary["supervision_events"][2]["sim_time_s"] < 40.0
+    assert summary["supervision_events"][4]["sim_time_s"] >= 40.0
+    sim_log = (out / "logs" / "agv_sim.log").read_text()
+    m = re.search(r"resumed from \S+ at t=([0-9.]+) s", sim_log)
+    assert m and 30.0 <= float(m.group(1)) < 40.0, sim_log[-3000:]
+    assert summary["sim_time_s"] > 40.0  # the run went on after the simulator's restart
     assert (out / "logs" / "planner.log").read_text().count(": path of ") == 2  # planned again (the log is appended)

@@ -247,9 +247,13 @@ def _kv(status: DiagnosticStatus, key: str) -> str | None:
 
 
 def test_up_reports_the_dead_simulator_and_stops_the_rest(node_processes, tmp_path):
-    """Case 10, bring-up side: ``agv-fleet up`` names the process that died,
-    stops every other node and returns 1."""
+    """Case 10, bring-up side: with the simulator's policy ``stop-fleet``,
+    ``agv-fleet up`` names the process that died, stops every other node and
+    returns 1 (the default, respawn, is tested on the demo)."""
     fleet_file = write_fleet(tmp_path)
+    doc = yaml.safe_load(fleet_file.read_text())
+    doc["supervision"] = {"sim": {"policy": "stop-fleet"}}
+    fleet_file.write_text(yaml.safe_dump(doc))
     up = node_processes("agv_fleet.bringup", "up", str(fleet_file), "--domain-id", os.environ["ROS_DOMAIN_ID"],
                         "--grace", "5")
     pids: dict[str, int] = {}

@@ -236,3 +236,59 @@ def test_scan_period_and_scan_disabled(ros_node, node_processes):
     proc2 = node_processes("agv_ros.sim_node", *_sim_args(agents="[a1]", scan_enabled="false"))
     assert spin_until(ex, lambda: len(odoms["a1"]) >= 3, 30.0), proc2.describe()
     assert node.count_publishers("/a1/scan") == 0 and not scans["a1"]
+
+
+# ------------------------------------------------------------------ restart from the state file
+def test_a_killed_simulator_resumes_from_its_state_file(ros_node, node_processes, tmp_path):
+    """Issue 14 item 3: SIGKILL the simulator mid-run and start it again with
+    ``resume``: its first step is the last one published before the kill
+    (pose, velocity, stamp: the clock never goes backwards) and the next step
+    integrates from there with the command the test sends."""
+    node, ex = ros_node
+    odoms: list[tuple[np.ndarray, np.ndarray, float]] = []
+    node.create_subscription(Odometry, "/a0/odom", lambda m: odoms.append(odometry_to_arrays(m)), STATE)
+    pub = node.create_publisher(Twist, "/a0/cmd_vel", STATE)
+    state_file = tmp_path / "sim.state.json"
+    args = _sim_args(state_file=str(state_file))
+    proc = node_processes("agv_ros.sim_node", *args)
+    assert spin_until(ex, lambda: len(odoms) >= 1, 30.0), proc.describe()
+    cmd = np.array([[0.6, 0.3]])
+    for k in range(15):
+        pub.publish(twist_msg(*cmd[0]))
+        assert spin_until(ex, lambda k=k: len(odoms) >= k + 2, 5.0), proc.describe()
+    last_pose, last_vel, last_t = odoms[-1]
+    assert last_vel[0] > 0.3  # moving when killed
+    proc.kill()
+    assert proc.wait(5.0) == -9
+
+    n_before = len(odoms)
+    again = node_processes("agv_ros.sim_node", *args, "-p", "resume:=true")
+    assert spin_until(ex, lambda: len(odoms) > n_before, 30.0), again.describe()
+    pose, vel, t = odoms[n_before]
+    np.testing.assert_allclose(pose, last_pose, atol=1e-12)
+    np.testing.assert_allclose(vel, last_vel, atol=1e-12)
+    assert t == last_t
+    assert "resumed from" in again.output()
+
+    cfg = kinematics.SimConfig(dt_s=DT)
+    state = kinematics.make_state([last_pose], t_s=last_t, vel=[last_vel])
+    pub.publish(twist_msg(*cmd[0]))
+    assert spin_until(ex, lambda: len(odoms) > n_before + 1, 5.0), again.describe()
+    state, _ = kinematics.step(state, cmd, 0.0, None, cfg)
+    pose, vel, t = odoms[-1]
+    np.testing.assert_allclose(pose, state.pose[0], atol=1e-9)
+    np.testing.assert_allclose(vel, state.vel[0], atol=1e-12)
+    assert math.isclose(t, last_t + DT, abs_tol=1e-9)
+
+
+def test_resume_with_a_state_file_of_another_fleet_refuses_to_start(node_processes, tmp_path):
+    from agv_sim.checkpoint import SavedState, write_state
+
+    f = tmp_path / "other.json"
+    write_state(f, SavedState(1.0, 20, ("b0",), (), np.array([[1.0, 2.0, 0.0]]), np.zeros((1, 2)),
+                              np.array([False]), 0))
+    proc = node_processes("agv_ros.sim_node", *_sim_args(state_file=str(f), resume="true"))
+    assert proc.wait(30.0) == 1
+    out = proc.output()
+    assert "refusing to start" in out and "agents ['b0'] are not this simulator's ['a0']" in out
+    assert "Traceback" not in out

@@ -10,14 +10,16 @@ Each owner holds an ``flock`` on the lock file for as long as it lives,
 so a lock file that can be locked marks a *zombie*: the criterion of Fast
 DDS's own ``fastdds shm clean`` (Fast DDS documentation, "Shared Memory
 Transport"; this module is a separate implementation of that rule).
-Zombies fill ``/dev/shm`` over many restarts (Fast-DDS issue #2790).
+Fast DDS removes some zombies itself when a participant starts, not all:
+measured here in a private ``/dev/shm``, 11 SIGKILLed participants left 6
+zombie segments; over many restarts they fill the folder (Fast-DDS issue
+#2790).
 
 :func:`clean_zombie_segments` removes zombie participant segments:
 ``agv-fleet up`` and the demo call it at start-up and log the count;
 ``agv-fleet chaos`` reports the zombies a run left (:func:`zombie_segments`).
 Port files are counted, not judged or removed: a port is shared by the
-domain's participants, of other runs too (on this machine's Fast DDS the
-port files carry no lock file to judge them by).
+domain's participants, of other runs too.
 """
 
 from __future__ import annotations

@@ -204,19 +204,13 @@ def test_node_deaths_mid_run(ros_node, node_processes, tmp_path):
     assert spin_until(ex, lambda: watch.slot_error("agv3", (-1.0, -1.0)) < 0.5, 60.0), \
         (watch.slot_error("agv3", (-1.0, -1.0)), why())
     assert watch.odom["agv1"][-1][2][0] > 0.1, "the leader arrived too early for the test to mean anything"
+    # the watcher hears the restarted node itself too (a live subscriber of a SIGKILLed and restarted
+    # publisher: the pattern of issue 14 item 4's lost message)
+    n3 = len(watch.cmds["agv3"])
+    assert spin_until(ex, lambda: len(watch.cmds["agv3"]) > n3 + 20, 30.0), why()
 
-    for p in procs.values():
-        assert "Traceback" not in p.output(), p.describe()
-    # nothing collided
-    assert not [s for s in watch.diags if s.name == "agv_sim: collision"]
-
-
-def test_simulator_death_stops_every_formation_node(ros_node, node_processes, tmp_path):
-    """Case 10: the simulator dies mid-run: every formation node stops commanding
-    motion (one zero command) and says so; nothing else dies. (A fleet of its
-    own: after the follower restart of the test above, the watcher sometimes
-    never received the restarted node's zero command in a full-suite run.)"""
-    node, ex, fleet, specs, watch, paths, procs, why = _fleet_running(ros_node, node_processes, tmp_path)
+    # ---- case 10: the simulator dies: every formation node, the restarted one included, stops
+    # commanding motion (one zero command) and says so; nothing else dies
     n_cmds = {n: len(watch.cmds[n]) for n in fleet.names}
     procs["agv_sim"].signal(signal.SIGKILL)
     procs["agv_sim"].wait(10.0)
@@ -236,6 +230,7 @@ def test_simulator_death_stops_every_formation_node(ros_node, node_processes, tm
         assert "simulator gone" in procs[f"{n}/formation"].output()
     for label in ("planner", "agv1/formation", "agv2/formation", "agv3/formation"):
         assert procs[label].proc.poll() is None, procs[label].describe()  # still alive, waiting
+
     for p in procs.values():
         assert "Traceback" not in p.output(), p.describe()
     # nothing collided

@@ -10,7 +10,9 @@ goes through three faults in turn:
 2. case 8: a follower's formation node is SIGKILLed; the simulator marks it
    dead after ``dead_after_steps`` unanswered steps, brakes that AGV to a
    stop and reports it on /diagnostics; the others keep going; restarted,
-   the node rejoins (the simulator waits for it again, it closes the gap);
+   the node rejoins (the simulator waits for it again, it closes the gap,
+   its command starts from standstill and changes by at most one step of
+   acceleration);
 3. case 10: the simulator is SIGKILLed; every formation node reports that
    its own odometry stopped and sends a zero command.
 
@@ -93,12 +95,19 @@ class Watch:
         self.names = list(names)
         self.odom = {n: [] for n in names}  # (t, pose, vel)
         self.cmds = {n: [] for n in names}
+        self.cmd_seq = {n: [] for n in names}  # the publisher's sequence number: 1 = a new publisher's first
         self.diags: list[DiagnosticStatus] = []
         for n in names:
             node.create_subscription(Odometry, f"/{n}/odom", self._odom_cb(n), deep)
-            node.create_subscription(Twist, f"/{n}/cmd_vel",
-                                     lambda m, n=n: self.cmds[n].append(twist_to_array(m)), deep)
+            node.create_subscription(Twist, f"/{n}/cmd_vel", self._cmd_cb(n), deep)
         node.create_subscription(DiagnosticArray, "/diagnostics", lambda a: self.diags.extend(a.status), STATUS)
+
+    def _cmd_cb(self, name):
+        def cb(msg, info) -> None:
+            self.cmds[name].append(twist_to_array(msg))
+            self.cmd_seq[name].append(info["publication_sequence_number"])
+
+        return cb
 
     def _odom_cb(self, name):
         def cb(msg):
@@ -197,6 +206,7 @@ def test_node_deaths_mid_run(ros_node, node_processes, tmp_path):
     # formation it waits for (formation feedback: agv3 stands still, ever farther from its slot)
     assert 0.0 < watch.odom["agv1"][-1][2][0] < 0.5 and watch.odom["agv2"][-1][2][0] > 0.0
     # restarted: the simulator waits for it again and it closes the gap to its slot
+    n3_before = len(watch.cmds["agv3"])
     procs["agv3/formation"] = _start(node_processes, specs, "agv3/formation")
     assert spin_until(ex, lambda: watch.diag("agv_sim: agent", "agv3 answers again"), 60.0), why()
     gap = watch.slot_error("agv3", (-1.0, -1.0))
@@ -208,6 +218,16 @@ def test_node_deaths_mid_run(ros_node, node_processes, tmp_path):
     # publisher: the pattern of issue 14 item 4's lost message)
     n3 = len(watch.cmds["agv3"])
     assert spin_until(ex, lambda: len(watch.cmds["agv3"]) > n3 + 20, 30.0), why()
+    # no jump in the restarted node's command: it starts from the standing AGV and each command
+    # changes by at most one step of the simulator's acceleration limit. The restarted publisher's
+    # messages begin where the publisher's sequence number drops (the watcher may still have been
+    # draining the old ones; volatile, it may miss the new one's first few while discovering it)
+    seq = watch.cmd_seq["agv3"]
+    first = max(i for i in range(1, len(seq)) if seq[i] < seq[i - 1])
+    assert first >= n3_before, (first, n3_before)
+    rejoin = np.array(watch.cmds["agv3"][first:])
+    assert abs(rejoin[0, 0]) <= seq[first] * MAX_ACCEL * DT + 1e-9, (seq[first], rejoin[:3])
+    assert np.max(np.abs(np.diff(rejoin[:, 0]))) <= MAX_ACCEL * DT + 1e-9, rejoin[:10]
 
     # ---- case 10: the simulator dies: every formation node, the restarted one included, stops
     # commanding motion (one zero command) and says so; nothing else dies

@@ -15,8 +15,8 @@ Printed, and written to ``OUT/chaos.json``: goal reached, collisions, the
 kills done, restarts, the sim time to the goal against the baseline's
 (time lost), node processes of the run still alive after it (orphans:
 processes on the run's ROS domain running a node module), and the Fast DDS
-shared-memory segments the killed processes left (:mod:`agv_fleet.shm`;
-removed after they are counted). Exit 0 when the goal was reached with no
+shared-memory segments left as zombies among those the killed processes
+had mapped (:mod:`agv_fleet.shm`; removed after they are counted). Exit 0 when the goal was reached with no
 collision and no orphan.
 """
 
@@ -83,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
     from agv_fleet.demo import run_demo
     from agv_fleet.fleet import FleetError, load_fleet
     from agv_fleet.processes import claim_domain_id
-    from agv_fleet.shm import clean_zombie_segments, shm_report, zombie_segments
+    from agv_fleet.shm import clean_zombie_segments, segments_of, zombie_segments
 
     args = _parser().parse_args(argv)
     if args.kills < 0:
@@ -109,6 +109,7 @@ def main(argv: list[str] | None = None) -> int:
     say("[chaos] kill plan: " + ", ".join(f"{lab} {sig} at t={t:.1f} s" for t, lab, sig in plan))
     todo = list(plan)
     done: list[dict] = []
+    mapped: set[str] = set()
 
     def on_step(t: float, group, supervisor) -> None:
         while todo and t >= todo[0][0]:
@@ -117,14 +118,16 @@ def main(argv: list[str] | None = None) -> int:
             if child is None or child.poll() is not None:
                 return  # down, waiting for its restart: kill it once it runs again
             todo.pop(0)
+            mapped.update(segments_of(child.pid))  # its own segment among them: is it left after the kill?
             os.killpg(child.pid, getattr(signal, sig))
             done.append({"node": label, "signal": sig, "sim_time_s": round(t, 2)})
             say(f"[chaos] {sig} {label} at t={t:.2f} s")
 
-    shm_before = set(shm_report().zombie_segments)
     summary = run_demo(args.fleet, out / "chaos", domain_id=domain, progress_s=20.0, gif=False, on_step=on_step)
     orphans = _orphans(domain)
-    shm_left = sorted(set(zombie_segments()) - shm_before)
+    # segments the killed processes had mapped that are zombies now (a live one belongs to a node
+    # that still runs: the segments of the processes a node talked to are mapped by it too)
+    shm_left = sorted(mapped & set(zombie_segments()))
     clean_zombie_segments()
     lost = (summary["sim_time_s"] - base["sim_time_s"]) if base and summary["goal_reached"] else None
     report = {"fleet": args.fleet, "seed": args.seed, "kills_planned": len(plan), "kills": done,

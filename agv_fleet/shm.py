@@ -29,10 +29,11 @@ import os
 import re
 from dataclasses import dataclass
 
-__all__ = ["SHM_DIR", "ShmReport", "clean_zombie_segments", "shm_report", "zombie_segments"]
+__all__ = ["SHM_DIR", "ShmReport", "clean_zombie_segments", "segments_of", "shm_report", "zombie_segments"]
 
 SHM_DIR = "/dev/shm"
 _SEGMENT_LOCK = re.compile(r"^fastrtps_[0-9a-f]{16}_el$")
+_MAPPED_SEGMENT = re.compile(r"/dev/shm/(fastrtps_[0-9a-f]{16})(?:\s|$)")
 _PORT = re.compile(r"^fastrtps_port\d{1,5}$")
 
 
@@ -77,6 +78,16 @@ def shm_report(shm_dir: str = SHM_DIR) -> ShmReport:
     seg_locks = [n for n in names if _SEGMENT_LOCK.match(n)]
     zombies = tuple(n[:-3] for n in seg_locks if not _locked(os.path.join(shm_dir, n)))
     return ShmReport(len(seg_locks) - len(zombies), zombies, sum(1 for n in names if _PORT.match(n)))
+
+
+def segments_of(pid: int) -> set[str]:
+    """Names of the participant segments process ``pid`` has mapped (read
+    from ``/proc/<pid>/maps``; empty when the process is gone)."""
+    try:
+        with open(f"/proc/{pid}/maps", encoding="utf-8", errors="replace") as f:
+            return {m.group(1) for line in f for m in [_MAPPED_SEGMENT.search(line)] if m}
+    except OSError:
+        return set()
 
 
 def zombie_segments(shm_dir: str = SHM_DIR) -> list[str]:

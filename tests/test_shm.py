@@ -7,7 +7,7 @@ import os
 import subprocess
 import sys
 
-from agv_fleet.shm import clean_zombie_segments, shm_report, zombie_segments
+from agv_fleet.shm import clean_zombie_segments, segments_of, shm_report, zombie_segments
 
 LIVE = "fastrtps_00112233445566aa"
 DEAD = "fastrtps_ffeeddccbbaa9988"
@@ -50,3 +50,19 @@ def test_a_missing_folder_reports_nothing(tmp_path):
     r = shm_report(str(tmp_path / "none"))
     assert (r.segments_in_use, r.zombie_segments, r.port_files) == (0, (), 0)
     assert clean_zombie_segments(str(tmp_path / "none")) == 0
+
+
+def test_segments_of_reads_the_mapped_segments_of_a_process(tmp_path):
+    import mmap
+
+    # a mapped file under /dev/shm with a segment's name (our own, removed at the end)
+    name = "fastrtps_0123456789abcdef"
+    path = f"/dev/shm/{name}"
+    with open(path, "wb") as f:
+        f.write(b"\0" * 4096)
+    try:
+        with open(path, "r+b") as f, mmap.mmap(f.fileno(), 4096):
+            assert name in segments_of(os.getpid())
+    finally:
+        os.unlink(path)
+    assert segments_of(2**22 + 12345) == set()  # no such process

@@ -282,7 +282,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"map: {label} ({grid.width} x {grid.height} cells, {grid.resolution} m); "
           f"dt {cfg.dt_s} s, radius {cfg.radius_m} m, stencil {len(cmap.offsets)} cells")
     print(f"{'N':>5} {'median us':>10} {'p95 us':>9} {'naive med us':>13} {'ratio':>7} "
-          f"{'stopped':>8} {'naive==vec':>10}")
+          f"{'stopped':>8} {'naive==vec':>10} {'state file med us':>17}")
     for n in args.sizes:
         rng = np.random.default_rng(args.seed)
         s0 = make_state(start_poses(grid, n, cfg), check=grid, cfg=cfg)
@@ -296,13 +296,34 @@ def main(argv: list[str] | None = None) -> int:
                 and np.allclose(s_nv.pose, s_chk.pose, rtol=0, atol=1e-9))
         med, p95 = np.median(t_vec) * 1e6, np.percentile(t_vec, 95) * 1e6
         nmed = np.median(t_nv) * 1e6
+        wmed = _state_file_write_us(s_vec, args.steps)
         print(f"{n:>5} {med:>10.1f} {p95:>9.1f} {nmed:>13.1f} {nmed / med:>6.1f}x "
-              f"{int(s_vec.stopped.sum()):>4}/{n:<3} {'yes' if same else 'NO':>10}")
+              f"{int(s_vec.stopped.sum()):>4}/{n:<3} {'yes' if same else 'NO':>10} {wmed:>17.1f}")
     print(f"({args.steps} steps per size, naive {min(args.naive_steps, args.steps)}; "
-          "'stopped' = AGVs frozen by collisions at the end of the run)")
+          "'stopped' = AGVs frozen by collisions at the end of the run; 'state file' = the simulator "
+          "node's per-step write of its restart state, agv_sim.checkpoint)")
     if args.scan_steps > 0:
         _print_scan_bench(grid, label, cfg, args)
     return 0
+
+
+def _state_file_write_us(state: FleetState, n_writes: int) -> float:
+    """Median microseconds of one :meth:`agv_sim.checkpoint.StateWriter.write`
+    of ``state`` (a file in a temporary folder)."""
+    import tempfile
+
+    from agv_sim.checkpoint import StateWriter
+
+    n = state.pose.shape[0]
+    with tempfile.TemporaryDirectory() as d:
+        w = StateWriter(f"{d}/state", [f"agv{i}" for i in range(n)])
+        times = []
+        for k in range(max(n_writes, 1)):
+            t0 = time.perf_counter()
+            w.write(state.t_s, k, state.pose, state.vel, state.stopped, 0)
+            times.append(time.perf_counter() - t0)
+        w.close()
+    return float(np.median(times)) * 1e6
 
 
 def _print_scan_bench(grid: GridMap, label: str, cfg: SimConfig, args: argparse.Namespace) -> None:

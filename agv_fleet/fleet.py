@@ -735,7 +735,7 @@ def formation_parameters(fleet: Fleet, name: str) -> dict[str, object]:
 
 
 #: The simulator's state file in a run's work folder (:func:`node_commands`).
-SIM_STATE_FILE = "agv_sim.state.json"
+SIM_STATE_FILE = "agv_sim.state"
 
 
 def sim_parameters(fleet: Fleet, odom_watchers: int = 0) -> dict[str, object]:
@@ -772,7 +772,7 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
     the node's full name, e.g. ``/agv2/formation``) and passes it with
     ``--ros-args --params-file``; the node name and namespace are set by
     remapping (``-r __node:=... -r __ns:=...``) and ``use_sim_time`` by ``-p``.
-    The simulator keeps its state in ``workdir/agv_sim.state.json`` (one
+    The simulator keeps its state in ``workdir/agv_sim.state`` (one
     left by an earlier run is removed) and is restarted with
     ``resume:=true`` (:attr:`NodeSpec.restart_argv`).
 

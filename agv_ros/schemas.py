@@ -566,8 +566,9 @@ SIM = Schema("agv_sim", [
           feeds="ScanConfig.period_s"),
     Param("scan_seed", "int", 0, "seed of the scan noise generator (numpy default_rng): the same seed gives "
           "the same noise in a lock-step run", min=0, max=_INT_MAX, fleet="sim"),
-    Param("state_file", "string", "", "file the state is written to (atomically) before every step is "
-          "published, for a restart (agv_sim.checkpoint; agv-fleet up and the demo set one per run); '' = none"),
+    Param("state_file", "string", "", "file the state is written to before every step is "
+          "published, for a restart (agv_sim.checkpoint: memory-mapped, two slots, a torn write never read; "
+          "agv-fleet up and the demo set one per run); '' = none"),
     Param("resume", "bool", False, "start from state_file's state (poses, velocities, stopped discs, sim time) "
           "instead of start_poses: a restarted simulator (agv-fleet up and the demo restart it so). No file yet "
           "starts from start_poses; a file that does not fit the fleet refuses to start"),

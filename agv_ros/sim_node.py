@@ -96,7 +96,7 @@ from agv_ros.qos import CLOCK, LATCHED, STATE, STATUS
 from agv_ros.runtime import EXECUTORS, run_node
 from agv_ros.schemas import SIM, SimSettings
 from agv_sim import kinematics
-from agv_sim.checkpoint import SavedState, read_state, write_state
+from agv_sim.checkpoint import StateWriter, read_state
 from agv_sim.collisions import Collision, agv_overlaps, collision_map_for
 from agv_sim.errors import SimParameterError
 from agv_sim.lockstep import LockstepBarrier
@@ -194,9 +194,10 @@ class SimNode(Node):
         if cfg.resume and os.path.exists(self.state_file):
             # a restarted simulator: go on from the last state published (agv_sim.checkpoint)
             saved = read_state(self.state_file, agents, parked)
-            poses, vel, stopped, t0 = saved.pose, saved.vel, saved.stopped | stopped, saved.t_s
-        elif cfg.resume:
-            self.get_logger().warning(f"resume: no state file {self.state_file} yet (the run had not stepped): "
+            if saved is not None:
+                poses, vel, stopped, t0 = saved.pose, saved.vel, saved.stopped | stopped, saved.t_s
+        if cfg.resume and saved is None:
+            self.get_logger().warning(f"resume: {self.state_file} holds no state yet (the run had not stepped): "
                                       f"starting from the start poses")
         try:
             self.state = kinematics.make_state(poses, t_s=t0, vel=vel, check=self.cmap, cfg=self.cfg,
@@ -236,7 +237,13 @@ class SimNode(Node):
         self.n_lockstep_timeouts = 0
         self.n_steps = saved.n_steps if saved else 0
         self._written_step = -1  # the step last written to state_file
-        self._state_file_failed = False
+        self._state_writer = None
+        if self.state_file:
+            try:
+                self._state_writer = StateWriter(self.state_file, agents, parked)
+            except OSError as exc:
+                raise ParamError("state_file", f"{self.state_file} cannot be written ({exc})") from None
+            self._save_state()  # at once: a resumed state is never without a copy on disk
         self.collisions: list[Collision] = []
         self._last_invalid_log = -math.inf
         self._wall_start = 0.0
@@ -440,19 +447,12 @@ class SimNode(Node):
 
     def _save_state(self) -> None:
         """Write the state about to be published to ``state_file`` (before
-        publishing it: a restart never sends the clock backwards). A failed
-        write is logged once; the run goes on, a restart would start over."""
-        if not self.state_file or self._written_step == self.n_steps or self._state_file_failed:
+        publishing it: a restart never sends the clock backwards)."""
+        if self._state_writer is None or self._written_step == self.n_steps:
             return
         st = self.state
-        try:
-            write_state(self.state_file, SavedState(st.t_s, self.n_steps, tuple(self.agents), tuple(self.parked),
-                                                    st.pose, st.vel, st.stopped, self.n_collisions))
-            self._written_step = self.n_steps
-        except OSError as exc:
-            self._state_file_failed = True
-            self.get_logger().error(f"state file {self.state_file} cannot be written ({exc}); no more attempts: "
-                                    f"a restarted simulator would start from the start poses")
+        self._state_writer.write(st.t_s, self.n_steps, st.pose, st.vel, st.stopped, self.n_collisions)
+        self._written_step = self.n_steps
 
     def _publish_state(self) -> None:
         self._save_state()

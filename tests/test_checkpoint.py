@@ -2,18 +2,19 @@
 
 from __future__ import annotations
 
-import json
 import os
 
 import numpy as np
 import pytest
 
-from agv_sim.checkpoint import FORMAT, SavedState, StateFileError, read_state, write_state
+from agv_sim.checkpoint import MAGIC, SavedState, StateFileError, StateWriter, read_state, write_state
+
+AGENTS, PARKED = ["agv1", "agv2"], ["cart"]
 
 
 def _state(**kw) -> SavedState:
-    base = dict(t_s=12.35, n_steps=247, agents=("agv1", "agv2"), parked=("cart",),
-                pose=np.array([[1.0, 2.0, 0.5], [3.0, 4.0, -3.1], [9.0, 9.0, 0.0]]),
+    base = dict(t_s=12.35, n_steps=247, agents=tuple(AGENTS), parked=tuple(PARKED),
+                pose=np.array([[0.1 + 0.2, 1 / 3, np.pi], [3.0, 4.0, -3.1], [9.0, 9.0, 0.0]]),
                 vel=np.array([[0.8, 0.1], [0.0, -0.2], [0.0, 0.0]]), stopped=np.array([False, True, True]),
                 n_collisions=1)
     base.update(kw)
@@ -21,73 +22,66 @@ def _state(**kw) -> SavedState:
 
 
 def test_round_trip_keeps_every_number_exactly(tmp_path):
-    s = _state(pose=np.array([[0.1 + 0.2, 1 / 3, np.pi], [3.0, 4.0, -3.1], [9.0, 9.0, 0.0]]))
-    f = tmp_path / "s.json"
-    write_state(f, s)
-    r = read_state(f, ["agv1", "agv2"], ["cart"])
+    s = _state()
+    write_state(tmp_path / "s", s)
+    r = read_state(tmp_path / "s", AGENTS, PARKED)
     assert (r.t_s, r.n_steps, r.n_collisions) == (12.35, 247, 1)
-    np.testing.assert_array_equal(r.pose, s.pose)  # JSON floats round-trip exactly (repr)
+    np.testing.assert_array_equal(r.pose, s.pose)
     np.testing.assert_array_equal(r.vel, s.vel)
     np.testing.assert_array_equal(r.stopped, [False, True, True])
-    assert json.loads(f.read_text())["format"] == FORMAT
+    assert r.stopped.dtype == bool
 
 
-def test_write_is_atomic_and_leaves_no_temporary_file(tmp_path):
-    f = tmp_path / "s.json"
+def test_the_newest_complete_slot_wins_and_a_torn_one_is_skipped(tmp_path):
+    f = tmp_path / "s"
+    w = StateWriter(f, AGENTS, PARKED)
+    assert read_state(f, AGENTS, PARKED) is None  # no complete state yet
+    s = _state()
+    for k in range(1, 6):
+        w.write(k * 0.05, k, s.pose + k, s.vel, s.stopped, 0)
+        assert read_state(f, AGENTS, PARKED).n_steps == k
+    # killed in the middle of writing step 6: its slot has seq0 = 6 and the old seq1
+    torn = w._slots[6 % 2]
+    torn["seq0"] = 6
+    torn["pose"] = np.nan
+    r = read_state(f, AGENTS, PARKED)
+    assert r.n_steps == 5 and r.t_s == 0.25
+    np.testing.assert_array_equal(r.pose, s.pose + 5)
+    w.close()
+    assert os.listdir(tmp_path) == ["s"]
+
+
+def test_a_new_writer_replaces_an_old_file(tmp_path):
+    f = tmp_path / "s"
     write_state(f, _state())
-    write_state(f, _state(t_s=13.0))
-    assert read_state(f, ["agv1", "agv2"], ["cart"]).t_s == 13.0
-    assert os.listdir(tmp_path) == ["s.json"]
+    StateWriter(f, ["other"]).close()
+    assert read_state(f, ["other"]) is None
 
 
-def test_a_write_that_fails_midway_keeps_the_previous_state(tmp_path, monkeypatch):
-    import agv_sim.checkpoint as checkpoint
-
-    f = tmp_path / "s.json"
-    write_state(f, _state())
-
-    def half_then_fail(doc, fh, **_kw):
-        fh.write('{"format": "agv_sim st')
-        raise OSError(28, "No space left on device")
-
-    monkeypatch.setattr(checkpoint.json, "dump", half_then_fail)
-    with pytest.raises(OSError, match="No space left"):
-        write_state(f, _state(t_s=99.0))
-    monkeypatch.undo()
-    assert read_state(f, ["agv1", "agv2"], ["cart"]).t_s == 12.35
-    assert os.listdir(tmp_path) == ["s.json"]
-
-
-@pytest.mark.parametrize(("edit", "match"), [
-    (lambda d: d.update(format="x"), "format must be 'agv_sim state 1'"),
-    (lambda d: d.update(agents=["agv2", "agv1"]), "agents"),
-    (lambda d: d.update(parked=[]), "parked"),
-    (lambda d: d.pop("vel"), "no field 'vel'"),
-    (lambda d: d.update(pose=[[1, 2, 3]]), r"pose must have shape \(3, 3\)"),
-    (lambda d: d.update(pose=[[1, 2, "a"]] * 3), "pose is not an array of numbers"),
-    (lambda d: d.update(stopped=[0, 1, 1]), "stopped is not an array of true/false"),
-    (lambda d: d.update(t_s=-1.0), "t_s must be a finite number >= 0"),
-    (lambda d: d.update(n_steps=2.5), "n_steps must be an integer"),
+@pytest.mark.parametrize(("damage", "match"), [
+    (lambda b: b"XXXXXXXX" + b[8:], "not an agv_sim state file"),
+    (lambda b: b[:-8], "bytes, expected"),
+    (lambda b: b[:16] + b"!" + b[17:], "names header is damaged"),
 ])
-def test_a_bad_file_is_refused_naming_the_field(tmp_path, edit, match):
-    f = tmp_path / "s.json"
+def test_a_damaged_file_is_refused(tmp_path, damage, match):
+    f = tmp_path / "s"
     write_state(f, _state())
-    doc = json.loads(f.read_text())
-    edit(doc)
-    f.write_text(json.dumps(doc))
+    f.write_bytes(damage(f.read_bytes()))
     with pytest.raises(StateFileError, match=match):
-        read_state(f, ["agv1", "agv2"], ["cart"])
+        read_state(f, AGENTS, PARKED)
 
 
-def test_a_non_finite_or_unreadable_file_is_refused(tmp_path):
-    f = tmp_path / "s.json"
+def test_a_file_of_another_fleet_or_with_nan_is_refused(tmp_path):
+    f = tmp_path / "s"
     write_state(f, _state())
-    f.write_text(f.read_text().replace("0.8", "NaN"))
-    with pytest.raises(StateFileError, match="vel holds a value that is not finite"):
-        read_state(f, ["agv1", "agv2"], ["cart"])
-    f.write_text("{not json")
-    with pytest.raises(StateFileError, match="not JSON"):
-        read_state(f, ["agv1", "agv2"], ["cart"])
+    with pytest.raises(StateFileError, match=r"agents \['agv1', 'agv2'\] are not this simulator's \['agv2', 'agv1'\]"):
+        read_state(f, ["agv2", "agv1"], PARKED)
+    with pytest.raises(StateFileError, match="parked"):
+        read_state(f, AGENTS, [])
+    write_state(f, _state(vel=np.full((3, 2), np.inf)))
+    with pytest.raises(StateFileError, match="not finite"):
+        read_state(f, AGENTS, PARKED)
     with pytest.raises(StateFileError, match="cannot be read"):
-        read_state(tmp_path / "missing.json", ["agv1"])
+        read_state(tmp_path / "missing", AGENTS)
+    assert f.read_bytes()[:8] == MAGIC
     assert issubclass(StateFileError, ValueError)

@@ -248,7 +248,7 @@ def test_a_killed_simulator_resumes_from_its_state_file(ros_node, node_processes
     odoms: list[tuple[np.ndarray, np.ndarray, float]] = []
     node.create_subscription(Odometry, "/a0/odom", lambda m: odoms.append(odometry_to_arrays(m)), STATE)
     pub = node.create_publisher(Twist, "/a0/cmd_vel", STATE)
-    state_file = tmp_path / "sim.state.json"
+    state_file = tmp_path / "sim.state"
     args = _sim_args(state_file=str(state_file))
     proc = node_processes("agv_ros.sim_node", *args)
     assert spin_until(ex, lambda: len(odoms) >= 1, 30.0), proc.describe()

@@ -37,6 +37,7 @@ import json
 import math
 import os
 import pathlib
+import shutil
 import sys
 import threading
 import time
@@ -560,6 +561,7 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
                 rec.close()
             shutdown_executor(ex, [node])
             ctx.try_shutdown()
+            shutil.rmtree(workdir, ignore_errors=True)  # the nodes' parameter files and the simulator's state
     wall_total = time.monotonic() - wall0
 
     times = np.array(mon.t_rows)

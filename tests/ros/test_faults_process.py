@@ -164,7 +164,10 @@ def test_node_deaths_mid_run(ros_node, node_processes, tmp_path):
     t_kill, n_diags = watch.t(), len(watch.diags)
     assert spin_until(ex, lambda: watch.t() > t_kill + 3.0, 30.0), why()
     assert watch.odom["agv1"][-1][2][0] > 0.2  # still driving on the old path
-    assert not [s for s in watch.diags[n_diags:] if s.name == "formation: agv1" and "holding" in s.message]
+    # no hold for want of a path (a hold for want of its own odometry is the wall-clock watchdog of
+    # case 10: once seen when both cores were starved for 4 s by other work, not from the planner)
+    assert not [s for s in watch.diags[n_diags:] if s.name == "formation: agv1" and "holding" in s.message
+                and "no own odometry" not in s.message]
     n_paths = len(paths)
     procs["planner"] = _start(node_processes, specs, "planner")
     assert spin_until(ex, lambda: len(paths) > n_paths, 30.0), why()

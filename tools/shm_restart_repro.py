@@ -1,13 +1,22 @@
-"""Does a live subscriber still hear a publisher that was SIGKILLed and
-started again? (issue 14 item 4; Fast-DDS reports #5469 and #5053).
+"""Does a process SIGKILLed and started again still talk to the live ones?
+(issue 14 item 4; Fast-DDS reports #5469 and #5053). Two patterns:
 
-A watcher node (this process) subscribes to ``/repro`` (geometry_msgs/Twist,
-reliable, depth 1000). Each round starts a publisher process (1 kHz),
-waits a little, SIGKILLs it mid-stream and starts the next one; the round
-fails when the watcher hears fewer than 50 messages of the new publisher
-within 10 s. Prints a line per failed round and the count at the end.
+``--pattern publisher`` (default)
+    A watcher node (this process) subscribes to ``/repro``
+    (geometry_msgs/Twist, reliable). Each round starts a publisher process
+    (1 kHz), waits a little, SIGKILLs it mid-stream and starts the next one;
+    the round fails when the watcher hears fewer than 50 messages of the new
+    publisher within 10 s.
+``--pattern subscriber``
+    This process publishes ``/repro`` at 1 kHz and a latched (transient
+    local) std_msgs/String, as the simulator and the planner do for a
+    formation node. Each round SIGKILLs the subscriber process while it
+    receives, waits 0, 2, 4, 6 or 8 s and starts a new one; the round fails
+    when the new one has not heard the latched message and 50 of the stream
+    within 10 s.
 
-Run with its own domain, e.g.::
+Prints a line per failed round and the count at the end. Run with its own
+domain, e.g.::
 
     ROS_DOMAIN_ID=77 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST .venv/bin/python tools/shm_restart_repro.py --rounds 40
 """
@@ -25,6 +34,93 @@ def _qos():
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
     return QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+
+
+def _latched():
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+    return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+def subscriber() -> int:
+    """Subscribe to the stream and the latched topic; print "heard" once both came."""
+    import rclpy
+    from geometry_msgs.msg import Twist
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import String
+
+    rclpy.init()
+    node = rclpy.create_node("repro_sub")
+    got = {"stream": 0, "latched": False}
+    node.create_subscription(Twist, "/repro", lambda _m: got.__setitem__("stream", got["stream"] + 1), _qos())
+    node.create_subscription(String, "/repro_latched", lambda _m: got.__setitem__("latched", True), _latched())
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    print("ready", flush=True)  # noqa: T201
+    said = False
+    while True:
+        ex.spin_once(timeout_sec=0.05)
+        if not said and got["latched"] and got["stream"] > 50:
+            said = True
+            print("heard", flush=True)  # noqa: T201
+
+
+def subscriber_rounds(rounds: int) -> int:
+    """The publisher side and the kill loop of ``--pattern subscriber``; returns the failed rounds."""
+    import queue
+    import threading
+
+    import rclpy
+    from geometry_msgs.msg import Twist
+    from rclpy.executors import SingleThreadedExecutor
+    from std_msgs.msg import String
+
+    rclpy.init()
+    node = rclpy.create_node("repro_pub")
+    pub = node.create_publisher(Twist, "/repro", _qos())
+    node.create_publisher(String, "/repro_latched", _latched()).publish(String(data="path"))
+    msg = Twist()
+    node.create_timer(0.001, lambda: pub.publish(msg))
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+
+    def start():
+        p = subprocess.Popen([sys.executable, __file__, "--run-subscriber"], stdout=subprocess.PIPE, text=True)
+        lines: queue.Queue = queue.Queue()
+        threading.Thread(target=lambda: [lines.put(x.strip()) for x in p.stdout], daemon=True).start()
+        return p, lines
+
+    def heard(lines, seconds: float) -> bool:
+        end = time.monotonic() + seconds
+        while time.monotonic() < end:
+            ex.spin_once(timeout_sec=0.005)
+            try:
+                if lines.get_nowait() == "heard":
+                    return True
+            except queue.Empty:
+                pass
+        return False
+
+    fails = 0
+    proc, lines = start()
+    try:
+        heard(lines, 20.0)
+        for k in range(rounds):
+            wait = (k % 5) * 2.0
+            proc.send_signal(signal.SIGKILL)
+            proc.wait()
+            end = time.monotonic() + wait
+            while time.monotonic() < end:
+                ex.spin_once(timeout_sec=0.005)
+            proc, lines = start()
+            if not heard(lines, 10.0):
+                fails += 1
+                print(f"round {k} (restarted after {wait:g} s): the new subscriber heard nothing", flush=True)  # noqa: T201
+    finally:
+        proc.kill()
+        proc.wait()
+    print(f"{fails} of {rounds} rounds: the restarted subscriber heard nothing", flush=True)  # noqa: T201
+    return fails
 
 
 def publisher(tag: int) -> int:
@@ -100,11 +196,16 @@ def watcher(rounds: int) -> int:
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--rounds", type=int, default=40)
+    p.add_argument("--pattern", choices=("publisher", "subscriber"), default="publisher")
     p.add_argument("--publisher", type=int, default=None, help=argparse.SUPPRESS)
+    p.add_argument("--run-subscriber", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.publisher is not None:
         return publisher(args.publisher)
-    return 1 if watcher(args.rounds) else 0
+    if args.run_subscriber:
+        return subscriber()
+    fails = subscriber_rounds(args.rounds) if args.pattern == "subscriber" else watcher(args.rounds)
+    return 1 if fails else 0
 
 
 if __name__ == "__main__":

@@ -96,6 +96,7 @@ class Watch:
         self.odom = {n: [] for n in names}  # (t, pose, vel)
         self.cmds = {n: [] for n in names}
         self.cmd_seq = {n: [] for n in names}  # the publisher's sequence number: 1 = a new publisher's first
+        self.cmd_sent_ns = {n: [] for n in names}  # the publisher's source timestamp (system clock, ns)
         self.diags: list[DiagnosticStatus] = []
         for n in names:
             node.create_subscription(Odometry, f"/{n}/odom", self._odom_cb(n), deep)
@@ -106,6 +107,7 @@ class Watch:
         def cb(msg, info) -> None:
             self.cmds[name].append(twist_to_array(msg))
             self.cmd_seq[name].append(info["publication_sequence_number"])
+            self.cmd_sent_ns[name].append(info["source_timestamp"])
 
         return cb
 
@@ -174,7 +176,8 @@ def test_node_deaths_mid_run(ros_node, node_processes, tmp_path):
     new = path_to_array(paths[-1])
     # planned from where the leader was after the restart (its cell centre), not from its start
     since = np.array([p[:2] for t, p, _ in watch.odom["agv1"] if t >= t_kill])
-    assert np.min(np.hypot(*(since - new[0]).T)) < 0.75, (new[0], since[[0, -1]])
+    # distance to the leader's track (the polyline: a loaded watcher may skip samples of its depth)
+    assert _polyline_distance(new[0], since) < 0.75, (new[0], since[[0, -1]])
     assert np.hypot(*(new[0] - fleet.leader.start[:2])) > 2.0
     np.testing.assert_allclose(new[-1], fleet.leader.goal[:2], atol=1e-9)
     late_map: list[OccupancyGrid] = []
@@ -209,7 +212,7 @@ def test_node_deaths_mid_run(ros_node, node_processes, tmp_path):
     # formation it waits for (formation feedback: agv3 stands still, ever farther from its slot)
     assert 0.0 < watch.odom["agv1"][-1][2][0] < 0.5 and watch.odom["agv2"][-1][2][0] > 0.0
     # restarted: the simulator waits for it again and it closes the gap to its slot
-    n3_before = len(watch.cmds["agv3"])
+    restart_ns = time.time_ns()
     procs["agv3/formation"] = _start(node_processes, specs, "agv3/formation")
     assert spin_until(ex, lambda: watch.diag("agv_sim: agent", "agv3 answers again"), 60.0), why()
     gap = watch.slot_error("agv3", (-1.0, -1.0))
@@ -223,13 +226,13 @@ def test_node_deaths_mid_run(ros_node, node_processes, tmp_path):
     assert spin_until(ex, lambda: len(watch.cmds["agv3"]) > n3 + 20, 30.0), why()
     # no jump in the restarted node's command: it starts from the standing AGV and each command
     # changes by at most one step of the simulator's acceleration limit. The restarted publisher's
-    # messages begin where the publisher's sequence number drops (the watcher may still have been
-    # draining the old ones; volatile, it may miss the new one's first few while discovering it)
-    seq = watch.cmd_seq["agv3"]
-    first = max(i for i in range(1, len(seq)) if seq[i] < seq[i - 1])
-    assert first >= n3_before, (first, n3_before)
+    # messages are those sent after the restart (source timestamp; the watcher may still have been
+    # draining the old ones), and volatile, the watcher may miss its first few while discovering
+    # it: the publisher's sequence number of the first one heard bounds how far it could have ramped
+    first = next(i for i, t_ns in enumerate(watch.cmd_sent_ns["agv3"]) if t_ns >= restart_ns)
+    seq = watch.cmd_seq["agv3"][first]
     rejoin = np.array(watch.cmds["agv3"][first:])
-    assert abs(rejoin[0, 0]) <= seq[first] * MAX_ACCEL * DT + 1e-9, (seq[first], rejoin[:3])
+    assert abs(rejoin[0, 0]) <= seq * MAX_ACCEL * DT + 1e-9, (seq, rejoin[:3])
     assert np.max(np.abs(np.diff(rejoin[:, 0]))) <= MAX_ACCEL * DT + 1e-9, rejoin[:10]
 
     # ---- case 10: the simulator dies: every formation node, the restarted one included, stops
@@ -258,6 +261,16 @@ def test_node_deaths_mid_run(ros_node, node_processes, tmp_path):
         assert "Traceback" not in p.output(), p.describe()
     # nothing collided
     assert not [s for s in watch.diags if s.name == "agv_sim: collision"]
+
+
+def _polyline_distance(p: np.ndarray, pts: np.ndarray) -> float:
+    """Distance from point ``p`` to the polyline through ``pts`` (k, 2)."""
+    if len(pts) == 1:
+        return float(np.hypot(*(pts[0] - p)))
+    a, b = pts[:-1], pts[1:]
+    ab = b - a
+    u = np.clip(np.einsum("ij,ij->i", p - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-12), 0.0, 1.0)
+    return float(np.min(np.hypot(*(a + u[:, None] * ab - p).T)))
 
 
 def _kv(status: DiagnosticStatus, key: str) -> str | None:

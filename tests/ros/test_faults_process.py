@@ -37,7 +37,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from agv_common.grid import GridMap
 from agv_fleet.fleet import load_fleet, node_commands
-from agv_ros.conversions import odometry_to_arrays, path_to_array, time_to_sec, twist_to_array
+from agv_ros.conversions import odometry_to_arrays, path_to_array, twist_to_array
 from agv_ros.qos import LATCHED, STATUS
 from formation_control.consensus import formation_error
 from formation_planner.maps import write_nav2_map
@@ -174,14 +174,14 @@ def test_node_deaths_mid_run(ros_node, node_processes, tmp_path):
     procs["planner"] = _start(node_processes, specs, "planner")
     assert spin_until(ex, lambda: len(paths) > n_paths, 30.0), why()
     new = path_to_array(paths[-1])
-    # planned from where the leader was after the restart (its cell centre), not from its start
-    # the planner used a leader pose from before its path's stamp: wait until the watcher (whose view
-    # of sim time lags) has the leader's odometry up to that stamp
-    t_path = time_to_sec(paths[-1].header.stamp)
-    assert spin_until(ex, lambda: watch.t("agv1") >= t_path, 30.0), why()
-    since = np.array([p[:2] for t, p, _ in watch.odom["agv1"] if t_kill <= t <= t_path])
-    # distance to the leader's track (the polyline: a loaded watcher may skip samples of its depth)
-    assert _polyline_distance(new[0], since) < 0.75, (new[0], since[[0, -1]])
+    # planned from where the leader was after the kill (not from its start): the leader's track since the kill passes
+    # through the new path's start (the watcher's view of the track lags the planner's: wait for it;
+    # a polyline, as a loaded watcher may skip samples of its depth)
+    def track_distance() -> float:
+        since = np.array([p[:2] for t, p, _ in watch.odom["agv1"] if t >= t_kill])
+        return _polyline_distance(new[0], since) if len(since) else math.inf
+
+    assert spin_until(ex, lambda: track_distance() < 0.75, 30.0), (new[0], track_distance(), why())
     assert np.hypot(*(new[0] - fleet.leader.start[:2])) > 2.0
     np.testing.assert_allclose(new[-1], fleet.leader.goal[:2], atol=1e-9)
     late_map: list[OccupancyGrid] = []

@@ -30,6 +30,23 @@ import sys
 import time
 
 
+def _round(ok: bool, failure: str) -> int:
+    """1 (and the failure printed) for a failed round, else 0."""
+    if not ok:
+        print(failure, flush=True)  # noqa: T201
+    return 0 if ok else 1
+
+
+def _end(proc: subprocess.Popen) -> None:
+    proc.kill()
+    proc.wait()
+
+
+def _summary(fails: int, rounds: int, what: str) -> int:
+    print(f"{fails} of {rounds} rounds: {what}", flush=True)  # noqa: T201
+    return fails
+
+
 def _qos():
     from rclpy.qos import QoSProfile, ReliabilityPolicy
 
@@ -113,14 +130,11 @@ def subscriber_rounds(rounds: int) -> int:
             while time.monotonic() < end:
                 ex.spin_once(timeout_sec=0.005)
             proc, lines = start()
-            if not heard(lines, 10.0):
-                fails += 1
-                print(f"round {k} (restarted after {wait:g} s): the new subscriber heard nothing", flush=True)  # noqa: T201
+            fails += _round(heard(lines, 10.0), f"round {k} (restarted after {wait:g} s): the new subscriber "
+                            "heard nothing")
     finally:
-        proc.kill()
-        proc.wait()
-    print(f"{fails} of {rounds} rounds: the restarted subscriber heard nothing", flush=True)  # noqa: T201
-    return fails
+        _end(proc)
+    return _summary(fails, rounds, "the restarted subscriber heard nothing")
 
 
 def publisher(tag: int) -> int:
@@ -183,14 +197,11 @@ def watcher(rounds: int) -> int:
             proc.send_signal(signal.SIGKILL)
             proc.wait()
             proc = start(k)
-            if not spin(10.0, lambda k=k: heard.get(float(k), 0) > 50):
-                fails += 1
-                print(f"round {k}: heard {heard.get(float(k), 0)} messages of the restarted publisher", flush=True)  # noqa: T201
+            ok = spin(10.0, lambda k=k: heard.get(float(k), 0) > 50)
+            fails += _round(ok, f"round {k}: heard {heard.get(float(k), 0)} messages of the restarted publisher")
     finally:
-        proc.kill()
-        proc.wait()
-    print(f"{fails} of {rounds} rounds: the watcher did not hear the restarted publisher", flush=True)  # noqa: T201
-    return fails
+        _end(proc)
+    return _summary(fails, rounds, "the watcher did not hear the restarted publisher")
 
 
 def main() -> int:

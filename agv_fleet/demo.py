@@ -261,12 +261,13 @@ class _Monitor:
             d[v.members] = v.desired(row)
         return d
 
-    def errors(self, row: np.ndarray, desired: np.ndarray) -> np.ndarray:
-        """Every follower's distance (n,) from its slot position ``desired`` (0 for the leaders)."""
+    def errors(self, rows: np.ndarray, desired: np.ndarray) -> np.ndarray:
+        """Every follower's distance from its slot position ``desired`` (0 for
+        the leaders): rows (n, 5) of one step or (steps, n, 5), desired (..., n, 2)."""
         from formation_control.arrival import slot_errors
 
-        e = slot_errors(row[:, :2], desired)
-        e[self.leaders] = 0.0
+        e = slot_errors(rows, desired)
+        e[..., self.leaders] = 0.0
         return e
 
     def _check_arrival(self, t: float) -> None:
@@ -328,7 +329,7 @@ GIF_FRAMES = 80
 GIF_FPS = 10
 
 
-def _animation(path: pathlib.Path, grid, names: list[str], leaders: list[int], paths: list, times: np.ndarray,
+def _animation(path: pathlib.Path, grid, names: list[str], paths: list, times: np.ndarray,
                traj: np.ndarray, radius: float, parked: np.ndarray) -> None:
     """The run as a GIF (matplotlib's PillowWriter): map, planned paths, every
     AGV as a disc of its radius with the last 20 s of its track, the sim time."""
@@ -567,8 +568,7 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
     times = np.array(mon.t_rows)
     rows = np.array(mon.rows).reshape(-1, mon.n, 5)
     desired = np.array(mon.desired_rows).reshape(-1, mon.n, 2)  # each step's, for the path of that step
-    err = np.hypot(*(rows[:, :, :2] - desired).transpose(2, 0, 1)) if len(rows) else np.zeros((0, mon.n))
-    err[:, mon.leaders] = 0.0
+    err = mon.errors(rows, desired) if len(rows) else np.zeros((0, mon.n))
     figures = error_figures(times, rows[:, :, :2], desired, mon.leaders)
     foll = [i for i in range(mon.n) if i not in mon.leaders]
     ef = err[:, foll]
@@ -663,8 +663,8 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
     if len(rows):
         _plots(out, grid, mon, times, rows, err)
         if gif:
-            _animation(out / "run.gif", grid, mon.names, mon.leaders, [v.path for v in mon.views], times, rows,
-                       radius, mon.parked)
+            _animation(out / "run.gif", grid, mon.names, [v.path for v in mon.views], times, rows, radius,
+                       mon.parked)
     ok = summary["goal_reached"] and summary["collisions"] == 0
     say(f"[demo] {'ARRIVED' if ok else 'FAILED'} ({reason}): sim {t_end:.1f} s in {wall_total:.1f} s wall "
         f"({summary['steps_per_s']} steps/s), collisions {summary['collisions']}, path "

@@ -148,7 +148,7 @@ class OfflineRun:
     @property
     def errors(self) -> np.ndarray:
         """Slot error (T, N) of every AGV (0 for the leaders)."""
-        e = np.hypot(*(self.pose[:, :, :2] - self.desired).transpose(2, 0, 1))
+        e = slot_errors(self.pose, self.desired)
         e[:, self.leader_indices] = 0.0
         return e
 

@@ -29,9 +29,11 @@ def leader_arrived(xy: ArrayLike, goal_xy: ArrayLike, tolerance_m: float) -> boo
 
 
 def slot_errors(positions: ArrayLike, desired: ArrayLike) -> np.ndarray:
-    """Distance of every AGV (N, 2) from its desired position (N, 2)."""
-    e = np.asarray(positions, dtype=float)[:, :2] - np.asarray(desired, dtype=float)
-    return np.hypot(e[:, 0], e[:, 1])
+    """Distance of every AGV from its desired position: positions (..., N, 2)
+    or (..., N, 3) (a yaw column is ignored), desired (..., N, 2); returns
+    (..., N), e.g. (N,) for one step or (T, N) for a run."""
+    e = np.asarray(positions, dtype=float)[..., :2] - np.asarray(desired, dtype=float)
+    return np.hypot(e[..., 0], e[..., 1])
 
 
 def formation_arrived(positions: ArrayLike, velocities: ArrayLike, desired: ArrayLike, leader_index: int,

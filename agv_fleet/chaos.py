@@ -37,12 +37,11 @@ __all__ = ["main", "plan_kills"]
 def plan_kills(rng: np.random.Generator, kills: int, t_end_s: float, labels: list[str]) -> list[tuple[float, str, str]]:
     """``kills`` (sim time, node label, signal name), sorted by time, times
     uniform in [5 s, ``t_end_s``], nodes uniform among ``labels``."""
-    targets = list(labels)
     times = np.sort(rng.uniform(5.0, max(5.0, t_end_s), kills))
-    who = rng.integers(0, len(targets), kills)
+    who = rng.integers(0, len(labels), kills)
     how = rng.integers(0, 2, kills)
     sigs = ("SIGKILL", "SIGTERM")
-    return [(float(t), targets[int(k)], sigs[int(h)]) for t, k, h in zip(times, who, how, strict=True)]
+    return [(float(t), labels[int(k)], sigs[int(h)]) for t, k, h in zip(times, who, how, strict=True)]
 
 
 def _orphans(domain: int) -> list[int]:
@@ -137,12 +136,13 @@ def main(argv: list[str] | None = None) -> int:
               "time_lost_s": None if lost is None else round(lost, 2), "orphans": orphans,
               "shm_segments_left": len(shm_left), "end_reason": summary["end_reason"]}
     (out / "chaos.json").write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
-    say(f"[chaos] {'OK' if summary['goal_reached'] and not summary['collisions'] and not orphans else 'FAILED'}: "
+    ok = summary["goal_reached"] and not summary["collisions"] and not orphans
+    say(f"[chaos] {'OK' if ok else 'FAILED'}: "
         f"goal reached {summary['goal_reached']}, collisions {summary['collisions']}, {len(done)} kills, "
         f"restarts {sum(summary['restarts'].values())}, time lost "
         f"{'-' if lost is None else f'{lost:.1f} s'}, orphans {len(orphans)}, shared-memory segments left "
         f"{len(shm_left)} (removed) ({summary['end_reason']})")
-    return 0 if summary["goal_reached"] and not summary["collisions"] and not orphans else 1
+    return 0 if ok else 1
 
 
 if __name__ == "__main__":  # pragma: no cover

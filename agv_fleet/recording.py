@@ -120,7 +120,6 @@ class Recorder:
         self._schemas: dict[str, int] = {}
         self._channels: dict[str, int] = {}
         self._subs = []
-        self._seq: dict[str, int] = {}
         self.counts: dict[str, int] = {}
         self.skipped: dict[str, str] = {}  # topic -> why it is not recorded
         self._exclude = set(exclude)
@@ -169,7 +168,6 @@ class Recorder:
         cid = self._writer.register_channel(topic=topic, message_encoding="cdr", schema_id=self._schemas[tname],
                                             metadata={"offered_qos_profiles": ""})
         self._channels[topic] = cid
-        self._seq[topic] = 0
         self.counts[topic] = 0
         self._subs.append(self.node.create_subscription(cls, topic, self._callback(topic, cid), qos, raw=True))
 
@@ -179,8 +177,7 @@ class Recorder:
                 return
             t = time.time_ns()
             self._writer.add_message(channel_id=cid, log_time=t, data=data, publish_time=t,
-                                     sequence=self._seq[topic])
-            self._seq[topic] += 1
+                                     sequence=self.counts[topic])  # 0, 1, 2, ... per topic
             self.counts[topic] += 1
 
         return cb

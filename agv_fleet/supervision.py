@@ -134,12 +134,6 @@ def parse_supervision(raw, labels: list[str]) -> Supervision:
     return Supervision(kinds, nodes)
 
 
-@dataclass
-class _Pending:
-    due: float
-    code: int
-
-
 class Supervisor:
     """Applies a :class:`Supervision` to a running
     :class:`agv_fleet.bringup.FleetProcessGroup`: call :meth:`check` from
@@ -163,7 +157,7 @@ class Supervisor:
         self.sim_time = sim_time or (lambda: None)
         self.restarts: dict[str, int] = {}
         self.events: list[dict] = []
-        self._pending: dict[str, _Pending] = {}
+        self._due: dict[str, float] = {}  # label -> monotonic time of its restart
         self._ignored: set[str] = set()
 
     def _event(self, label: str, what: str, code: int | None, text: str) -> None:
@@ -178,7 +172,7 @@ class Supervisor:
         whose back-off is over. Returns why the fleet must stop, or None."""
         now = time.monotonic()
         for label, code in self.group.poll():
-            if label in self._pending or label in self._ignored:
+            if label in self._due or label in self._ignored:
                 continue
             pol = self.supervision.policy(label)
             n = self.restarts.get(label, 0)
@@ -187,7 +181,7 @@ class Supervisor:
                 self._event(label, "ignored", code, f"exited with code {code}; ignored (policy ignore)")
             elif pol.policy == "respawn" and n < pol.max_restarts:
                 wait = min(MAX_BACKOFF_S, pol.backoff_s * 2.0 ** n)
-                self._pending[label] = _Pending(now + wait, code)
+                self._due[label] = now + wait
                 self._event(label, "exit", code, f"exited with code {code}; restarting in {wait:g} s "
                             f"(restart {n + 1} of {pol.max_restarts})")
             else:
@@ -195,9 +189,9 @@ class Supervisor:
                        if pol.policy == "respawn" else f"{label} exited with code {code} (policy stop-fleet)")
                 self._event(label, "give-up", code, f"exited with code {code}; stopping the fleet")
                 return why
-        for label, p in list(self._pending.items()):
-            if now >= p.due:
-                del self._pending[label]
+        for label, due in list(self._due.items()):
+            if now >= due:
+                del self._due[label]
                 self.group.respawn(label)
                 self.restarts[label] = self.restarts.get(label, 0) + 1
                 self._event(label, "restart", None, f"restarted (pid {self.group.pids[label]})")

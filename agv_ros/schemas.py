@@ -278,10 +278,12 @@ def _formation_config(v: dict[str, Any]) -> FormationConfig:
                                           gamma_per_s=v["safety_gamma"], decel_mps2=v["safety_decel"],
                                           lookahead_m=v["safety_lookahead"],
                                           range_m=v["safety_range"], neighbour_radius_m=v["radius"],
-                                          stall_s=v["stall_time"]),
+                                          stall_s=v["stall_time"], yield_turn_rad=v["yield_turn"],
+                                          yield_s=v["yield_time"]),
                    {"margin_m": "safety_margin", "gamma_per_s": "safety_gamma", "decel_mps2": "safety_decel",
                     "lookahead_m": "safety_lookahead",
-                    "range_m": "safety_range", "stall_s": "stall_time"}, "safety_margin")
+                    "range_m": "safety_range", "stall_s": "stall_time", "yield_turn_rad": "yield_turn",
+                    "yield_s": "yield_time"}, "safety_margin")
     clearance_fn = _map_clearance(v["map_yaml"]) if v["frame"] == "path" else None
     settings = _core(lambda: ControllerSettings(
         agent=me, role=role, graph=graph, slots=slots.reshape(-1, 2), dt_s=1.0 / v["rate_hz"], follower=fgains,
@@ -406,6 +408,13 @@ FORMATION = Schema("formation", [
     Param("stall_time", "double", core_default(_SF, "stall_s"), "sim seconds the safety layer may hold a "
           "command that asks to move before the AGV reports a stall and resolves it", "s", min=0.0,
           min_open=True, fleet="control", feeds="SafetySettings.stall_s"),
+    Param("yield_turn", "double", core_default(_SF, "yield_turn_rad"), "while stalled and yield_time after, the "
+          "safety layer turns the command's direction this far, to the right first and the other way after "
+          "every further yield_time of the stall (two AGVs blocking each other head-on pass); 0 = off", "rad",
+          min=0.0, max=1.5707963267948966,
+          fleet="control", feeds="SafetySettings.yield_turn_rad"),
+    Param("yield_time", "double", core_default(_SF, "yield_s"), "sim seconds each side of the give-way holds "
+          "during a stall, and the give-way after it", "s", min=0.0, fleet="control", feeds="SafetySettings.yield_s"),
     Param("neighbour_wait_s", "double", 0.05, "wall seconds to wait for neighbours' odometry of a step", "s",
           min=0.0, settable=True),
     Param("own_odom_wall_timeout_s", "double", 2.0, "wall seconds without own odometry (after the first) after "

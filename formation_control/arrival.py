@@ -66,7 +66,9 @@ def formation_arrived(positions: ArrayLike, velocities: ArrayLike, desired: Arra
 def desired_positions(frame, shape, leader_pose: ArrayLike, mode: str = "path") -> np.ndarray:
     """Every AGV's slot position (N, 2) for the leader's actual pose, as the
     followers aim at it: on the path frame (``mode="path"``; the leader's arc
-    length is its projection on the path) or turned rigidly with the
+    length is its projection on the path, and every slot moves by the
+    leader's offset from its own slot there, so the leader's row is its
+    position) or turned rigidly with the
     leader's yaw (``mode="leader"``, the paper's Eq. 27 slots, and while the
     formation turns round the leader at the start,
     :meth:`~formation_control.pathframe.PathFrame.rigid_now`).
@@ -84,7 +86,11 @@ def desired_positions(frame, shape, leader_pose: ArrayLike, mode: str = "path") 
     sigma = frame.sigma(s_l)
     rigid = frame.rigid_now(s_l, float(lp[2]))
     if mode == "path" and not rigid:
-        return frame.desired(s_l, sigma)
+        d = frame.desired(s_l, sigma)
+        # the slots round where the leader is: its offset from its own slot on
+        # the path (a corner's rounding, its tracking error) moves them all, as
+        # the consensus law moves the followers (Eq. 27: e_i -> e_leader)
+        return d + (lp[:2] - d[shape.leader_index])
     if rigid:
         sigma = frame.rotate_sigma
     c, s = np.cos(lp[2]), np.sin(lp[2])

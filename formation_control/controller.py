@@ -31,6 +31,9 @@ of one step, in order:
    reference neighbours' positions on the path minus their slots. While the
    leader turns round at the start, and while the follower has no path, the
    slots turn rigidly with the leader's yaw (Eq. 27 as the paper writes it).
+   **Line of sight**: when the straight way to where the law pulls it
+   crosses a shelf (a follower lagging round a corner), it drives toward
+   the farthest point of the path it can reach straight instead.
    Holds, in this order, while a neighbour's latest odometry was invalid or
    older than ``odom_timeout_s`` (sim time). **Settle rule**: within
    ``settle_tolerance_m`` of its slot while every reference neighbour stands
@@ -69,6 +72,12 @@ __all__ = ["FRAMES", "ROLES", "Answer", "ControllerError", "ControllerSettings",
            "LeaderExtras", "SafetySettings"]
 
 ROLES = ("leader", "follower")
+
+#: A follower nearer its law's target than this never re-routes (line of sight).
+SIGHT_MIN_ERROR_M = 0.3
+#: Sampling of a straight way (m) and of the path's candidate points (m).
+SIGHT_STEP_M = 0.1
+SIGHT_STEP_PATH_M = 0.5
 FRAMES = ("path", "leader")
 
 
@@ -203,7 +212,7 @@ class ControllerSettings:
             raise ControllerError(f"follower {self.agent!r} listens to nobody (no edge '{self.agent}<-...')")
         self.graph.check_gain(self.follower.epsilon)
         try:  # the shape's own checks (leader slot (0, 0), discs that overlap)
-            FormationShape(slots, self.graph.leader_index, self.shape)
+            FormationShape(slots, self.graph.leader_index, self.shape, self.graph.hops)
         except ParameterError as exc:
             raise ControllerError(str(exc)) from None
 
@@ -279,7 +288,7 @@ class FormationController:
         idx = g.index
         self.me = idx[s.agent]
         self.leader_i = g.leader_index
-        self.shape = FormationShape(s.slots, self.leader_i, s.shape)
+        self.shape = FormationShape(s.slots, self.leader_i, s.shape, g.hops)
         if s.role == "leader":
             fb = s.extras.feedback_gain_per_m > 0.0
             self.neighbours: tuple[str, ...] = tuple(n for n in g.names if n != s.agent) if fb else ()
@@ -456,7 +465,8 @@ class FormationController:
         """Every agent's desired position for the leader's pose (leader's view)."""
         rigid = self.frame.rigid_now(s_l, float(leader_pose[2]))
         if self.settings.frame == "path" and not rigid:
-            return self.frame.desired(s_l, self.sigma)
+            d = self.frame.desired(s_l, self.sigma)
+            return d + (leader_pose[:2] - d[self.leader_i])  # as arrival.desired_positions
         slots = self.shape.slots_at(self.frame.rotate_sigma if rigid else self.sigma)
         return leader_pose[:2] + slots @ consensus.rotation(leader_pose[2]).T
 
@@ -559,7 +569,55 @@ class FormationController:
             odo = self.nb_odom[self._reference]
             along = odo[:, 3] * np.cos(odo[:, 2] - fr.heading(s_l))  # reference speed along the path
             ff = fr.desired_rate(s_l)[self.me] * float(np.mean(along))
-        return self._consensus(pose, fr.desired(s_l, self.sigma), ff)
+        vel, error = self._consensus(pose, fr.desired(s_l, self.sigma), ff)
+        return self._line_of_sight(pose, vel, error, s_l), error
+
+    def _clear(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """Per row: the straight way from ``a`` (2,) to ``b`` (K, 2) keeps
+        ``radius + margin / 2`` from every shelf (samples every 0.1 m)."""
+        st = self.shape.settings
+        need = st.radius_m + 0.5 * st.margin_m
+        n = max(2, int(math.ceil(float(np.max(np.hypot(*(b - a).T), initial=0.0)) / SIGHT_STEP_M)) + 1)
+        f = np.linspace(0.0, 1.0, n)[None, :, None]
+        pts = a[None, None, :] + f * (b[:, None, :] - a[None, None, :])  # (K, n, 2)
+        c = np.asarray(self.settings.clearance(pts.reshape(-1, 2)), dtype=float).reshape(b.shape[0], n)
+        return np.all(c >= need, axis=1)
+
+    def _line_of_sight(self, pose: np.ndarray, vel: np.ndarray, error: np.ndarray, s_l: float) -> np.ndarray:
+        """Beyond the paper: a follower whose law pulls it toward a point
+        (``pose + error``) it cannot reach in a straight line (a shelf's
+        corner in between: a follower lagging round a corner) drives toward
+        the farthest point of the path's rounded curve, between its own place
+        on it and that point's, that it can reach straight, at the law's speed.
+        It goes round the corner the way its slot went instead of pressing
+        into the shelf, where the safety layer would hold it for good."""
+        clearance = self.settings.clearance
+        if clearance is None:
+            return vel
+        err = float(np.hypot(*error))
+        if err < SIGHT_MIN_ERROR_M:
+            return vel
+        xy = np.asarray(pose[:2], dtype=float)
+        target = xy + error
+        st = self.shape.settings
+        if float(clearance(xy[None, :])[0]) >= err + st.radius_m + 0.5 * st.margin_m:
+            return vel  # the free disc round the AGV holds the whole straight way
+        if self._clear(xy, target[None, :])[0]:
+            return vel
+        fr = self.frame
+        lo = s_l + self.shape.x_min - err - 2.0
+        hi = s_l + max(self.shape.x_max, 0.0) + 2.0
+        s_me, s_to = fr.project(xy, lo, hi), fr.project(target, lo, hi)
+        n = max(2, int(math.ceil(abs(s_to - s_me) / SIGHT_STEP_PATH_M)) + 1)
+        cand = fr.curve(np.linspace(s_to, s_me, n))  # the farthest first
+        ok = self._clear(xy, cand)
+        way = cand[int(np.argmax(ok))] if ok.any() else cand[-1]
+        d = way - xy
+        dist = float(np.hypot(*d))
+        if dist < 1e-6:
+            return vel
+        speed = min(float(np.hypot(*vel)), self.settings.follower.max_speed_mps)
+        return d * (speed / dist)
 
     def _follower_hold(self, t: float) -> str:
         """Why a follower must hold at sim time ``t`` ("" if it need not): invalid first, then stale."""

@@ -12,9 +12,11 @@ the left of the path there::
 
     D_k(s_L) = P(s_L + x_k) + y_k N(s_L + x_k)
 
-with ``P(s)`` the reference curve at arc length ``s`` of the path (the
-polyline averaged over ``+-heading_window_m``, so a corner is rounded) and
-``N`` its left normal. A slot whose ``s_L + x_k`` is still behind the
+with ``P(s)`` the reference curve (the polyline averaged over
+``+-heading_window_m``, so a corner is rounded; less where the aisle is
+narrow, see :meth:`PathFrame._window_samples`), ``s`` the arc length along
+that curve itself (slots 1 m apart stay 1 m apart in a corner), and ``N``
+its left normal. A slot whose ``s_L + x_k`` is still behind the
 path's start runs on the straight line from the follower's start slot (the
 user's formation round the leader's start pose) to where it joins the path,
 as the leader covers the first ``|x_k|`` metres; it is not sent along the
@@ -64,6 +66,15 @@ from formation_control.shape import SIGMA_FULL, FormationShape
 __all__ = ["PathFrame"]
 
 ClearanceFn = Callable[[np.ndarray], np.ndarray]
+
+#: Averaged over +-w of arc length, a right-angle corner is cut by
+#: ``sqrt(2) / 4 * w`` toward its inside (rounded up).
+CORNER_CUT = 0.36
+
+#: The least half-width of the rounding: a right angle averaged over +-0.5 m
+#: bends at a radius of about 0.6 m, where two column places 1 m apart
+#: along the curve are still 0.88 m apart.
+MIN_ROUND_M = 0.5
 
 #: A follower not yet on the path moves to where it joins it over this much of
 #: the leader's travel before its turn (one after the other, not all at once).
@@ -121,7 +132,7 @@ class PathFrame:
         seg = np.diff(pts, axis=0)
         seg_len = np.hypot(seg[:, 0], seg[:, 1])
         self._cum = np.concatenate([[0.0], np.cumsum(seg_len)])
-        self.length_m = float(self._cum[-1])
+        self.length_m = self.polyline_length_m = float(self._cum[-1])
         if pts.shape[0] > 1:
             self._u0 = seg[0] / seg_len[0]
             self._u1 = seg[-1] / seg_len[-1]
@@ -153,8 +164,21 @@ class PathFrame:
         k = max(1, int(round(h / self.ds)))
         raw = self.point(np.arange(-back - k * self.ds, self.length_m + front + (k + 0.5) * self.ds, self.ds))
         raw = raw[: s.size + 2 * k]
+        half = self._window_samples(s, raw[k:k + s.size], k, shape, clearance)
         c = np.vstack([np.zeros((1, 2)), np.cumsum(raw, axis=0)])
-        self.xy = (c[2 * k + 1:] - c[:-2 * k - 1]) / (2 * k + 1)
+        mid = np.arange(s.size) + k  # index of sample s[i] in raw
+        xy = (c[mid + half + 1] - c[mid - half]) / (2 * half + 1)[:, None]
+        # arc length along the rounded curve itself (a rounded corner is shorter
+        # than the polyline's): slots 1 m apart along it stay 1 m apart in a
+        # corner instead of bunching up where the curve cuts it
+        step = np.hypot(*np.diff(xy, axis=0).T)
+        arc = np.concatenate([[0.0], np.cumsum(np.maximum(step, 1e-9))])
+        arc -= np.interp(0.0, s, arc)
+        end = float(np.interp(self.length_m, s, arc))
+        s = np.arange(arc[0], arc[-1], self.ds)
+        self.s = s
+        self.xy = np.column_stack([np.interp(s, arc, xy[:, 0]), np.interp(s, arc, xy[:, 1])])
+        self.length_m = end  # the rounded curve's, to the goal (polyline_length_m: the path's)
         d = np.gradient(self.xy, axis=0)
         self.theta = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
         self.clearance = (np.full(s.size, np.inf) if clearance is None
@@ -186,6 +210,28 @@ class PathFrame:
         #: every slot of the user's formation round the leader's start (s_L = 0)
         self._start_slots = self._on_curve(shape.slots.copy())
 
+    def _window_samples(self, s: np.ndarray, on_path: np.ndarray, k: int, shape: FormationShape,
+                        clearance: ClearanceFn | None) -> np.ndarray:
+        """Half-width (in samples, at most ``k``) of the average that rounds
+        the path at each sample ``s``. Averaged over ``+-w``, a right-angle
+        corner is cut by ``CORNER_CUT * w`` toward its inside, so ``w`` is
+        kept below ``(c - radius - margin / 2) / CORNER_CUT`` with ``c`` the
+        path's own clearance there (a narrow aisle's corner is rounded less,
+        and the rounded curve stays clear of the shelf it turns round), but
+        never below ``MIN_ROUND_M`` (a sharper bend would bring two column
+        places closer than two discs and the safety margin), and changes by
+        at most one metre per metre of path (the curve stays continuous)."""
+        w = np.full(s.size, k * self.ds)
+        if clearance is not None:
+            st = shape.settings
+            c = np.asarray(clearance(on_path), dtype=float).reshape(s.size)
+            w = np.minimum(w, np.maximum(c - st.radius_m - 0.5 * st.margin_m, 0.0) / CORNER_CUT)
+        w = np.maximum(w, min(MIN_ROUND_M, k * self.ds))
+        # the lower envelope of cones of slope 1 (two passes): |w(s) - w(s')| <= |s - s'|
+        w = np.minimum(w, s + np.minimum.accumulate(w - s))
+        w = np.minimum(w, np.minimum.accumulate((w + s)[::-1])[::-1] - s)
+        return np.clip(np.round(w / self.ds).astype(int), 0, k)
+
     # ------------------------------------------------------------ geometry
     def curve(self, s: ArrayLike) -> np.ndarray:
         """The rounded reference curve (M, 2) at arc lengths ``s`` (M,)."""
@@ -197,10 +243,11 @@ class PathFrame:
         s = np.atleast_1d(np.asarray(s, dtype=float))
         pts, cum = self.points, self._cum
         out = np.empty((s.size, 2))
-        before, after = s < 0.0, s > self.length_m
+        total = self.polyline_length_m
+        before, after = s < 0.0, s > total
         inside = ~(before | after)
         out[before] = pts[0] + s[before, None] * self._u0
-        out[after] = pts[-1] + (s[after, None] - self.length_m) * self._u1
+        out[after] = pts[-1] + (s[after, None] - total) * self._u1
         if pts.shape[0] > 1 and inside.any():
             si = s[inside]
             j = np.clip(np.searchsorted(cum, si, side="right") - 1, 0, pts.shape[0] - 2)

@@ -65,8 +65,13 @@ Stalls
 ------
 :class:`SafetyFilter` also watches for a stall: the nominal command asks to
 move (``|v_nom| > stall_speed_mps``) but the filtered one does not, for
-``stall_s`` seconds of sim time without moving ``STALL_DISTANCE_M``. What resolves it is the caller's choice
-(the formation node reports it and backs off, see msgs_doc/algorithms.md).
+``stall_s`` seconds of sim time without moving ``STALL_DISTANCE_M``. While
+stalled and ``yield_s`` after, the filter itself gives way, to the right
+first and to the left after each further ``yield_s`` of the stall
+(the nominal command turned clockwise by ``yield_turn_rad`` before the QP),
+so two AGVs that block each other head-on both turn right and pass; what
+else resolves it is the caller's choice (the leader asks for a new path,
+see msgs_doc/algorithms.md).
 
 Pure numpy.
 """
@@ -132,6 +137,15 @@ class SafetySettings:
         (default 3.0 s).
     stall_speed_mps : float, optional
         A command slower than this does not ask to move (default 0.02 m/s).
+    yield_turn_rad : float, optional
+        While stalled and ``yield_s`` after, the AGV gives way: its nominal
+        command's controlled-point velocity turns this far before the filter,
+        clockwise (to the right) for the first ``yield_s`` of the stall, then
+        the other way for the next ``yield_s``, and so on (default 0.8 rad;
+        0 = off). Two AGVs that block each other head-on both turn right and
+        pass; one with a wall on its right tries its left next.
+    yield_s : float, optional
+        Sim seconds the turn to the right holds after a stall (default 3.0 s).
     """
 
     enabled: bool = True
@@ -145,13 +159,18 @@ class SafetySettings:
     neighbour_radius_m: float = 0.3
     stall_s: float = 3.0
     stall_speed_mps: float = 0.02
+    yield_turn_rad: float = 0.8
+    yield_s: float = 3.0
 
     def __post_init__(self) -> None:
         for name in ("radius_m", "gamma_per_s", "decel_mps2", "lookahead_m", "range_m", "neighbour_radius_m", "stall_s",
                      "stall_speed_mps"):
             object.__setattr__(self, name, check_nonnegative(name, getattr(self, name), positive=True,
                                                              error=SafetyError))
-        object.__setattr__(self, "margin_m", check_nonnegative("margin_m", self.margin_m, error=SafetyError))
+        for name in ("margin_m", "yield_turn_rad", "yield_s"):
+            object.__setattr__(self, name, check_nonnegative(name, getattr(self, name), error=SafetyError))
+        if self.yield_turn_rad > 0.5 * math.pi:
+            raise SafetyError(f"yield_turn_rad must be at most pi/2 (a quarter turn), got {self.yield_turn_rad!r}")
         if int(self.sectors) != self.sectors or self.sectors < 1:
             raise SafetyError(f"sectors must be an integer >= 1, got {self.sectors!r}")
         object.__setattr__(self, "sectors", int(self.sectors))
@@ -403,6 +422,9 @@ class SafetyFilter:
         self._t_anchor = 0.0
         self._n = self._n_blocked = 0
         self._stalled = False
+        self._yield_until = -math.inf
+        self._yield_from = 0.0
+        self._yield_side = -1.0  # -1: clockwise (to the right)
 
     def filter(self, nominal: ArrayLike, pose: ArrayLike, vel: ArrayLike, t: float,
                points: ArrayLike | None = None, neighbours: ArrayLike | None = None) -> SafetyReport:
@@ -463,7 +485,7 @@ class SafetyFilter:
         hi = np.minimum(vbox_hi, vel + step)
         lo = np.minimum(lo, hi)  # a current velocity outside the box: the box edge
         weight = np.array([1.0, s.lookahead_m ** 2])
-        u_nom = np.clip(u0, vbox_lo, vbox_hi)
+        u_nom = np.clip(self._give_way(u0, t), vbox_lo, vbox_hi)
         a, b, gap = barrier_rows(pose, pts, pvel, s)
         u, relaxed = self._solve(u_nom, weight, a, b, lo, hi, vbox_lo, vbox_hi)
         on = np.abs(a @ u - b) <= 1e-6 if a.size else np.zeros(0, dtype=bool)
@@ -471,12 +493,29 @@ class SafetyFilter:
         stalled = self._watch(u0, u, c, t)
         started = stalled and not self._stalled
         self._stalled = stalled
+        if started:
+            self._yield_from = t
+        if stalled and s.yield_turn_rad > 0.0:
+            self._yield_until = t + s.yield_s  # while stalled, and yield_s after
+            # right first; still stalled after yield_s (a wall on the right): the other way, and so on
+            self._yield_side = -1.0 if int((t - self._yield_from) // s.yield_s) % 2 == 0 else 1.0
         self.stalls += started
         self.last = SafetyReport(u, u0.copy(), int(a.shape[0]), int(on.sum()), slowdown,
                                  float(gap.min()) if gap.size else math.inf, relaxed, stalled, started, pts,
                                  pts[on], unknown)
         self.modified_steps += self.last.modified
         return self.last
+
+    def _give_way(self, u0: np.ndarray, t: float) -> np.ndarray:
+        """The nominal command, turned while a stall's give-way holds: the
+        controlled point's body velocity ``(v, l omega)`` rotated by
+        ``yield_turn_rad``, clockwise or (every other ``yield_s``) counter-clockwise."""
+        s = self.settings
+        if t >= self._yield_until:
+            return u0
+        c, sn = math.cos(s.yield_turn_rad), -self._yield_side * math.sin(s.yield_turn_rad)
+        lat = s.lookahead_m * u0[1]
+        return np.array([c * u0[0] + sn * lat, (c * lat - sn * u0[0]) / s.lookahead_m])
 
     @staticmethod
     def _solve(u_nom, weight, a, b, lo, hi, vbox_lo, vbox_hi) -> tuple[np.ndarray, str]:

@@ -13,7 +13,8 @@ chosen so that no two slots ever come closer than ``pair_distance_m``
   ``x`` differ by at least that distance never limit it).
 * ``sigma`` in ``[0.5, 1]`` -- **re-order**: at ``lat_safe``, the ``x`` of
   every slot moves linearly to its place in the column. Column places keep
-  the order of the slots' ``x`` (ties broken by ``y``, the leader first), so no two ``x``
+  the order of the slots' ``x`` (ties broken by the hops from the leader in
+  the graph, then by ``y``, the leader first), so no two ``x``
   swap and every pair stays apart (its ``x`` gap never changes sign and its
   ``y`` gap stays at least ``lat_safe`` times the original).
 * ``sigma`` in ``[0, 0.5]`` -- **close**: the ``x`` are the column's
@@ -108,6 +109,12 @@ class FormationShape:
     leader_index : int
         Row of the leader (its slot must be (0, 0)).
     settings : ShapeSettings
+    hops : array_like of int, shape (N,), optional
+        Each agent's hop count from the leader in the communication graph
+        (:attr:`formation_control.graph.CommGraph.hops`): among slots of
+        equal ``x`` the one nearer the leader in the graph takes the column
+        place in front, so a follower in the column trails the AGV it hears
+        rather than blocking it (default: none, ties by ``y`` only).
 
     Raises
     ------
@@ -116,7 +123,8 @@ class FormationShape:
         two slots closer than ``2 radius``.
     """
 
-    def __init__(self, slots: ArrayLike, leader_index: int, settings: ShapeSettings | None = None) -> None:
+    def __init__(self, slots: ArrayLike, leader_index: int, settings: ShapeSettings | None = None,
+                 hops: ArrayLike | None = None) -> None:
         self.settings = s = settings or ShapeSettings()
         p = np.asarray(slots, dtype=float)
         if p.ndim != 2 or p.shape[1] != 2 or not np.all(np.isfinite(p)):
@@ -146,7 +154,9 @@ class FormationShape:
         # column places: the order of x (ties by y), leader at 0, spacing column_spacing
         not_leader = np.ones(n)
         not_leader[li] = 0.0
-        order = np.lexsort((-p[:, 1], not_leader, -p[:, 0]))  # x descending; at the leader's x the leader first
+        h = np.zeros(n) if hops is None else np.asarray(hops, dtype=float).reshape(n)
+        # x descending; at the leader's x the leader first; then fewer hops from the leader first
+        order = np.lexsort((-p[:, 1], h, not_leader, -p[:, 0]))
         rank = np.empty(n, dtype=int)
         rank[order] = np.arange(n)
         self.column_x = -(rank - rank[li]).astype(float) * s.column_spacing_m

@@ -199,7 +199,8 @@ def unicycle_command(desired_vxy, yaw_rad, previous_cmd, dt_s: float, limits: Ag
 def scale_into_box(cmd, limits: AgvLimits) -> np.ndarray:
     """Scale each ``[v, omega]`` row by the one factor (<= 1) that brings it
     inside the velocity box ``[min_v, max_v] x [-max_omega, max_omega]``
-    (its direction in the (v, omega) plane is kept)."""
+    (its direction in the (v, omega) plane is kept), except a row below the
+    reverse limit: ``v = min_v`` and omega clipped to the box on its own."""
     c, single = _rows("cmd", cmd, 2)
     v, w = c[:, 0], c[:, 1]
     with np.errstate(divide="ignore", invalid="ignore"):
@@ -207,4 +208,10 @@ def scale_into_box(cmd, limits: AgvLimits) -> np.ndarray:
                       np.where(v < limits.min_v_mps, limits.min_v_mps / v, 1.0))
         fw = np.where(np.abs(w) > limits.max_omega_radps, limits.max_omega_radps / np.abs(w), 1.0)
     out = c * np.minimum(fv, fw)[:, None]
+    # a request behind the AGV beyond its reverse limit: reverse at the limit and
+    # turn round at up to the full yaw rate (scaled as a whole, the turn would
+    # shrink with the small reverse limit and the AGV would creep backwards)
+    back = v < limits.min_v_mps
+    out[back, 0] = limits.min_v_mps
+    out[back, 1] = np.clip(w[back], -limits.max_omega_radps, limits.max_omega_radps)
     return out[0] if single else out

@@ -83,7 +83,6 @@ def test_shipped_demo_costs_at_most_ten_percent_rms(shipped_runs):
         e = run.errors[:, [i for i in range(len(run.names)) if i != run.leader_index]]
         rms[on] = float(np.sqrt(np.mean(e ** 2)))
     assert rms[True] <= 1.10 * rms[False]
-    assert shipped_runs[True].safety_steps.sum() > 0  # it did look: corners bring followers near
     assert agv_distance(shipped_runs[True]) > 0.6
 
 

@@ -130,3 +130,45 @@ def test_an_older_scan_is_placed_from_the_pose_it_was_taken_at():
     np.testing.assert_allclose(later.points, [[1.5, 0.0]], atol=1e-12)  # the wall did not move with the AGV
     stale = c.answer(np.array([0.3, 0.1, 0.2]), np.array([0.5, 0.0]), 1.6, scan).safety  # older than 0.5 s
     assert stale.points.shape == (0, 2)
+
+
+def _l_corner_clearance(p):
+    """A shelf filling x < 9, y > 1 (the inside of an L-shaped turn): distance to it."""
+    p = np.atleast_2d(np.asarray(p, dtype=float))
+    dx = np.maximum(p[:, 0] - 9.0, 0.0)
+    dy = np.maximum(1.0 - p[:, 1], 0.0)
+    return np.hypot(dx, dy)
+
+
+def test_a_follower_lagging_round_a_corner_does_not_cut_through_the_shelf():
+    """The path turns left round a shelf; agv2 lags 4 m behind its slot, which
+    is already round the corner. The law pulls it straight at the slot,
+    over the shelf's corner; with the map it drives round the corner the way
+    the path goes and never comes near the shelf. Without the map (no line
+    of sight) the same law drives it into the shelf's corner."""
+    from formation_control.shape import ShapeSettings
+
+    graph = CommGraph(("agv1", "agv2"), (("agv2", "agv1"),), "agv1")
+    slots = np.array([[0.0, 0.0], [-1.0, 0.0]])
+    path = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]])
+    leader = np.array([10.0, 5.0, math.pi / 2])  # round the corner, standing
+    kw = dict(graph=graph, slots=slots, frame="path", clearance=_l_corner_clearance,
+              shape=ShapeSettings(), extras=LeaderExtras(feedback_gain_per_m=0.0), settle_tolerance_m=0.1)
+
+    def drive(clearance) -> tuple[float, np.ndarray]:
+        f = FormationController(_settings("agv2", **{**kw, "clearance": clearance}))
+        f.set_path(path, 0.0)
+        me, vel = np.array([6.0, 0.0, 0.0]), np.zeros(2)  # west of the shelf's corner (9, 1)
+        closest = math.inf
+        for k in range(600):
+            f.neighbour_odometry(0, leader, np.zeros(2), k * DT)
+            vel = f.answer(me, vel, k * DT).cmd
+            me = me + DT * np.array([vel[0] * math.cos(me[2]), vel[0] * math.sin(me[2]), vel[1]])
+            closest = min(closest, float(_l_corner_clearance(me[None, :2])[0]))
+        return closest, me
+
+    closest, end = drive(_l_corner_clearance)
+    assert closest > 0.3 + 0.1  # the disc kept clear of the shelf all the way
+    assert end[1] > 3.0 and abs(end[0] - 10.0) < 0.3  # round the corner, on the path's second leg
+    closest_blind, _ = drive(None)
+    assert closest_blind < 0.3  # straight at the slot: the disc would have hit the shelf

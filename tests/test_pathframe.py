@@ -98,8 +98,9 @@ def test_narrow_corridor_contracts_and_recovers():
     sig = np.array([fr.sigma(v) for v in s])
     assert np.max(np.abs(np.diff(sig))) <= 2.0 / sh.settings.ramp_m * 0.1 + 1e-9
     # already contracted before the tail... and still contracted while the tail is inside
-    assert fr.sigma(20.0) <= inside + 1e-9  # the leader enters: already contracted
-    assert fr.sigma(39.5 - sh.x_min) <= inside + 1e-9  # the last slot (x_min behind) is still inside
+    one_sample = 2.0 / sh.settings.ramp_m * fr.ds  # the schedule's resolution at the corridor's sharp edge
+    assert fr.sigma(20.0) <= inside + one_sample + 1e-9  # the leader enters: already contracted
+    assert fr.sigma(39.5 - sh.x_min) <= inside + one_sample + 1e-9  # the last slot (x_min behind) is still inside
 
 
 def test_the_start_extends_along_the_leaders_yaw():
@@ -140,5 +141,67 @@ def test_scale_into_box_keeps_the_direction():
     lim = AgvLimits(max_v_mps=1.0, min_v_mps=-0.3, max_omega_radps=1.5)
     out = scale_into_box([0.5, 3.0], lim)
     np.testing.assert_allclose(out, [0.25, 1.5])
-    np.testing.assert_allclose(scale_into_box([-0.6, 0.3], lim), [-0.3, 0.15])
+    # below the reverse limit: reverse at the limit, turn round at the requested rate (clipped on its own)
+    np.testing.assert_allclose(scale_into_box([-0.6, 0.3], lim), [-0.3, 0.3])
+    np.testing.assert_allclose(scale_into_box([-0.6, -4.0], lim), [-0.3, -1.5])
     np.testing.assert_allclose(scale_into_box([[0.2, 0.1]], lim), [[0.2, 0.1]])
+
+
+def test_equal_x_slots_queue_by_hops_from_the_leader():
+    """A line abreast heard down a chain: the column puts the follower that
+    hears the leader in front of the one that hears it (without hops: by y)."""
+    slots = np.array([[0.0, 0.0], [0.0, -1.5], [0.0, 1.5]])  # agv2 right, agv3 left
+    by_y = FormationShape(slots, 0)
+    assert by_y.column_x[2] > by_y.column_x[1]  # the left slot first
+    chained = FormationShape(slots, 0, hops=[0, 1, 2])  # agv3 hears agv2, agv2 the leader
+    np.testing.assert_allclose(chained.column_x, [0.0, -1.0, -2.0])
+
+
+def test_column_places_keep_their_spacing_round_a_corner():
+    """The slots are spaced along the rounded curve's own arc length: round a
+    right angle the column's neighbours stay about one spacing apart instead
+    of bunching up where the rounding cuts the corner."""
+    column = np.array([[0.0, 0.0], [-1.0, 0.0], [-2.0, 0.0], [-3.0, 0.0]])
+    sh = FormationShape(column, 0)
+    fr = PathFrame(np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]]), sh, heading_window_m=3.0)
+    gaps = []
+    for s_l in np.arange(8.0, 16.0, 0.1):
+        d = fr.desired(s_l, 0.0)
+        gaps.append(np.hypot(*np.diff(d, axis=0).T))
+    gaps = np.array(gaps)
+    assert gaps.min() > 0.95 * sh.settings.column_spacing_m  # chords of a 1 m arc on the rounded corner
+    assert gaps.max() < sh.settings.column_spacing_m + 1e-6
+
+
+def test_a_narrow_corner_is_rounded_inside_the_aisle():
+    """Rounded over +-w, a corner is cut toward its inside; with the path's
+    clearance 1 m (a 2 m aisle) the rounding is limited so the curve keeps
+    ``radius + margin / 2`` from the corner's shelf, whatever the formation's
+    width asks for."""
+    def clearance(p):  # an L-shaped 2 m aisle along y = 0 and x = 10 (inner walls at y = 1, x = 9)
+        p = np.atleast_2d(p)
+        along_x = np.where(p[:, 0] <= 11.0, 1.0 - np.abs(p[:, 1]), 0.0)
+        along_y = np.where(p[:, 1] >= -1.0, 1.0 - np.abs(p[:, 0] - 10.0), 0.0)
+        inner = np.hypot(p[:, 0] - 9.0, p[:, 1] - 1.0)  # the inside corner of the shelf
+        return np.minimum(np.maximum(along_x, along_y), np.where((p[:, 0] < 9.0) | (p[:, 1] > 1.0), inner, 9.0))
+    wide = np.array([[0.0, 0.0], [-1.0, 4.0], [-1.0, -4.0]])  # y_max 4 m: +-4 m of rounding unlimited
+    sh = FormationShape(wide, 0)
+    fr = PathFrame(np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0]]), sh, clearance)
+    corner = fr.curve(np.linspace(6.0, 14.0, 81))
+    cut = np.hypot(corner[:, 0] - 9.0, corner[:, 1] - 1.0).min()
+    assert cut >= sh.settings.radius_m + 0.5 * sh.settings.margin_m - 0.02
+
+
+def test_slots_are_placed_round_where_the_leader_is():
+    """``desired_positions`` on the path frame: a leader 0.2 m left of its
+    path moves every slot by the same 0.2 m (as the consensus law moves the
+    followers), and its own row is its position."""
+    from formation_control.arrival import desired_positions
+
+    sh = FormationShape(np.array([[0.0, 0.0], [-1.0, 1.0], [-1.0, -1.0]]), 0)
+    fr = PathFrame(np.array([[0.0, 0.0], [20.0, 0.0]]), sh)
+    on = desired_positions(fr, sh, [10.0, 0.0, 0.0])
+    off = desired_positions(fr, sh, [10.0, 0.2, 0.0])
+    np.testing.assert_allclose(off[0], [10.0, 0.2], atol=1e-9)
+    np.testing.assert_allclose(off - on, np.tile([0.0, 0.2], (3, 1)), atol=1e-9)
+    np.testing.assert_allclose(on, [[10.0, 0.0], [9.0, 1.0], [9.0, -1.0]], atol=1e-9)

@@ -225,3 +225,46 @@ def test_bad_settings_are_refused(kw):
     with pytest.raises(SafetyError):
         SafetySettings(**kw)
     assert issubclass(SafetyError, ValueError)
+
+
+def test_a_stalled_agv_gives_way_to_its_right():
+    """Blocked straight ahead, the AGV first only stops; once the stall is
+    reported it turns right (clockwise) while it stays stalled and
+    ``yield_s`` after; with ``yield_turn_rad = 0`` it never turns."""
+    wall = np.array([[0.5, 0.0]])
+    f = SafetyFilter(SafetySettings(stall_s=1.0, yield_s=2.0), LIM, DT)
+    reps = [f.filter([0.5, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0], k * DT, wall) for k in range(30)]
+    assert all(abs(r.cmd[1]) < 1e-9 for r in reps[:20])  # before the stall: it brakes, it does not turn
+    assert reps[25].stalled and reps[25].cmd[1] < -0.1  # stalled: the command turns clockwise
+    after = f.filter([0.5, 0.0], [-0.5, 0.0, 0.0], [0.0, 0.0], 1.6, np.zeros((0, 2)))  # moved: not stalled
+    assert not after.stalled and after.cmd[1] < 0.0  # the give-way holds yield_s after the stall
+    late = f.filter([0.5, 0.0], [-0.5, 0.0, 0.0], [0.0, 0.0], 1.5 + 2.1, np.zeros((0, 2)))
+    np.testing.assert_allclose(late.cmd[1], 0.0, atol=1e-12)  # ... and then ends
+    off = SafetyFilter(SafetySettings(stall_s=1.0, yield_turn_rad=0.0), LIM, DT)
+    reps = [off.filter([0.5, 0.0], [0.0, 0.0, 0.0], [0.0, 0.0], k * DT, wall) for k in range(30)]
+    assert reps[25].stalled and abs(reps[25].cmd[1]) < 1e-9
+
+
+def test_two_agvs_head_on_pass_each_other():
+    """Two AGVs driving straight at each other, each seeing the other only as
+    a static point (no odometry shared), stop at the margin, stall, give way
+    to their right and pass; without the give-way they only creep."""
+    def run(turn: float) -> tuple[float, float]:
+        cfg = SimConfig(dt_s=DT, radius_m=0.3)
+        state = make_state(np.array([[0.0, 0.0, 0.0], [4.0, 0.0, math.pi]]), cfg=cfg)
+        filters = [SafetyFilter(SafetySettings(stall_s=1.0, yield_turn_rad=turn), LIM, DT) for _ in range(2)]
+        closest = math.inf
+        for k in range(600):
+            p = state.pose
+            cmd = np.zeros((2, 2))
+            for i in range(2):
+                other = p[1 - i, :2] + 0.3 * (p[i, :2] - p[1 - i, :2]) / np.hypot(*(p[i, :2] - p[1 - i, :2]))
+                cmd[i] = filters[i].filter([0.5, 0.0], p[i], state.vel[i], k * DT, other[None, :]).cmd
+            state, _ = step(state, cmd, np.zeros(2), None, cfg)
+            closest = min(closest, float(np.hypot(*(state.pose[0, :2] - state.pose[1, :2]))))
+        return float(state.pose[0, 0]), closest
+
+    x_pass, closest = run(0.8)
+    assert x_pass > 4.0 and closest > 0.6  # agv 0 got past the other's start, the discs never touched
+    x_stuck, _ = run(0.0)
+    assert x_stuck < 2.5  # without the give-way: in the same 30 s they barely creep round each other

@@ -1,5 +1,5 @@
-# the square facing away from the goal, 0.5 m from a shelf: no room to turn round (see the note)
-# xfail: the formation cannot turn round 0.5 m from a shelf; it needs a manoeuvre out of the aisle first
+# the square facing away from the goal, 0.5 m from a shelf: no room to turn round rigidly; it arrives
+# since the followers give way when they stall (formation_control.safety) and turn round when asked backwards
 map: warehouse
 planner: {planner: apf-aco, seed: 0, ants: 30, iterations: 50, smooth: true}
 control: {rate_hz: 20.0, epsilon: 0.1, desired_speed: 0.8, k: 0.2, lookahead: 1.0,

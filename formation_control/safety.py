@@ -68,7 +68,7 @@ move (``|v_nom| > stall_speed_mps``) but the filtered one does not, for
 ``stall_s`` seconds of sim time without moving ``STALL_DISTANCE_M``. While
 stalled and ``yield_s`` after, the filter itself gives way, to the right
 first and to the left after each further ``yield_s`` of the stall
-(the nominal command turned clockwise by ``yield_turn_rad`` before the QP),
+(the nominal command turned by ``yield_turn_rad`` before the QP),
 so two AGVs that block each other head-on both turn right and pass; what
 else resolves it is the caller's choice (the leader asks for a new path,
 see msgs_doc/algorithms.md).
@@ -145,7 +145,8 @@ class SafetySettings:
         0 = off). Two AGVs that block each other head-on both turn right and
         pass; one with a wall on its right tries its left next.
     yield_s : float, optional
-        Sim seconds the turn to the right holds after a stall (default 3.0 s).
+        Sim seconds each side of the give-way holds during a stall, and the
+        give-way after the stall (default 3.0 s).
     """
 
     enabled: bool = True

@@ -92,7 +92,7 @@ from agv_ros.conversions import (
     twist_to_array,
 )
 from agv_ros.params import declare, on_set, values
-from agv_ros.qos import CLOCK, LATCHED, STATE, STATUS
+from agv_ros.qos import CLOCK, LATCHED, STATE, STATE_WRITER, STATUS
 from agv_ros.runtime import EXECUTORS, run_node
 from agv_ros.schemas import SIM, SimSettings
 from agv_sim import kinematics
@@ -252,7 +252,7 @@ class SimNode(Node):
         # one publisher / subscription per AGV, pre-built messages
         self._clock_pub = self.create_publisher(ClockMsg, "/clock", CLOCK)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STATUS)
-        self._odom_pubs = [self.create_publisher(Odometry, f"/{a}/odom", STATE) for a in agents]
+        self._odom_pubs = [self.create_publisher(Odometry, f"/{a}/odom", STATE_WRITER) for a in agents]
         self._odom_msgs = [odometry_msg(0.0, 0.0, 0.0, 0.0, 0.0, sec_to_time(0.0), f"{a}/base_link")
                            for a in agents]
         self._clock_msg = ClockMsg()

@@ -575,8 +575,7 @@ class FormationController:
     def _clear(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
         """Per row: the straight way from ``a`` (2,) to ``b`` (K, 2) keeps
         ``radius + margin / 2`` from every shelf (samples every 0.1 m)."""
-        st = self.shape.settings
-        need = st.radius_m + 0.5 * st.margin_m
+        need = self.shape.settings.sight_clearance_m
         n = max(2, int(math.ceil(float(np.max(np.hypot(*(b - a).T), initial=0.0)) / SIGHT_STEP_M)) + 1)
         f = np.linspace(0.0, 1.0, n)[None, :, None]
         pts = a[None, None, :] + f * (b[:, None, :] - a[None, None, :])  # (K, n, 2)
@@ -599,8 +598,7 @@ class FormationController:
             return vel
         xy = np.asarray(pose[:2], dtype=float)
         target = xy + error
-        st = self.shape.settings
-        if float(clearance(xy[None, :])[0]) >= err + st.radius_m + 0.5 * st.margin_m:
+        if float(clearance(xy[None, :])[0]) >= err + self.shape.settings.sight_clearance_m:
             return vel  # the free disc round the AGV holds the whole straight way
         if self._clear(xy, target[None, :])[0]:
             return vel

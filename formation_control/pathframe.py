@@ -223,9 +223,8 @@ class PathFrame:
         at most one metre per metre of path (the curve stays continuous)."""
         w = np.full(s.size, k * self.ds)
         if clearance is not None:
-            st = shape.settings
             c = np.asarray(clearance(on_path), dtype=float).reshape(s.size)
-            w = np.minimum(w, np.maximum(c - st.radius_m - 0.5 * st.margin_m, 0.0) / CORNER_CUT)
+            w = np.minimum(w, np.maximum(c - shape.settings.sight_clearance_m, 0.0) / CORNER_CUT)
         w = np.maximum(w, min(MIN_ROUND_M, k * self.ds))
         # the lower envelope of cones of slope 1 (two passes): |w(s) - w(s')| <= |s - s'|
         w = np.minimum(w, s + np.minimum.accumulate(w - s))

@@ -87,6 +87,11 @@ class ShapeSettings:
         return 2.0 * self.radius_m + self.margin_m
 
     @property
+    def sight_clearance_m(self) -> float:
+        """Clearance a straight way or a rounded corner keeps from the shelves: ``r + margin / 2``."""
+        return self.radius_m + 0.5 * self.margin_m
+
+    @property
     def column_spacing_m(self) -> float:
         """Centre distance of neighbours in the column: ``2 r + column_gap``."""
         return 2.0 * self.radius_m + self.column_gap_m

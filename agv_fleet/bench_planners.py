@@ -20,7 +20,7 @@ import numpy as np
 
 from agv_common.grid import GridMap
 from formation_planner.maps import load_map, load_scenarios, package_map
-from formation_planner.planning import plan
+from formation_planner.planning import ACO_PLANNERS, plan
 
 __all__ = ["main"]
 
@@ -30,15 +30,17 @@ ROWS = [
     ("apf", "apf", False),
     ("aco", "aco", False),
     ("aco-goal", "aco-goal", False),
+    ("apf-aco-paper", "apf-aco-paper", False),
     ("apf-aco", "apf-aco", False),
     ("apf-aco+smooth", "apf-aco", True),
     ("geodesic-aco", "geodesic-aco", False),
 ]
-STOCHASTIC = {"aco", "aco-goal", "apf-aco", "geodesic-aco"}
-#: Rows too slow for every pair: classical ACO with the literal Eq. 13
-#: heuristic wanders (each ant may take up to 4 x free-cells steps), so it
-#: runs on the first ``--slow-pairs`` scenario pairs only (the table says so).
-SLOW = {"aco"}
+STOCHASTIC = set(ACO_PLANNERS)
+#: Rows too slow for every pair: classical ACO and the paper's APF-ACO with
+#: the literal Eq. 13 heuristic wander (each ant may take up to 4 x
+#: free-cells steps), so they run on the first ``--slow-pairs`` scenario
+#: pairs only (the table says so).
+SLOW = {"aco", "apf-aco-paper"}
 
 #: Corner-to-corner queries in Moving AI (column, row), row 0 at the top, with
 #: the optimum quoted in the shared data README (checked against A* here).
@@ -244,7 +246,7 @@ def main(argv: list[str] | None = None) -> int:
     p = argparse.ArgumentParser(prog="agv-fleet bench planners", description=__doc__.splitlines()[0])
     p.add_argument("--seeds", type=int, default=3, help="seeds per stochastic planner (default 3)")
     p.add_argument("--slow-pairs", type=int, default=50,
-                   help="scenario pairs for the slow classical aco row (default 50)")
+                   help="scenario pairs for the slow rows aco and apf-aco-paper (default 50)")
     p.add_argument("--pairs", type=int, default=None, help="use only the first N scenario pairs (default all 461)")
     p.add_argument("--sizes", default="10,20,40,80,160,256", help="map sizes of the scaling run")
     p.add_argument("--scaling-seeds", type=int, default=3)

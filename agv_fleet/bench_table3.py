@@ -1,12 +1,14 @@
 """Benchmark reproducing the paper's Table 3 (and its Table 1 sweeps).
 
-``agv-fleet bench table3 [--seeds N] [--out DIR] [--quick]`` runs the
-classical ACO (``aco``, Eq. 13 read literally), the goal-heuristic ACO
-(``aco-goal``) and the improved APF-ACO (``apf-aco``) with Table 2
-parameters on the two 10 x 10 paper-style maps and the classic 20 x 20 map,
-prints a Table 3 style summary beside the exact optimum (A*) and the paper's
-figure, then the one-at-a-time sweeps of Table 1, and writes PNGs of the
-paths and convergence curves into ``--out``.
+``agv-fleet bench table3 [--seeds N] [--out DIR] [--quick] [--planners P,...]``
+runs the classical ACO (``aco``, Eq. 13 read literally), the goal-heuristic
+ACO (``aco-goal``), the paper's improved algorithm as written
+(``apf-aco-paper``) and ours (``apf-aco``) with Table 2 parameters on the
+two 10 x 10 paper-style maps and the classic 20 x 20 map, prints a Table 3
+style summary beside the exact optimum (A*) and the paper's figure, then the
+one-at-a-time sweeps of Table 1 for the ``--planners`` (default ``aco``,
+``apf-aco-paper`` and ``apf-aco``), and writes PNGs of the paths and
+convergence curves into ``--out``.
 """
 
 from __future__ import annotations
@@ -22,7 +24,7 @@ import numpy as np
 from formation_planner.aco import AcoParams
 from formation_planner.exact import astar
 from formation_planner.maps import load_map, package_map
-from formation_planner.planning import check_query, plan
+from formation_planner.planning import ACO_PLANNERS, check_query, plan
 
 __all__ = ["main", "MAPS", "PLANNERS"]
 
@@ -34,15 +36,21 @@ MAPS = (
      "14.7286 @29", "14.4854 @14"),
     ("classic-20x20", "benchmarks/paper/classic-20x20.map", (0.5, 19.5), (19.5, 0.5), "-", "-"),
 )
-#: (row label, planner, AcoParams overrides). "apf-aco-rules" is apf-aco with
-#: the geometric shortening of ant paths switched off: the paper's Eqs. 16-19
-#: alone, so that what the shortening adds is measured, not assumed.
+#: (row label, planner, AcoParams overrides). "apf-aco-paper" is the paper's
+#: Eqs. 12-13 and 16-19 as written; "apf-aco-rules" is apf-aco with the
+#: geometric shortening of ant paths switched off (the paper's algorithm plus
+#: our goal-distance heuristic), so that what the shortening adds is
+#: measured, not assumed. ``agv-fleet bench planner-ablation`` flips every
+#: switch.
 PLANNERS = (
     ("aco", "aco", {}),
     ("aco-goal", "aco-goal", {}),
+    ("apf-aco-paper", "apf-aco-paper", {}),
     ("apf-aco", "apf-aco", {}),
     ("apf-aco-rules", "apf-aco", {"improve": False}),
 )
+#: Planners of the Table 1 sweeps by default.
+TABLE1_PLANNERS = ("aco", "apf-aco-paper", "apf-aco")
 SWEEPS = (("alpha", (0.0, 0.5, 1.0, 2.0, 4.0)), ("beta", (0.0, 3.0, 6.0, 7.0, 10.0)),
           ("rho", (0.1, 0.3, 0.5, 0.7, 0.9)))
 
@@ -75,7 +83,8 @@ def _table3(seeds: int, out: pathlib.Path) -> dict:
             its = np.array([r.best_iteration for r in ok])
             ts = np.array([r.time_s for r in res])
             hit = int(np.sum(np.abs(lens - opt) < 1e-6))
-            paper = {"aco": paper_aco, "apf-aco": paper_apf, "apf-aco-rules": paper_apf}.get(name, "-")
+            paper = {"aco": paper_aco, "apf-aco": paper_apf, "apf-aco-rules": paper_apf,
+                     "apf-aco-paper": paper_apf}.get(name, "-")
             print(f"{label:14s} {name:13s} {opt:8.4f} {lens.min():8.4f} {lens.mean():8.4f} "
                   f"{lens.std():7.4f} {hit:>3d}/{seeds:<4d} {np.median(its):6.1f} "
                   f"{np.median(ts):8.4f}  {paper}")
@@ -105,14 +114,16 @@ def _speed(seeds: int) -> None:
               f"{np.median(t) / t_ref:7.0f} {ratio:11.4f}")
 
 
-def _table1(runs_per: int) -> None:
+def _table1(runs_per: int, planners: tuple[str, ...] = TABLE1_PLANNERS) -> None:
     print()
     print(f"Table 1 sweeps on simple-10x10, {runs_per} runs each, one parameter varied from "
-          "Table 2 (mean path length; the paper's Table 1 is for its classical ACO)")
+          "Table 2 (mean path length; the paper's Table 1 is for its classical ACO; "
+          "exact optimum 12.7279)")
     label, rel, s, g, *_ = MAPS[0]
     grid = load_map(package_map(rel)).grid()
+    width = max(len(n) for n in planners)
     for pname, values in SWEEPS:
-        for name in ("aco", "apf-aco"):
+        for name in planners:
             cells = []
             for v in values:
                 _progress(f"table1: {name} {pname}={v:g}")
@@ -120,7 +131,7 @@ def _table1(runs_per: int) -> None:
                 res = [plan(grid, s, g, name, params=params, seed=k) for k in range(runs_per)]
                 lens = [r.length_m for r in res if r.ok]
                 cells.append(f"{pname}={v:g}: {np.mean(lens):7.4f}" if lens else f"{pname}={v:g}: fail")
-            print(f"  {name:8s} " + "  ".join(cells))
+            print(f"  {name:{width}s} " + "  ".join(cells))
 
 
 def _figures(runs: dict, out: pathlib.Path) -> list[pathlib.Path]:
@@ -131,7 +142,8 @@ def _figures(runs: dict, out: pathlib.Path) -> list[pathlib.Path]:
 
     written = []
     labels = sorted({k[0] for k in runs}, key=[m[0] for m in MAPS].index)
-    colours = {"aco": "tab:red", "aco-goal": "tab:orange", "apf-aco": "tab:blue", "apf-aco-rules": "tab:green"}
+    colours = {"aco": "tab:red", "aco-goal": "tab:orange", "apf-aco": "tab:blue", "apf-aco-rules": "tab:green",
+               "apf-aco-paper": "tab:purple"}
     for label in labels:
         fig, (ax0, ax1) = plt.subplots(1, 2, figsize=(10, 4.5))
         grid = None
@@ -169,16 +181,23 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", default="out/bench/table3", help="directory for the PNGs")
     ap.add_argument("--quick", action="store_true",
                     help="3 seeds and 3 runs per Table 1 setting (a smoke run)")
+    ap.add_argument("--planners", default=",".join(TABLE1_PLANNERS),
+                    help="comma-separated ACO planners of the Table 1 sweeps (default "
+                         f"{','.join(TABLE1_PLANNERS)})")
     args = ap.parse_args(argv)
     if args.seeds < 1:
         ap.error("--seeds must be >= 1")
+    table1 = tuple(args.planners.split(","))
+    unknown = sorted(set(table1) - set(ACO_PLANNERS))
+    if unknown:
+        ap.error(f"--planners: unknown {unknown}; choose from {', '.join(ACO_PLANNERS)}")
     seeds = 3 if args.quick else args.seeds
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     runs = _table3(seeds, out)
     _speed(seeds)
-    _table1(3 if args.quick else 10)
+    _table1(3 if args.quick else 10, table1)
     for p in _figures(runs, out):
         print(f"wrote {p}")
     print(f"total time {time.perf_counter() - t0:.1f} s")

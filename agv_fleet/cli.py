@@ -4,7 +4,8 @@ Subcommands::
 
     agv-fleet plan   --map FILE --start X,Y --goal X,Y [--planner P] [--seed N]
                      [--ants M] [--iterations N] [--smooth] [--inflate R] [--json]
-    agv-fleet bench  {table3,formation,sim,planners,fleet,ablation,scenarios,safety} [ARGS]
+    agv-fleet bench  {table3,formation,sim,planners,fleet,ablation,planner-ablation,scenarios,
+                     safety} [ARGS]
     agv-fleet up     FLEET.yaml [ARGS]
     agv-fleet demo   [ARGS]
     agv-fleet topic  {list,echo} [ARGS]
@@ -33,6 +34,8 @@ _BENCHES = {
     "planners": ("agv_fleet.bench_planners", "planner quality/speed vs exact optimum on Moving AI maps"),
     "fleet": ("agv_fleet.bench_fleet", "control-loop latency and fleet scale over ROS 2"),
     "ablation": ("agv_fleet.bench_ablation", "fleet files offline with each control addition switched on in turn"),
+    "planner-ablation": ("agv_fleet.bench_planner_ablation",
+                         "apf-aco vs the paper's apf-aco-paper, each planner addition on/off"),
     "scenarios": ("agv_fleet.bench_scenarios", "random fleets on shipped maps: reached, collisions, errors"),
     "safety": ("agv_fleet.bench_safety", "collision-avoidance scenarios (formations meeting, parked AGV) on/off"),
 }
@@ -106,7 +109,9 @@ def _run_plan(args) -> int:
         print(f"agv-fleet plan: bad map: {exc}", file=sys.stderr)
         return 2
     params = None
-    if args.planner in ("aco", "aco-goal", "apf-aco", "geodesic-aco"):
+    from formation_planner.planning import ACO_PLANNERS
+
+    if args.planner in ACO_PLANNERS:
         from formation_planner.aco import AcoParams
 
         changes = {}
@@ -194,7 +199,7 @@ def main(argv: list[str] | None = None) -> int:
         return _delegate(module, argv[1:])
     if argv and argv[0] == "bench":
         if len(argv) < 2 or argv[1] not in _BENCHES:
-            lines = [f"  {k:<10} {v[1]}" for k, v in _BENCHES.items()]
+            lines = [f"  {k:<16} {v[1]}" for k, v in _BENCHES.items()]
             print("usage: agv-fleet bench {" + ",".join(_BENCHES) + "} [ARGS]\n" + "\n".join(lines),
                   file=sys.stderr)
             return 2

@@ -174,7 +174,8 @@ PLANNER = Schema("planner", [
           settable=True, fleet="planner", feeds="AcoParams.beta"),
     Param("rho", "double", core_default(_A, "rho"), "ACO evaporation rate (Eqs. 14, 17)", min=0.0, max=1.0,
           min_open=True, max_open=True, settable=True, fleet="planner", feeds="AcoParams.rho"),
-    Param("q", "double", core_default(_A, "q"), "ACO pheromone intensity Q (Eq. 15)", min=0.0, max=1e9,
+    Param("q", "double", core_default(_A, "q"), "ACO pheromone intensity Q (Eq. 15: aco, aco-goal only; the APF "
+          "variants deposit Eq. 17's epsilon L_worst / L_best, which has no Q)", min=0.0, max=1e9,
           min_open=True, settable=True, fleet="planner", feeds="AcoParams.q"),
     Param("smooth", "bool", True, "shorten the grid path by line-of-sight shortcuts", settable=True,
           fleet="planner"),

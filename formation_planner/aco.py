@@ -4,11 +4,13 @@ Ants walk the 8-connected grid (no corner cutting, moves from
 :attr:`GridMap.neighbour_table`). Pheromone lives on directed edges, an array
 ``tau`` of shape (n_cells, 8) aligned with the neighbour table. All ``M`` ants
 of an iteration move together as numpy arrays: one ``rng.random(M)`` draw per
-step, a per-ant tabu mask (M, n_cells), and **backtracking**: an ant with no
-allowed move pops its own stack (the dead-end cell stays tabu), so no ant dies
-in a dead end; an ant fails only when its stack empties (the goal is
-unreachable) or it exceeds ``max_steps``. Because visited cells stay tabu a
-path never repeats a cell (it is loop-free by construction).
+step and a per-ant tabu mask (M, n_cells): a visited cell is never entered
+again, so a path never repeats a cell (the ``allowed_k`` of Eq. 12). An ant
+with no allowed move is in a dead end; with **backtracking** (switch
+``backtrack``) it pops its own stack (the dead-end cell stays tabu) and goes
+on, failing only when its stack empties (the goal is unreachable) or it
+exceeds ``max_steps``; without it the ant dies there and is dropped from the
+iteration.
 
 Variants (:func:`run` ``name``):
 
@@ -19,40 +21,82 @@ Variants (:func:`run` ``name``):
 ``"aco-goal"``
     Classical with the common goal heuristic ``eta_j = 1/|X_j - X_g|``
     (Euclidean, in cells; 1/0.1 at the goal itself).
+``"apf-aco-paper"``
+    The paper's improved algorithm as it writes it (Eqs. 12, 16-19, Table 2
+    parameters): Eq. 19 transition ``tau^alpha eta^beta eta_F^gamma`` with
+    Eq. 13's ``eta_ij = 1/d_ij``, ``eta_F`` from the improved APF, initial
+    pheromone raised near the improved-APF path, Eq. 16 local update with
+    ``tau`` kept in ``[tau_min, tau_max]``, Eq. 17 quality-ant global update,
+    Eq. 18 adaptive volatility. What it adds to the paper, because it could
+    not run otherwise, and nothing else:
+
+    * the mapping of ``eta_F`` (the paper calls it "heuristic information of
+      the improved APF" and gives no formula): ``eta_F = max((1 + cos
+      theta)/2, eta_f_floor)``, ``theta`` the angle between the move and the
+      resultant force at cell ``i``. The floor is needed: without it the move
+      straight against the force has probability 0 whatever its pheromone,
+      and an ant whose only untried neighbour lies against the force is in
+      an artificial dead end;
+    * the values of what the paper names but leaves open: ``gamma``,
+      ``epsilon``, ``lambda``, ``tau_0``, ``tau_min``/``tau_max``, ``T``,
+      ``gamma_rho``, ``rho_min``, and what "near the APF path" and "higher"
+      mean for the seeding (``seed_radius``, ``seed_boost``);
+    * an iteration in which no ant reached the goal makes no Eq. 17 update
+      (it has no best or worst ant) and counts as one without a better path
+      for Eq. 18;
+    * **backtracking out of dead ends** (``backtrack``): on. Without it an
+      ant that walks into a dead end dies (the classical rule). On the two
+      paper maps, the classic 20 x 20 map and the random-32-32-10 pairs the
+      colony still finds paths, but on the corner queries of the Moving AI
+      room-32-32-4 and maze-32-32-2 maps not one of the 50 x 30 ants
+      arrives and the planner fails with NO_VALID_PATH on every seed tried
+      (``agv-fleet bench planner-ablation``, row ``paper -backtrack``). A
+      planner the fleet can be switched to must not fail where a path
+      exists, so this one addition is in the paper's set;
+      ``AcoParams(backtrack=False)`` gives the strictly literal colony.
+
+    Not in it: the goal-distance term of the heuristic (``goal_heuristic``)
+    and the shortening of ant paths (``improve``).
 ``"apf-aco"``
-    The paper's improved algorithm: Eq. 19 transition
-    ``tau^alpha eta^beta eta_F^gamma`` where
+    ``apf-aco-paper`` plus our two additions (every switch on):
 
-    * ``eta_ij = 1/(d_ij + h_j)`` with ``h_j`` the octile distance from ``j`` to
-      the goal (obstacle-free, purely geometric; an A*-style "cost so far plus
-      estimate" of the move): our choice, the paper does not give the eta of
-      Eq. 19 beyond Eq. 13's ``1/d_ij``, which carries no goal direction;
-    * ``eta_F = max((1 + cos theta)/2, eta_f_floor)`` with ``theta`` the angle
-      between move ``i -> j`` and the improved-APF resultant force at cell
-      ``i`` (:func:`formation_planner.apf.force_field`);
-
-    initial pheromone ``tau_init`` raised by ``seed_boost`` on edges entering
-    cells within ``seed_radius`` cells (Chebyshev) of the
-    :func:`formation_planner.apf.apf_plan` path (uniform if APF fails); Eq. 16
-    local update on every crossed edge; Eq. 17 global update read as: every
-    edge evaporates ``tau <- (1 - rho) tau``, then the edges of the
-    iteration's best path gain ``epsilon * L_worst / L_best`` (worst and best
-    over that iteration's successful ants); ``tau`` clipped to
-    ``[tau_min, tau_max]``; Eq. 18 adaptive volatility. When ``improve`` is
-    on, the iteration's best few paths are shortened geometrically before
-    the update (see :func:`formation_planner.geometry.shorten_path`: cut to
-    a later path cell that is an allowed neighbour; replace a sub-path by a
-    free octile run when shorter). This looks only at the path's own cells
-    and straight runs between them; no search over the map is made.
+    * ``goal_heuristic``: ``eta_ij = 1/(d_ij + h_j)`` with ``h_j`` the octile
+      distance from ``j`` to the goal (obstacle-free, purely geometric; an
+      A*-style "cost so far plus estimate" of the move) instead of Eq. 13's
+      ``1/d_ij``, which carries no goal direction;
+    * ``improve``: the iteration's ``improve_top`` shortest ant paths are
+      shortened geometrically before the update (see
+      :func:`formation_planner.geometry.shorten_path`: cut to a later path
+      cell that is an allowed neighbour; replace a sub-path by a free octile
+      run when shorter). This looks only at the path's own cells and
+      straight runs between them; no search over the map is made. It is
+      what makes ``apf-aco`` reach the optimum at iteration 1.
 ``"geodesic-aco"``
     apf-aco with ``h_j`` the exact geodesic distance to the goal
     (:func:`formation_planner.exact.distance_field`): an improvement beyond
     the paper, separately named because it needs a full Dijkstra pass.
+
+Switches. Each of ``goal_heuristic``, ``improve``, ``backtrack``,
+``apf_heuristic``, ``apf_seeding`` and ``adaptive_rho`` is a field of
+:class:`AcoParams`; None (the default) means "as the variant has it"
+(:data:`VARIANT_SWITCHES`), True or False overrides it for ``apf-aco``,
+``apf-aco-paper`` and ``geodesic-aco``. The classical variants accept only
+``backtrack`` (their other switches are fixed; :func:`switches` refuses a
+contradicting value). With every switch the same, ``apf-aco`` and
+``apf-aco-paper`` are the same algorithm.
+
+Eq. 17 uses ``L_best`` and ``L_worst`` over the same lengths: those of the
+iteration's arrived ants after the shortening (when ``improve`` is on; only
+the ``improve_top`` shortest are shortened, so ``L_worst`` is a raw ant
+length whenever more than ``improve_top`` ants arrived). ``Q`` appears only
+in Eq. 15, the classical deposit: the improved variants deposit
+``epsilon * L_worst / L_best`` (Eq. 17) and do not use ``q``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
+from types import MappingProxyType
 
 import numpy as np
 from scipy import ndimage
@@ -66,8 +110,13 @@ from formation_planner.geometry import shorten_path
 
 __all__ = [
     "AcoParams",
+    "AcoSwitches",
+    "SWITCHES",
     "VARIANTS",
+    "VARIANT_SWITCHES",
+    "switches",
     "heuristic_table",
+    "apf_factor",
     "initial_pheromone",
     "local_update",
     "global_update_classical",
@@ -77,13 +126,20 @@ __all__ = [
     "run",
 ]
 
-VARIANTS = ("aco", "aco-goal", "apf-aco", "geodesic-aco")
+VARIANTS = ("aco", "aco-goal", "apf-aco", "apf-aco-paper", "geodesic-aco")
+#: The variants with the improved rules (Eqs. 16-19) whose switches can all be set.
+_IMPROVED = ("apf-aco", "apf-aco-paper", "geodesic-aco")
 _UNIT_MOVES = MOVES / np.hypot(MOVES[:, 0], MOVES[:, 1])[:, None]
 
 
 @dataclass(frozen=True)
 class AcoParams:
     """ACO parameters; the first six are the paper's Table 2.
+
+    The six switches (``goal_heuristic``, ``improve``, ``backtrack``,
+    ``apf_heuristic``, ``apf_seeding``, ``adaptive_rho``) choose the parts
+    of the algorithm; None, their default, leaves each as the variant has it
+    (:data:`VARIANT_SWITCHES`, module doc).
 
     Attributes
     ----------
@@ -99,12 +155,15 @@ class AcoParams:
         Global evaporation ``rho`` in (0, 1) (default 0.1); the starting value
         for Eq. 18.
     q : float
-        Pheromone intensity ``Q`` of Eq. 15 (default 10).
+        Pheromone intensity ``Q`` of Eq. 15 (default 10). Used by the
+        classical variants only: the improved ones deposit Eq. 17's
+        ``epsilon * L_worst / L_best``, which has no ``Q``.
     gamma : float
-        Exponent of the APF heuristic ``eta_F`` in Eq. 19 (default 2).
+        Exponent of the APF heuristic ``eta_F`` in Eq. 19 (default 2; the
+        paper gives no value).
     eta_f_floor : float
         Lower bound of ``eta_F`` in (0, 1] so that moves against the force
-        stay possible (default 0.05).
+        stay possible (default 0.05; module doc: needed to run at all).
     tau_init : float
         Uniform initial pheromone (default 1).
     seed_boost : float
@@ -128,9 +187,29 @@ class AcoParams:
         Decay factor of Eq. 18 in (0, 1) (default 0.9).
     rho_min : float
         Floor of ``rho`` in Eq. 18, in (0, rho] (default 0.05).
-    improve : bool
-        Geometric shortening of the best ``improve_top`` paths of each
-        iteration in the improved variants (default True).
+    goal_heuristic : bool or None
+        Switch: ``eta_ij = 1/(d_ij + h_j)`` with ``h_j`` the octile (geodesic
+        for ``geodesic-aco``) distance to the goal instead of Eq. 13's
+        ``1/d_ij``. Our addition; None: as the variant (on in ``apf-aco``,
+        off in ``apf-aco-paper``).
+    improve : bool or None
+        Switch: geometric shortening of the best ``improve_top`` paths of
+        each iteration before the update. Our addition; None: as the
+        variant (on in ``apf-aco``, off in ``apf-aco-paper``).
+    backtrack : bool or None
+        Switch: an ant in a dead end backtracks along its own path; False:
+        it dies there (the classical rule). Not in the paper; None: on in
+        every variant (module doc: why ``apf-aco-paper`` needs it).
+    apf_heuristic : bool or None
+        Switch: the factor ``eta_F^gamma`` of Eq. 19 from the improved APF;
+        False: ``eta_F = 1``. The paper's; None: on in the APF variants.
+    apf_seeding : bool or None
+        Switch: initial pheromone raised near the improved-APF path (section
+        3.3); False: uniform ``tau_init``. The paper's; None: on in the APF
+        variants.
+    adaptive_rho : bool or None
+        Switch: Eq. 18 adaptive volatility; False: ``rho`` stays constant.
+        The paper's; None: on in the APF variants.
     improve_top : int
         How many of an iteration's shortest ant paths are shortened (default 3).
     max_steps : int
@@ -162,7 +241,12 @@ class AcoParams:
     stagnation_T: int = 5
     gamma_rho: float = 0.9
     rho_min: float = 0.05
-    improve: bool = True
+    goal_heuristic: bool | None = None
+    improve: bool | None = None
+    backtrack: bool | None = None
+    apf_heuristic: bool | None = None
+    apf_seeding: bool | None = None
+    adaptive_rho: bool | None = None
     improve_top: int = 3
     max_steps: int = 0
     stop_after: int = 0
@@ -201,6 +285,97 @@ class AcoParams:
                 raise bad(name, "must be an integer >= 0")
         if not isinstance(self.apf, ApfParams):
             raise bad("apf", "must be an ApfParams")
+        for name in SWITCHES:
+            if getattr(self, name) is not None and not isinstance(getattr(self, name), bool | np.bool_):
+                raise bad(name, "must be True, False or None (as the variant)")
+
+
+#: The names of the switches, fields of both :class:`AcoParams` and :class:`AcoSwitches`.
+SWITCHES = ("goal_heuristic", "improve", "backtrack", "apf_heuristic", "apf_seeding", "adaptive_rho")
+
+
+@dataclass(frozen=True)
+class AcoSwitches:
+    """The switches of one run, each resolved to a bool (:func:`switches`).
+
+    Attributes
+    ----------
+    goal_heuristic : bool
+        Goal-distance term in ``eta`` (ours).
+    improve : bool
+        Shortening of the best ant paths (ours).
+    backtrack : bool
+        Backtracking out of dead ends (ours; False: ants die there).
+    apf_heuristic : bool
+        ``eta_F`` of Eq. 19 (paper).
+    apf_seeding : bool
+        APF-seeded initial pheromone (paper, section 3.3).
+    adaptive_rho : bool
+        Eq. 18 adaptive volatility (paper).
+    """
+
+    goal_heuristic: bool
+    improve: bool
+    backtrack: bool
+    apf_heuristic: bool
+    apf_seeding: bool
+    adaptive_rho: bool
+
+
+#: Each variant's own switches (what None in :class:`AcoParams` stands for).
+#: ``aco-goal``'s goal term is its own ``1/|X_j - X_g|``.
+VARIANT_SWITCHES = MappingProxyType({
+    "aco": AcoSwitches(goal_heuristic=False, improve=False, backtrack=True, apf_heuristic=False,
+                       apf_seeding=False, adaptive_rho=False),
+    "aco-goal": AcoSwitches(goal_heuristic=True, improve=False, backtrack=True, apf_heuristic=False,
+                            apf_seeding=False, adaptive_rho=False),
+    "apf-aco": AcoSwitches(goal_heuristic=True, improve=True, backtrack=True, apf_heuristic=True,
+                           apf_seeding=True, adaptive_rho=True),
+    "apf-aco-paper": AcoSwitches(goal_heuristic=False, improve=False, backtrack=True, apf_heuristic=True,
+                                 apf_seeding=True, adaptive_rho=True),
+    "geodesic-aco": AcoSwitches(goal_heuristic=True, improve=True, backtrack=True, apf_heuristic=True,
+                                apf_seeding=True, adaptive_rho=True),
+})
+
+
+def _unknown_variant(name: str) -> PlanningError:
+    return PlanningError(ErrorCode.INVALID_PLANNER,
+                         f"unknown ACO variant {name!r}; choose one of {', '.join(VARIANTS)}")
+
+
+def switches(name: str, params: AcoParams) -> AcoSwitches:
+    """The switches variant ``name`` runs with: its own
+    (:data:`VARIANT_SWITCHES`), each replaced by the value ``params`` sets
+    (not None).
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`VARIANTS`.
+    params : AcoParams
+
+    Returns
+    -------
+    AcoSwitches
+
+    Raises
+    ------
+    PlanningError
+        INVALID_PLANNER for an unknown ``name``.
+    ParameterError
+        For a classical variant (``aco``, ``aco-goal``) given a switch other
+        than ``backtrack`` that contradicts its fixed value.
+    """
+    if name not in VARIANT_SWITCHES:
+        raise _unknown_variant(name)
+    own = VARIANT_SWITCHES[name]
+    changes = {k: bool(getattr(params, k)) for k in SWITCHES if getattr(params, k) is not None}
+    if name not in _IMPROVED:
+        wrong = sorted(k for k, v in changes.items() if k != "backtrack" and v != getattr(own, k))
+        if wrong:
+            raise ParameterError(f"AcoParams.{wrong[0]}={changes[wrong[0]]} does not apply to the classical "
+                                 f"variant {name!r} (only backtrack does; use an APF variant)")
+    return replace(own, **changes)
 
 
 # ------------------------------------------------------------- heuristics
@@ -212,14 +387,21 @@ def _octile(grid: GridMap, goal: int) -> np.ndarray:
 
 
 def heuristic_table(name: str, grid: GridMap, goal: int, params: AcoParams) -> np.ndarray:
-    """The heuristic factor ``eta^beta`` (times ``eta_F^gamma`` for the improved
-    variants) of every directed edge, shape (n_cells, 8); 0 on forbidden moves.
+    """The heuristic factor ``eta^beta`` (times ``eta_F^gamma`` when the
+    switch ``apf_heuristic`` is on) of every directed edge, shape
+    (n_cells, 8); 0 on forbidden moves.
+
+    In the improved variants ``eta_ij = 1/d_ij`` (Eq. 13) with
+    ``goal_heuristic`` off, ``1/(d_ij + h_j)`` with it on (module doc).
 
     Raises
     ------
     PlanningError
         INVALID_PLANNER for an unknown ``name``.
+    ParameterError
+        As :func:`switches`.
     """
+    sw = switches(name, params)
     table = grid.neighbour_table
     valid = table >= 0
     tgt = np.where(valid, table, 0)
@@ -234,23 +416,34 @@ def heuristic_table(name: str, grid: GridMap, goal: int, params: AcoParams) -> n
         dist = np.maximum(np.hypot(ix - gx, iy - gy), 0.1)
         eta = 1.0 / dist[tgt]
         return np.where(valid, eta**params.beta, 0.0)
-    if name in ("apf-aco", "geodesic-aco"):
-        if name == "apf-aco":
-            hj = _octile(grid, goal)
-        else:
+    if not sw.goal_heuristic:
+        eta = 1.0 / d  # eta_ij of Eq. 19 = Eq. 13 as the paper writes it
+    else:
+        if name == "geodesic-aco":
             hj = np.asarray(distance_field(grid, goal), dtype=float)
+        else:
+            hj = _octile(grid, goal)
         with np.errstate(divide="ignore"):
-            eta = 1.0 / (d + hj[tgt])  # eta_ij of Eq. 19 (our choice, module doc)
+            eta = 1.0 / (d + hj[tgt])  # switch goal_heuristic: our eta_ij (module doc)
         eta = np.where(np.isfinite(eta), eta, 0.0)
-        f = force_field(grid, grid.cells_to_world([goal])[0], params.apf)
-        norm = np.hypot(f[:, 0], f[:, 1])
-        u = np.divide(f, norm[:, None], out=np.zeros_like(f), where=norm[:, None] > 0)
-        cos = u @ _UNIT_MOVES.T  # (n_cells, 8)
-        eta_f = np.maximum(0.5 * (1.0 + cos), params.eta_f_floor)  # APF heuristic of Eq. 19
-        eta_f[norm == 0] = 1.0
-        return np.where(valid, eta**params.beta * eta_f**params.gamma, 0.0)
-    raise PlanningError(ErrorCode.INVALID_PLANNER,
-                        f"unknown ACO variant {name!r}; choose one of {', '.join(VARIANTS)}")
+    if not sw.apf_heuristic:
+        return np.where(valid, eta**params.beta, 0.0)
+    return np.where(valid, eta**params.beta * apf_factor(grid, goal, params)**params.gamma, 0.0)  # Eq. 19
+
+
+def apf_factor(grid: GridMap, goal: int, params: AcoParams) -> np.ndarray:
+    """``eta_F`` of Eq. 19 for every directed edge, shape (n_cells, 8):
+    ``max((1 + cos theta)/2, eta_f_floor)``, ``theta`` the angle between the
+    move and the improved-APF resultant force at its cell
+    (:func:`formation_planner.apf.force_field`); 1 where the force is zero.
+    Forbidden moves get a value too (the caller masks them)."""
+    f = force_field(grid, grid.cells_to_world([goal])[0], params.apf)
+    norm = np.hypot(f[:, 0], f[:, 1])
+    u = np.divide(f, norm[:, None], out=np.zeros_like(f), where=norm[:, None] > 0)
+    cos = u @ _UNIT_MOVES.T  # (n_cells, 8)
+    eta_f = np.maximum(0.5 * (1.0 + cos), params.eta_f_floor)  # APF heuristic of Eq. 19
+    eta_f[norm == 0] = 1.0
+    return eta_f
 
 
 def initial_pheromone(grid: GridMap, start: int, goal: int, params: AcoParams,
@@ -340,7 +533,8 @@ class _Colony:
     start: int
     goal: int
     params: AcoParams
-    improved: bool  # apf-aco / geodesic-aco: Eqs. 16-19 instead of 13-15
+    improved: bool  # apf-aco(-paper) / geodesic-aco: Eqs. 16-19 instead of 13-15
+    sw: AcoSwitches  # the run's switches
     heur: np.ndarray  # heuristic factor per directed edge, shape (n_cells, 8)
     tau: np.ndarray  # pheromone per directed edge, shape (n_cells, 8)
     m: int  # ants per iteration
@@ -354,13 +548,14 @@ class _Colony:
 
 def _colony(name: str, grid: GridMap, start: int, goal: int, params: AcoParams) -> _Colony:
     """Set-up of a run: heuristic and initial pheromone tables and the sizes."""
-    improved = name in ("apf-aco", "geodesic-aco")
+    improved = name in _IMPROVED
+    sw = switches(name, params)
     heur = heuristic_table(name, grid, goal, params)
-    tau = initial_pheromone(grid, start, goal, params, seeded=improved)
+    tau = initial_pheromone(grid, start, goal, params, seeded=sw.apf_seeding)
     m = int(params.n_ants)
     n_free = int(grid.free_flat.sum())
     cap = int(params.max_steps) or 4 * n_free
-    return _Colony(grid=grid, start=start, goal=goal, params=params, improved=improved,
+    return _Colony(grid=grid, start=start, goal=goal, params=params, improved=improved, sw=sw,
                    heur=heur, tau=tau, m=m, cap=cap, depth=min(cap, n_free) + 1,
                    alpha=float(params.alpha), lam=float(params.local_lambda), tau0=float(params.tau_0),
                    ants=np.arange(m))
@@ -466,7 +661,10 @@ def _walk(col: _Colony, rng: np.random.Generator) -> _Walk:
         if mv.size:
             _advance(col, walk, weight, mv, km, cm, nxt)
         if not has.all():
-            _backtrack(walk, idx[~has])
+            if col.sw.backtrack:
+                _backtrack(walk, idx[~has])
+            else:  # switch backtrack off: an ant in a dead end dies (the classical rule)
+                walk.active[idx[~has]] = False
     return walk
 
 
@@ -480,17 +678,21 @@ class _Search:
     best_iter: int = 0
     stall: int = 0  # iterations without a better path
     history: list[float] = field(default_factory=list)
+    raw_best_len: float = np.inf  # shortest ant-walked length (before shortening)
+    raw_best_iter: int = 0
+    raw_history: list[float] = field(default_factory=list)
+    arrived: list[int] = field(default_factory=list)  # ants at the goal per iteration
     cache: dict[bytes, np.ndarray] = field(default_factory=dict)  # shorten_path results by path bytes
 
 
 def _iteration_paths(col: _Colony, walk: _Walk, ok: np.ndarray,
                      cache: dict[bytes, np.ndarray]) -> tuple[list[np.ndarray], np.ndarray]:
     """Paths and lengths in cells of the ants ``ok`` that reached the goal; in
-    the improved variants the ``improve_top`` shortest are first shortened."""
+    with the switch ``improve`` the ``improve_top`` shortest are first shortened."""
     params = col.params
     paths = [walk.stack[a, : walk.sp[a] + 1] for a in ok]
     lens = walk.length[ok].copy()
-    if col.improved and params.improve and params.improve_top > 0:
+    if col.sw.improve and params.improve_top > 0:
         for j in np.argsort(lens, kind="stable")[: params.improve_top]:
             key = paths[j].tobytes()
             if key not in cache:
@@ -505,12 +707,16 @@ def _update(col: _Colony, walk: _Walk, state: _Search, it: int) -> None:
     path so far, adaptive volatility, history."""
     params, tau = col.params, col.tau
     ok = np.nonzero(walk.reached)[0]
+    state.arrived.append(int(ok.size))
     if ok.size:
+        raw = float(np.min(walk.length[ok]))
+        if raw < state.raw_best_len - 1e-9:
+            state.raw_best_len, state.raw_best_iter = raw, it
         paths, lens = _iteration_paths(col, walk, ok, state.cache)
         j_best = int(np.argmin(lens))
         it_best, it_len = paths[j_best], float(lens[j_best])
-        if col.improved:  # Eq. 17, L_worst over the iteration's unshortened ant paths
-            global_update_improved(tau, col.grid, it_best, it_len, float(np.max(walk.length[ok])),
+        if col.improved:  # Eq. 17, L_best and L_worst over the same lengths (module doc)
+            global_update_improved(tau, col.grid, it_best, it_len, float(np.max(lens)),
                                    state.rho, params.epsilon, params.tau_min, params.tau_max)
         else:  # Eqs. 14-15
             global_update_classical(tau, col.grid, paths, lens, state.rho, params.q)
@@ -523,9 +729,10 @@ def _update(col: _Colony, walk: _Walk, state: _Search, it: int) -> None:
         if not col.improved:
             tau *= 1.0 - state.rho  # Eq. 14 with no depositing ant
         state.stall += 1
-    if col.improved:
+    if col.improved and col.sw.adaptive_rho:
         state.rho = adapt_volatility(state.rho, state.stall, params)  # Eq. 18
     state.history.append(float(state.best_len))
+    state.raw_history.append(float(state.raw_best_len))
 
 
 def _converged(params: AcoParams, state: _Search) -> bool:
@@ -555,17 +762,20 @@ def run(name: str, grid: GridMap, start: int, goal: int, *, params: AcoParams | 
     CellPlan
         Best path found, ``iterations`` run, 1-based ``best_iteration`` and
         the best length in cells after each iteration (``inf`` before the
-        first success).
+        first success); the same for the ant-walked paths before shortening
+        (``raw_best_iteration``, ``raw_history``) and the ants that arrived
+        in each iteration.
 
     Raises
     ------
     PlanningError
         NO_VALID_PATH when no ant reached the goal; INVALID_PLANNER for an
         unknown variant.
+    ParameterError
+        For a switch that does not apply to the variant (:func:`switches`).
     """
     if name not in VARIANTS:
-        raise PlanningError(ErrorCode.INVALID_PLANNER,
-                            f"unknown ACO variant {name!r}; choose one of {', '.join(VARIANTS)}")
+        raise _unknown_variant(name)
     params = params or AcoParams()
     rng = rng if rng is not None else np.random.default_rng(0)
     start, goal = int(start), int(goal)
@@ -586,4 +796,6 @@ def run(name: str, grid: GridMap, start: int, goal: int, *, params: AcoParams | 
             f"{name}: no ant reached the goal in {it} iterations of {col.m} ants "
             f"(step cap {col.cap})")
     return CellPlan(cells=np.asarray(state.best_path, dtype=np.int64), iterations=it,
-                    best_iteration=state.best_iter, history=state.history)
+                    best_iteration=state.best_iter, history=state.history,
+                    raw_best_iteration=state.raw_best_iter, raw_history=state.raw_history,
+                    arrived=state.arrived)

@@ -36,12 +36,24 @@ class CellPlan:
         (0 for a deterministic planner).
     history : list of float
         Best path length in cells after each iteration.
+    raw_best_iteration : int
+        ACO only: 1-based iteration at which the shortest path an ant walked
+        itself (before any shortening) was first found; 0 otherwise.
+    raw_history : list of float
+        ACO only: the shortest ant-walked length in cells so far after each
+        iteration (``inf`` before the first arrival); equals ``history``
+        when no path is shortened.
+    arrived : list of int
+        ACO only: how many ants reached the goal in each iteration.
     """
 
     cells: np.ndarray
     iterations: int = 0
     best_iteration: int = 0
     history: list[float] = field(default_factory=list)
+    raw_best_iteration: int = 0
+    raw_history: list[float] = field(default_factory=list)
+    arrived: list[int] = field(default_factory=list)
 
 
 def validate_cell_path(grid: GridMap, cells: ArrayLike, start: int, goal: int) -> None:

@@ -74,7 +74,8 @@ def _run_aco(name: str, grid: GridMap, start: int, goal: int, params: Any, rng: 
 
 #: Planner name -> the function that runs it (read-only, in :data:`PLANNERS` order).
 PLANNER_REGISTRY: Mapping[str, CellPlanner] = MappingProxyType({
-    "apf-aco": partial(_run_aco, "apf-aco"),  # paper section 3, Eqs. 16-19
+    "apf-aco": partial(_run_aco, "apf-aco"),  # paper section 3, Eqs. 16-19, plus our two additions
+    "apf-aco-paper": partial(_run_aco, "apf-aco-paper"),  # Eqs. 12-13, 16-19 as the paper writes them
     "aco": partial(_run_aco, "aco"),  # classical, Eqs. 12-15 with Eq. 13 read literally
     "aco-goal": partial(_run_aco, "aco-goal"),
     "apf": _run_apf,  # paper section 2, Eqs. 1-11
@@ -183,7 +184,8 @@ def _polyline_length(pts: np.ndarray) -> float:
     return float(np.sum(np.hypot(*np.diff(pts, axis=0).T))) if len(pts) > 1 else 0.0
 
 
-def attach_exact_ends(grid: GridMap, points: ArrayLike, start_xy: ArrayLike, goal_xy: ArrayLike) -> np.ndarray:
+def attach_exact_ends(grid: GridMap, points: ArrayLike, start_xy: ArrayLike, goal_xy: ArrayLike,
+                      visible: Callable[[np.ndarray, np.ndarray], bool] | None = None) -> np.ndarray:
     """A cell-centre polyline made to start at ``start_xy`` and end at ``goal_xy``.
 
     The first point is replaced by the exact start when the straight segment
@@ -191,7 +193,10 @@ def attach_exact_ends(grid: GridMap, points: ArrayLike, start_xy: ArrayLike, goa
     (:func:`~formation_planner.smoothing.segment_free`); otherwise the exact
     start is put before the first point (the start cell's centre), a segment
     inside the start's own free cell. The last point likewise becomes the
-    exact goal, or the exact goal follows the goal cell's centre. A point
+    exact goal when that segment is free and also passes ``visible`` (the
+    shortcuts' clearance test: a goal close to a shelf is then reached from
+    its cell's centre, not by a long leg along the shelf), or the exact goal
+    follows the goal cell's centre. A point
     that already equals its end is left alone, and consecutive equal points
     are merged (start == goal gives one point).
 
@@ -203,6 +208,9 @@ def attach_exact_ends(grid: GridMap, points: ArrayLike, start_xy: ArrayLike, goa
         World points from the start cell's centre to the goal cell's centre.
     start_xy, goal_xy : sequence of float
         The exact world start and goal, in the first and last point's cells.
+    visible : callable, optional
+        ``visible(p0, p1) -> bool``, a further test of the segment that
+        would replace the goal cell's centre.
 
     Returns
     -------
@@ -213,13 +221,16 @@ def attach_exact_ends(grid: GridMap, points: ArrayLike, start_xy: ArrayLike, goa
         return np.zeros((0, 2))
     s = np.asarray(start_xy, dtype=float).reshape(2)
     g = np.asarray(goal_xy, dtype=float).reshape(2)
+    def ok(a: np.ndarray, b: np.ndarray) -> bool:
+        return segment_free(grid, a, b) and (visible is None or bool(visible(a, b)))
+
     if not np.array_equal(pts[0], s):
-        if len(pts) >= 2 and segment_free(grid, s, pts[1]):
+        if len(pts) >= 2 and segment_free(grid, s, pts[1]):  # the AGV is there: no hop back to the centre
             pts[0] = s
         else:
             pts.insert(0, s)
     if not np.array_equal(pts[-1], g):
-        if len(pts) >= 2 and segment_free(grid, pts[-2], g):
+        if len(pts) >= 2 and ok(pts[-2], g):
             pts[-1] = g
         else:
             pts.append(g)
@@ -302,7 +313,7 @@ def plan(
             pts = shortcut(grid, pts, visible)
             length = _polyline_length(pts)
         if exact_ends:
-            ends = attach_exact_ends(grid, pts, start_xy, goal_xy)
+            ends = attach_exact_ends(grid, pts, start_xy, goal_xy, visible)
             if ends.shape != pts.shape or not np.array_equal(ends, pts):
                 pts = ends
                 length = _polyline_length(pts)
@@ -401,7 +412,7 @@ def _plan_escaping(raw_grid: GridMap, grid: GridMap, start_xy: ArrayLike, goal_x
         return inner
     pts = np.vstack([raw_grid.cells_to_world(out[:-1]), inner.path, raw_grid.cells_to_world(back[:-1][::-1])])
     if exact:
-        pts = attach_exact_ends(raw_grid, pts, start_xy, goal_xy)
+        pts = attach_exact_ends(raw_grid, pts, start_xy, goal_xy, kw.get("visible"))
     length = _polyline_length(pts)
     note = f"{len(out) - 1} + {len(back) - 1} cells to leave/enter the {radius:g} m inflation at the start/goal"
     return replace(inner, path=pts, length_m=length, message=f"path of {length:.4f} m ({note})")

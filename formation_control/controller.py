@@ -466,7 +466,9 @@ class FormationController:
         rigid = self.frame.rigid_now(s_l, float(leader_pose[2]))
         if self.settings.frame == "path" and not rigid:
             d = self.frame.desired(s_l, self.sigma)
-            return d + (leader_pose[:2] - d[self.leader_i])  # as arrival.desired_positions
+            out = self.frame.shifted(d, leader_pose[:2] - d[self.leader_i])  # as arrival.desired_positions
+            out[self.leader_i] = leader_pose[:2]
+            return out
         slots = self.shape.slots_at(self.frame.rotate_sigma if rigid else self.sigma)
         return leader_pose[:2] + slots @ consensus.rotation(leader_pose[2]).T
 
@@ -544,14 +546,19 @@ class FormationController:
             return consensus.formation_heading(self.nb_odom[:, 2], self.heading_weights)
         return consensus.formation_heading(np.array(ang), np.array(w))
 
-    def _consensus(self, pose: np.ndarray, desired: np.ndarray, feedforward: np.ndarray
-                   ) -> tuple[np.ndarray, np.ndarray]:
+    def _consensus(self, pose: np.ndarray, desired: np.ndarray, feedforward: np.ndarray,
+                   frame: PathFrame | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Eqs. 26-27 on the slot errors ``x_k - D_k`` of itself and its
         neighbours (``desired`` (N, 2) every agent's slot position); returns
-        (velocity, mean disagreement)."""
+        (velocity, mean disagreement). With ``frame``, the neighbours' mean
+        error moves the own slot only as far as keeps clear of the shelves
+        (:meth:`~formation_control.pathframe.PathFrame.shifted`)."""
         s = self.settings
         e_i = pose[:2] - desired[self.me]
         e_j = self.nb_odom[:, :2] - desired[self.nb_index]
+        if frame is not None:
+            mine = desired[self.me][None, :]
+            e_j = np.broadcast_to(frame.shifted(mine, np.mean(e_j, axis=0))[0] - mine[0], e_j.shape)
         disagreement = np.sum(e_j - e_i, axis=0)  # Eq. 27 sum with a_ij = 1: x_j - x_i - (D_j - D_i)
         gain = s.follower.epsilon / len(self.neighbours) if s.follower.normalized else s.follower.epsilon
         vel = gain * disagreement / s.dt_s + feedforward  # Eq. 26 as a velocity (Eq. 27 sum / d_i when normalized)
@@ -569,7 +576,7 @@ class FormationController:
             odo = self.nb_odom[self._reference]
             along = odo[:, 3] * np.cos(odo[:, 2] - fr.heading(s_l))  # reference speed along the path
             ff = fr.desired_rate(s_l)[self.me] * float(np.mean(along))
-        vel, error = self._consensus(pose, fr.desired(s_l, self.sigma), ff)
+        vel, error = self._consensus(pose, fr.desired(s_l, self.sigma), ff, fr)
         return self._line_of_sight(pose, vel, error, s_l), error
 
     def _clear(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:

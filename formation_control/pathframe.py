@@ -49,6 +49,17 @@ allow ``sigma``, and the shape changes at most from full to column over
 ``sigma`` is a function of ``s_L`` alone, computed from the path and the
 map, so every node that has the same path and map computes the same slots.
 
+Slots moved by the leader's offset
+----------------------------------
+The consensus law moves every slot by the leader's offset from its own slot
+(Eq. 27: ``e_i -> e_leader``), so a leader that stopped off the aisle's
+centre line (at a goal near a shelf) would push the whole column behind it
+into the shelf, where the safety layer holds the followers short of their
+slots for good. Beyond the paper, :meth:`PathFrame.shifted` moves a slot only
+as far along that offset as keeps ``radius + margin / 2`` from every shelf
+(a slot that is closer already moves the whole way). The followers' law,
+the leader's formation feedback and the arrival test use the same rule.
+
 Every error raises :class:`agv_common.errors.ParameterError`.
 """
 
@@ -75,6 +86,9 @@ CORNER_CUT = 0.36
 #: bends at a radius of about 0.6 m, where two column places 1 m apart
 #: along the curve are still 0.88 m apart.
 MIN_ROUND_M = 0.5
+
+#: :meth:`PathFrame.shifted` tries this many fractions of the offset (0 to 1).
+SHIFT_SAMPLES = 11
 
 #: A follower not yet on the path moves to where it joins it over this much of
 #: the leader's travel before its turn (one after the other, not all at once).
@@ -181,6 +195,7 @@ class PathFrame:
         self.length_m = end  # the rounded curve's, to the goal (polyline_length_m: the path's)
         d = np.gradient(self.xy, axis=0)
         self.theta = np.unwrap(np.arctan2(d[:, 1], d[:, 0]))
+        self._clearance_fn = clearance
         self.clearance = (np.full(s.size, np.inf) if clearance is None
                           else np.asarray(clearance(self.xy), dtype=float).reshape(s.size))
         self.curvature = np.gradient(self.theta, self.ds)  # signed, 1/m (left turns > 0)
@@ -351,6 +366,42 @@ class PathFrame:
             lead_in = np.minimum(-x[waiting], JOIN_M)
             f = np.clip((s_leader + x[waiting] + lead_in) / lead_in, 0.0, 1.0)[:, None]
             out[waiting] = self._start_slots[waiting] + f * (join - self._start_slots[waiting])
+        return out
+
+    def shifted(self, slots: ArrayLike, shift: ArrayLike) -> np.ndarray:
+        """Slots moved by an offset, each only as far as keeps clear of the shelves.
+
+        Parameters
+        ----------
+        slots : array_like, shape (N, 2)
+            Slot positions on the path (:meth:`desired`).
+        shift : array_like, shape (N, 2) or (2,)
+            The offset of each (the leader's, or the mean of a follower's
+            neighbours' slot errors).
+
+        Returns
+        -------
+        numpy.ndarray, shape (N, 2)
+            ``slots + f * shift`` with the largest ``f`` of ``SHIFT_SAMPLES``
+            fractions in [0, 1] whose whole way from the slot keeps
+            ``radius + margin / 2`` from every shelf; ``f = 1`` without a map
+            or for a slot that is closer than that already (module docstring).
+        """
+        base = np.asarray(slots, dtype=float).reshape(-1, 2)
+        d = np.broadcast_to(np.asarray(shift, dtype=float), base.shape)
+        out = base + d
+        if self._clearance_fn is None:
+            return out
+        need = self.shape.settings.sight_clearance_m
+        ends = np.asarray(self._clearance_fn(np.vstack([out, base])), dtype=float).reshape(2, -1)
+        rows = np.flatnonzero((ends[0] < need) & (ends[1] >= need))
+        if rows.size == 0:
+            return out
+        f = np.linspace(0.0, 1.0, SHIFT_SAMPLES)
+        pts = base[rows, None, :] + f[None, :, None] * d[rows, None, :]  # (R, F, 2)
+        ok = np.asarray(self._clearance_fn(pts.reshape(-1, 2)), dtype=float).reshape(rows.size, f.size) >= need
+        last = np.argmin(ok, axis=1) - 1  # the last fraction before the first one too close (f = 0 is clear)
+        out[rows] = base[rows] + f[last][:, None] * d[rows]
         return out
 
     def _on_curve(self, sk_y: np.ndarray) -> np.ndarray:

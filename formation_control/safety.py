@@ -53,8 +53,13 @@ With two unknowns the optimum is exact by enumeration
 the vertex of each pair of rows; the feasible one nearest the nominal);
 the tests check it against quadprog. When no command satisfies every row
 (something already inside the margin, or closing faster than the AGV can
-brake) the rows are relaxed in order: the acceleration change first, then
-the command is the strongest brake.
+brake) the rows are relaxed in order: the acceleration change first, then,
+when the AGV is inside the margin already (``h < 0`` for some point), the
+margin becomes the present worst gap (``D + min h``): the AGV may move, along
+a wall or past a neighbour, but never closer to anything than it is, instead
+of braking for good where it cannot move out (two AGVs pressed side by side
+in a narrow aisle); only if that fails too the command is the strongest
+brake.
 
 Points are the scan's returns within ``range_m``, the nearest of each of
 ``sectors`` equal angular sectors round the AGV (a wall seen by 40 beams
@@ -88,7 +93,7 @@ from numpy.typing import ArrayLike
 from agv_common.errors import ParameterError, check_nonnegative
 from agv_common.limits import AgvLimits
 
-__all__ = ["Scan", "SafetyError", "SafetyFilter", "SafetyReport", "SafetySettings", "barrier_rate",
+__all__ = ["Scan", "SafetyError", "SafetyFilter", "SafetyReport", "SafetySettings", "barrier_gap", "barrier_rate",
            "barrier_rows", "scan_points", "select_points", "solve_qp_2d"]
 
 
@@ -203,7 +208,9 @@ class SafetyReport:
         Smallest distance from the disc to an obstacle point (inf: none).
     relaxed : str
         ``""``: every row held; ``"acceleration"``: the one-step acceleration
-        box was dropped; ``"brake"``: no command satisfied the rows.
+        box was dropped; ``"inside"``: inside the margin, the margin was the
+        present worst gap (see the module docstring); ``"brake"``: no
+        command satisfied the rows.
     stalled : bool
         A stall is reported (see the module docstring).
     stall_started : bool
@@ -313,10 +320,21 @@ def barrier_rate(h: ArrayLike, settings: SafetySettings) -> np.ndarray:
     return np.where(h > 0.0, np.minimum(settings.gamma_per_s * h, brake), settings.gamma_per_s * h)
 
 
+def barrier_gap(pose: ArrayLike, points: ArrayLike, settings: SafetySettings) -> np.ndarray:
+    """``h = |p - o| - keep_out_m`` of every obstacle point (module docstring;
+    negative: inside the margin)."""
+    x, y, yaw = (float(a) for a in np.asarray(pose, dtype=float)[:3])
+    p = np.array([x, y]) + settings.lookahead_m * np.array([math.cos(yaw), math.sin(yaw)])
+    d = p - np.asarray(points, dtype=float).reshape(-1, 2)
+    return np.hypot(d[:, 0], d[:, 1]) - settings.keep_out_m
+
+
 def barrier_rows(pose: ArrayLike, points: ArrayLike, point_vel: ArrayLike | None,
-                 settings: SafetySettings) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                 settings: SafetySettings, keep_out_m: float | None = None
+                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The barrier rows ``A [v, omega] >= b`` for obstacle points (see the
-    module docstring).
+    module docstring); ``keep_out_m`` replaces ``settings.keep_out_m`` (the
+    filter's fallback when the AGV is inside the margin already).
 
     Returns
     -------
@@ -334,7 +352,7 @@ def barrier_rows(pose: ArrayLike, points: ArrayLike, point_vel: ArrayLike | None
     d = p - pts
     dist = np.hypot(d[:, 0], d[:, 1])
     g = d / np.maximum(dist, 1e-9)[:, None]
-    h = dist - settings.keep_out_m
+    h = dist - (settings.keep_out_m if keep_out_m is None else keep_out_m)
     a = np.column_stack([g @ e, l * (g @ n)])
     b = -barrier_rate(h, settings)
     if point_vel is not None:
@@ -489,6 +507,15 @@ class SafetyFilter:
         u_nom = np.clip(self._give_way(u0, t), vbox_lo, vbox_hi)
         a, b, gap = barrier_rows(pose, pts, pvel, s)
         u, relaxed = self._solve(u_nom, weight, a, b, lo, hi, vbox_lo, vbox_hi)
+        if relaxed == "brake":
+            # inside the margin already: the margin becomes the present worst gap, so
+            # the AGV may move (along a wall, past a neighbour) but never closer
+            inside = float(np.min(barrier_gap(pose, pts, s)))
+            if inside < 0.0:
+                a2, b2, _ = barrier_rows(pose, pts, pvel, s, keep_out_m=s.keep_out_m + inside)
+                u2, r2 = self._solve(u_nom, weight, a2, b2, lo, hi, vbox_lo, vbox_hi)
+                if r2 != "brake":
+                    u, relaxed = u2, "inside"
         on = np.abs(a @ u - b) <= 1e-6 if a.size else np.zeros(0, dtype=bool)
         slowdown = 0.0 if abs(u0[0]) < 1e-9 else float(np.clip(1.0 - abs(u[0]) / abs(u0[0]), 0.0, 1.0))
         stalled = self._watch(u0, u, c, t)

@@ -205,3 +205,33 @@ def test_slots_are_placed_round_where_the_leader_is():
     np.testing.assert_allclose(off[0], [10.0, 0.2], atol=1e-9)
     np.testing.assert_allclose(off - on, np.tile([0.0, 0.2], (3, 1)), atol=1e-9)
     np.testing.assert_allclose(on, [[10.0, 0.0], [9.0, 1.0], [9.0, -1.0]], atol=1e-9)
+
+
+def _aisle_clearance(half_width: float):
+    """Clearance in an endless aisle along x, walls at y = +-half_width."""
+    return lambda p: half_width - np.abs(np.asarray(p, dtype=float).reshape(-1, 2)[:, 1])
+
+
+def test_a_leader_near_a_wall_moves_the_slots_behind_it_only_as_far_as_they_keep_clear():
+    """In a 2 m aisle a leader 0.7 m off the centre line (stopped at a goal
+    near the wall) would move the column behind it into the wall; each slot
+    moves only as far along that offset as keeps ``r + margin / 2`` clear
+    (on the tried fractions of 0.1), and a small offset moves it all the way."""
+    from formation_control.arrival import desired_positions
+
+    sh = FormationShape(np.array([[0.0, 0.0], [-1.0, 0.0], [-2.0, 0.0]]), 0)
+    fr = PathFrame(np.array([[0.0, 0.0], [20.0, 0.0]]), sh, _aisle_clearance(1.0))
+    need = sh.settings.sight_clearance_m
+    d = desired_positions(fr, sh, [10.0, 0.7, 0.0])
+    np.testing.assert_allclose(d[0], [10.0, 0.7])
+    lat = d[1:, 1]
+    assert np.all(1.0 - lat >= need - 1e-9), lat
+    assert np.all(1.0 - lat < need + 0.07 + 1e-9), lat  # the last fraction that keeps clear, not less
+    np.testing.assert_allclose(d[1:, 0], [9.0, 8.0])  # the shift was lateral: x stays
+    small = desired_positions(fr, sh, [10.0, 0.2, 0.0])
+    np.testing.assert_allclose(small[1:], [[9.0, 0.2], [8.0, 0.2]], atol=1e-9)
+    # without a map the whole offset applies
+    free = PathFrame(np.array([[0.0, 0.0], [20.0, 0.0]]), sh)
+    np.testing.assert_allclose(free.shifted(np.array([[9.0, 0.0]]), [0.0, 0.7]), [[9.0, 0.7]])
+    # a slot already too close moves the whole way (no worse than the law alone)
+    np.testing.assert_allclose(fr.shifted(np.array([[9.0, 0.8]]), [0.0, -0.3]), [[9.0, 0.5]])

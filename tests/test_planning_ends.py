@@ -218,3 +218,20 @@ def test_min_inflation_radius_is_validated():
     with pytest.raises(ParamError) as exc:
         PLANNER.configure({"inflation_radius": 1.0, "min_inflation_radius": 1.5})
     assert exc.value.param == "min_inflation_radius"
+
+
+def test_a_goal_near_a_wall_is_reached_from_its_cell_centre_not_along_the_wall():
+    """With the shortcuts' clearance test (``visible``), the last cell centre
+    is kept when the straight leg to an exact goal near a wall would run
+    along the wall; without it the goal replaces the last point."""
+    grid = GridMap.from_rows(["......"])  # one row of cells: y in [0, 1]
+    pts = np.array([[0.5, 0.5], [5.5, 0.5]])
+    goal = (5.4, 0.9)  # 0.1 from the map's upper edge
+
+    def visible(a, b):  # the straight way keeps 0.3 from y = 0 and y = 1
+        ys = np.linspace(a[1], b[1], 50)
+        return bool(np.all(np.minimum(ys, 1.0 - ys) >= 0.3))
+
+    np.testing.assert_array_equal(attach_exact_ends(grid, pts, (0.5, 0.5), goal), [[0.5, 0.5], [5.4, 0.9]])
+    np.testing.assert_array_equal(attach_exact_ends(grid, pts, (0.5, 0.5), goal, visible),
+                                  [[0.5, 0.5], [5.5, 0.5], [5.4, 0.9]])

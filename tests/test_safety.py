@@ -15,6 +15,7 @@ from formation_control.safety import (
     SafetyError,
     SafetyFilter,
     SafetySettings,
+    barrier_gap,
     barrier_rows,
     scan_points,
     select_points,
@@ -268,3 +269,30 @@ def test_two_agvs_head_on_pass_each_other():
     assert x_pass > 4.0 and closest > 0.6  # agv 0 got past the other's start, the discs never touched
     x_stuck, _ = run(0.0)
     assert x_stuck < 2.5  # without the give-way: in the same 30 s they barely creep round each other
+
+
+def test_pressed_between_a_wall_and_a_neighbour_it_still_drives_along_them():
+    """An AGV inside the margin of a wall on its left and of a neighbour on
+    its right (a knot in a 2 m aisle) cannot move away from both: the rows
+    that ask it to are relaxed to "not closer", so it drives on along them
+    instead of braking for good, and closes on neither."""
+    s = SafetySettings()
+    f = SafetyFilter(s, LIM, DT)
+    me = np.array([0.0, 0.0, 0.0])
+    wall = np.array([[x, 0.37] for x in np.linspace(-0.6, 0.6, 7)])  # 0.07 from the disc: inside the 0.1 margin
+    nb = np.array([0.0, -0.66, 0.0, 0.0, 0.0])  # a standing neighbour 0.06 from the disc
+    pts = np.vstack([wall, _disc_surface(me[:2], nb[:2], 0.3)])
+    worst = float(barrier_gap(me, pts, s).min())
+    assert worst < 0.0
+    pose, vel = me.copy(), np.array([0.5, 0.0])
+    for k in range(40):
+        rep = f.filter([0.5, 0.0], pose, vel, k * DT, wall, nb[None, :])
+        assert rep.relaxed == "inside" if k == 0 else rep.relaxed != "brake"
+        vel = rep.cmd
+        pose = pose + DT * np.array([vel[0] * math.cos(pose[2]), vel[0] * math.sin(pose[2]), vel[1]])
+        now = np.vstack([wall, _disc_surface(pose[:2], nb[:2], 0.3)])
+        assert float(barrier_gap(pose, now, s).min()) >= worst - 2e-3  # never closer than it was
+    assert pose[0] > 0.3  # it drove on along the wall, past the neighbour
+    # a point straight ahead inside the margin still stops it
+    ahead = f.filter([0.5, 0.0], me, [0.0, 0.0], 0.0, np.array([[0.35, 0.0]]))
+    assert ahead.cmd[0] <= 1e-9

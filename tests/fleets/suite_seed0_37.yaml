@@ -1,4 +1,4 @@
-# scenario 37 of seed 0: not reached (leader arrived at t=148.5 s, followers not in their slots within the settle time): leader 0.25 m from goal, worst slot error 0.22 m (agv4) at t=179.8 s
+# random suite, seed 0, #37 (6 AGVs, movingai-warehouse, tree): a goal 0.12 m from a shelf was reached by a 25 m leg along the shelf, the leader's offset pushed the column behind it into the shelf and the followers stayed 0.22 m from their slots; arrives since the goal end keeps the clearance and slots move only as far as they keep clear
 map: movingai-warehouse
 planner: {planner: apf-aco, seed: 0, ants: 30, iterations: 50, smooth: true}
 control: {rate_hz: 20.0, epsilon: 0.1, desired_speed: 0.8, k: 0.2, lookahead: 1.0,

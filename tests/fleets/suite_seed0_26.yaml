@@ -1,4 +1,4 @@
-# scenario 26 of seed 0: not reached (sim-time limit): leader 17.78 m from goal, worst slot error 17.63 m (agv2) at t=600.0 s
+# random suite, seed 0, #26 (5 in a line, movingai-room, star): the formation stalled for good 17 m from the goal until the 600 s limit (not looked at in a plot); arrives since the safety layer's 'inside' fallback (a run with only that change added reached)
 map: movingai-room
 planner: {planner: apf-aco, seed: 0, ants: 30, iterations: 50, smooth: true}
 control: {rate_hz: 20.0, epsilon: 0.1, desired_speed: 0.8, k: 0.2, lookahead: 1.0,

@@ -86,14 +86,11 @@ def desired_positions(frame, shape, leader_pose: ArrayLike, mode: str = "path") 
     sigma = frame.sigma(s_l)
     rigid = frame.rigid_now(s_l, float(lp[2]))
     if mode == "path" and not rigid:
-        d = frame.desired(s_l, sigma)
         # the slots round where the leader is: its offset from its own slot on
         # the path (a corner's rounding, its tracking error) moves them all, as
         # the consensus law moves the followers (Eq. 27: e_i -> e_leader), each
         # as far as keeps clear of the shelves (PathFrame.shifted)
-        out = frame.shifted(d, lp[:2] - d[shape.leader_index])
-        out[shape.leader_index] = lp[:2]
-        return out
+        return frame.desired_round(s_l, lp, shape.leader_index, sigma)
     if rigid:
         sigma = frame.rotate_sigma
     c, s = np.cos(lp[2]), np.sin(lp[2])

@@ -465,10 +465,7 @@ class FormationController:
         """Every agent's desired position for the leader's pose (leader's view)."""
         rigid = self.frame.rigid_now(s_l, float(leader_pose[2]))
         if self.settings.frame == "path" and not rigid:
-            d = self.frame.desired(s_l, self.sigma)
-            out = self.frame.shifted(d, leader_pose[:2] - d[self.leader_i])  # as arrival.desired_positions
-            out[self.leader_i] = leader_pose[:2]
-            return out
+            return self.frame.desired_round(s_l, leader_pose, self.leader_i, self.sigma)  # as arrival.desired_positions
         slots = self.shape.slots_at(self.frame.rotate_sigma if rigid else self.sigma)
         return leader_pose[:2] + slots @ consensus.rotation(leader_pose[2]).T
 

@@ -368,6 +368,17 @@ class PathFrame:
             out[waiting] = self._start_slots[waiting] + f * (join - self._start_slots[waiting])
         return out
 
+    def desired_round(self, s_leader: float, leader_xy: ArrayLike, leader_index: int,
+                      sigma: float | None = None) -> np.ndarray:
+        """:meth:`desired` moved round where the leader is: every slot by the
+        leader's offset from its own slot (:meth:`shifted`), the leader's row
+        its position (the arrival test's and the leader's view, Eq. 27)."""
+        d = self.desired(s_leader, sigma)
+        lp = np.asarray(leader_xy, dtype=float)[:2]
+        out = self.shifted(d, lp - d[leader_index])
+        out[leader_index] = lp
+        return out
+
     def shifted(self, slots: ArrayLike, shift: ArrayLike) -> np.ndarray:
         """Slots moved by an offset, each only as far as keeps clear of the shelves.
 

@@ -320,13 +320,21 @@ def barrier_rate(h: ArrayLike, settings: SafetySettings) -> np.ndarray:
     return np.where(h > 0.0, np.minimum(settings.gamma_per_s * h, brake), settings.gamma_per_s * h)
 
 
+def _ahead(pose: ArrayLike, points: ArrayLike, settings: SafetySettings
+           ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """``e``, ``p - o`` (K, 2) and ``|p - o|`` (K,) for the controlled point
+    ``p = c + l e(yaw)``, and the points (K, 2)."""
+    x, y, yaw = (float(a) for a in np.asarray(pose, dtype=float)[:3])
+    e = np.array([math.cos(yaw), math.sin(yaw)])
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    d = np.array([x, y]) + settings.lookahead_m * e - pts
+    return e, d, np.hypot(d[:, 0], d[:, 1]), pts
+
+
 def barrier_gap(pose: ArrayLike, points: ArrayLike, settings: SafetySettings) -> np.ndarray:
     """``h = |p - o| - keep_out_m`` of every obstacle point (module docstring;
     negative: inside the margin)."""
-    x, y, yaw = (float(a) for a in np.asarray(pose, dtype=float)[:3])
-    p = np.array([x, y]) + settings.lookahead_m * np.array([math.cos(yaw), math.sin(yaw)])
-    d = p - np.asarray(points, dtype=float).reshape(-1, 2)
-    return np.hypot(d[:, 0], d[:, 1]) - settings.keep_out_m
+    return _ahead(pose, points, settings)[2] - settings.keep_out_m
 
 
 def barrier_rows(pose: ArrayLike, points: ArrayLike, point_vel: ArrayLike | None,
@@ -343,21 +351,17 @@ def barrier_rows(pose: ArrayLike, points: ArrayLike, point_vel: ArrayLike | None
     gap : ndarray (K,)
         Distance from the disc (centre minus radius) to each point.
     """
-    x, y, yaw = (float(a) for a in np.asarray(pose, dtype=float)[:3])
-    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    e, d, dist, pts = _ahead(pose, points, settings)
     l = settings.lookahead_m
-    e = np.array([math.cos(yaw), math.sin(yaw)])
     n = np.array([-e[1], e[0]])
-    p = np.array([x, y]) + l * e
-    d = p - pts
-    dist = np.hypot(d[:, 0], d[:, 1])
     g = d / np.maximum(dist, 1e-9)[:, None]
     h = dist - (settings.keep_out_m if keep_out_m is None else keep_out_m)
     a = np.column_stack([g @ e, l * (g @ n)])
     b = -barrier_rate(h, settings)
     if point_vel is not None:
         b = b + np.sum(g * np.asarray(point_vel, dtype=float).reshape(-1, 2), axis=1)
-    gap = np.hypot(pts[:, 0] - x, pts[:, 1] - y) - settings.radius_m
+    c = np.asarray(pose, dtype=float)[:2]
+    gap = np.hypot(pts[:, 0] - c[0], pts[:, 1] - c[1]) - settings.radius_m
     return a, b, gap
 
 

@@ -193,8 +193,29 @@ def planning_grid(grid: GridMap, radius_m: float, obstacles: ArrayLike | None = 
     free = np.flatnonzero(~blocked.ravel())
     if free.size:
         centres = grid.cells_to_world(free)
-        c = clearance(grid, centres)
+        c = _centre_clearance(grid, free, centres, r)
         if obs.size:
             c = np.minimum(c, cKDTree(obs).query(centres)[0])
         blocked.ravel()[free[c < r - 1e-9]] = True
     return GridMap(blocked, grid.resolution, grid.origin)
+
+
+def _centre_clearance(grid: GridMap, free: np.ndarray, centres: np.ndarray, r: float) -> np.ndarray:
+    """:func:`clearance` at the centres of the free cells ``free`` (flat), as
+    far as the test ``>= r`` needs it: exact wherever it decides the test.
+
+    The Euclidean distance transform gives each centre's distance ``d`` to
+    the nearest occupied cell's *centre*; the nearest occupied *square* lies
+    between ``d - half sqrt 2`` and ``d - half`` away (``half`` the half
+    cell). Only the centres whose bounds straddle ``r`` go through the exact
+    KD-tree query, a thin band along the obstacles: on a 1000 x 1000 map
+    this is seconds faster than querying every cell."""
+    half = 0.5 * grid.resolution
+    d = grid.obstacle_distance.ravel()[free]
+    x0, x1, y0, y1 = grid.extent
+    edge = np.minimum.reduce([centres[:, 0] - x0, x1 - centres[:, 0], centres[:, 1] - y0, y1 - centres[:, 1]])
+    c = np.minimum(d - half, edge)  # an upper bound, exact where it is below r ...
+    unsure = (d - half * np.sqrt(2.0) < r + 1e-9) & (c >= r - 1e-9)  # ... or where the lower bound clears r
+    if unsure.any():
+        c[unsure] = clearance(grid, centres[unsure])
+    return c

@@ -163,3 +163,22 @@ def test_planning_grid_keeps_clear_of_obstacle_points():
     np.testing.assert_array_equal(planning_grid(g, 0.4, [[-3.0, 1.0]]).occupied, planning_grid(g, 0.4).occupied)
     with pytest.raises(MapError):
         planning_grid(g, 0.4, [[np.nan, 1.0]])
+
+
+def test_planning_grid_equals_the_exact_clearance_test_at_every_free_centre():
+    """The distance-transform bounds only skip the exact query where they
+    decide the test: the grid is the one the exact clearance at every free
+    centre gives, on random maps, resolutions, origins and radii (the radii
+    on and beside the bounds' edges)."""
+    rng = np.random.default_rng(3)
+    for _ in range(30):
+        h, w = (int(v) for v in rng.integers(3, 40, 2))
+        occ = rng.random((h, w)) < rng.uniform(0.0, 0.4)
+        res = float(rng.choice([0.05, 0.5, 1.0, 2.0]))
+        g = GridMap(occ, resolution=res, origin=(float(rng.uniform(-3, 3)), 1.0))
+        free = np.flatnonzero(~occ.ravel())
+        for r in np.array([0.3, 0.5, 0.5 * np.sqrt(2.0), 1.0, 1.3, 2.5]) * res:
+            expect = occ.copy()
+            if free.size:
+                expect.ravel()[free[clearance(g, g.cells_to_world(free)) < r - 1e-9]] = True
+            np.testing.assert_array_equal(planning_grid(g, r).occupied, expect)

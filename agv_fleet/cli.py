@@ -93,6 +93,9 @@ def _plan_parser(sub) -> None:
     p.add_argument("--smooth", action="store_true", help="shorten the path by line-of-sight shortcuts")
     p.add_argument("--inflate", type=float, default=0.0, metavar="R",
                    help="inflate obstacles by R metres before planning (default 0)")
+    p.add_argument("--max-planning-time", type=float, default=None, metavar="S",
+                   help="time budget in seconds: ACO stops at it with its best path so far, no path by then "
+                        "is TIMEOUT (207) (default: no limit)")
     p.add_argument("--json", action="store_true", help="print one JSON object on stdout")
 
 
@@ -127,7 +130,11 @@ def _run_plan(args) -> int:
     elif args.ants is not None or args.iterations is not None:
         print(f"agv-fleet plan: --ants/--iterations do not apply to planner {args.planner!r}", file=sys.stderr)
         return 2
-    res = plan(grid, args.start, args.goal, args.planner, params=params, seed=args.seed, smooth=args.smooth)
+    if args.max_planning_time is not None and not args.max_planning_time > 0:
+        print(f"agv-fleet plan: --max-planning-time must be > 0 s, got {args.max_planning_time:g}", file=sys.stderr)
+        return 2
+    res = plan(grid, args.start, args.goal, args.planner, params=params, seed=args.seed, smooth=args.smooth,
+               time_limit_s=args.max_planning_time)
     optimum = None
     if res.ok:
         ref = plan(grid, args.start, args.goal, "astar")
@@ -142,7 +149,11 @@ def _run_plan(args) -> int:
         line = f"  8-connected length {res.grid_length_m:.4f} m, exact optimum {optimum:.4f} m"
         print(line + f" (ratio {res.grid_length_m / optimum:.4f})" if optimum else line)
         if res.iterations:
-            print(f"  best found at iteration {res.best_iteration} of {res.iterations}")
+            stop = " (stopped at the time limit)" if res.timed_out else ""
+            print(f"  best found at iteration {res.best_iteration} of {res.iterations}{stop}")
+        if res.coarse_factor > 1:
+            print(f"  route searched on blocks of {res.coarse_factor} x {res.coarse_factor} cells, drawn at full "
+                  "resolution in their corridor (msgs_doc/algorithms.md)")
     else:
         print(f"{res.planner}: no path: {res.error} ({res.error_code}): {res.message}", file=sys.stderr)
     return 0 if res.ok else 1

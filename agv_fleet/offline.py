@@ -177,7 +177,8 @@ def plan_for_fleet(fleet: Fleet, start_xy=None, obstacles=None) -> PlanResult:
     radii = fallback_radii(cfg.inflation_radius, cfg.min_inflation_radius)
     start = lead.start[:2] if start_xy is None else start_xy
     return plan_with_fallback(raw, start, lead.goal[:2], radii, cfg.planner, params=cfg.aco,
-                              seed=cfg.seed, smooth=cfg.smooth, obstacles=obstacles).result
+                              seed=cfg.seed, smooth=cfg.smooth, obstacles=obstacles,
+                              time_limit_s=cfg.max_planning_time or None).result
 
 
 class _Formation:

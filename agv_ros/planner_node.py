@@ -37,6 +37,11 @@ blocked`` and how many points.
 Planning runs in a worker thread (an ACO run may take seconds), so the node
 keeps taking odometry, goals and parameter requests meanwhile; a goal that
 arrives while a plan runs replaces any goal still waiting (latest wins).
+Every plan has the budget ``max_planning_time``: an ACO planner stops at it
+with its best path so far (diagnostics ``timed_out: True``); no path by
+then gives TIMEOUT (207). Maps at real resolution (10^6 cells) are planned
+coarse-to-fine by the ACO planners (:mod:`formation_planner.multilevel`;
+diagnostics ``coarse_factor``).
 """
 
 from __future__ import annotations
@@ -227,7 +232,8 @@ class PlannerNode(Node):
     def _plan_once(self, start, goal, origin: str, cfg: PlannerConfig, obstacles: np.ndarray | None = None) -> None:
         fb: FallbackPlan = plan_with_fallback(self._raw_grid, start[:2], goal[:2], self._radii, cfg.planner,
                                               inflate=self._inflate, params=cfg.aco, seed=cfg.seed,
-                                              smooth=cfg.smooth, obstacles=obstacles)
+                                              smooth=cfg.smooth, obstacles=obstacles,
+                                              time_limit_s=cfg.max_planning_time or None)
         res: PlanResult = fb.result
         if self._closing:
             return
@@ -244,7 +250,8 @@ class PlannerNode(Node):
                             start_yaw=start[2] if len(start) > 2 else None)
         self._path_pub.publish(msg)
         self.plans_published += 1
-        values = {"planner": res.planner, "length_m": f"{res.length_m:.6f}",
+        values = {"planner": res.planner, "length_m": f"{res.length_m:.6f}", "timed_out": res.timed_out,
+                  "coarse_factor": res.coarse_factor,
                   "grid_length_m": f"{res.grid_length_m:.6f}", "poses": len(res.path),
                   "time_s": f"{res.time_s:.6f}", "iterations": res.iterations,
                   "best_iteration": res.best_iteration, "seed": cfg.seed,

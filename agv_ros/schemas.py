@@ -137,6 +137,7 @@ class PlannerConfig:
     aco: AcoParams | None
     goal: tuple[float, ...] | None
     min_inflation_radius: float = 0.0
+    max_planning_time: float = 0.0
 
 
 def _planner_config(v: dict[str, Any]) -> PlannerConfig:
@@ -153,7 +154,8 @@ def _planner_config(v: dict[str, Any]) -> PlannerConfig:
     return PlannerConfig(map_yaml=v["map_yaml"], leader=v["leader"], planner=v["planner"], seed=v["seed"],
                          smooth=v["smooth"], inflation_radius=v["inflation_radius"],
                          allow_unknown=v["allow_unknown"], aco=aco if v["planner"] in ACO_PLANNERS else None,
-                         goal=goal, min_inflation_radius=v["min_inflation_radius"])
+                         goal=goal, min_inflation_radius=v["min_inflation_radius"],
+                         max_planning_time=v["max_planning_time"])
 
 
 _A = AcoParams
@@ -185,6 +187,10 @@ PLANNER = Schema("planner", [
           "(START_OCCUPIED, GOAL_OCCUPIED, NO_VALID_PATH) is retried at smaller inflations down to this "
           "(0: no fallback; at most inflation_radius)", "m", min=0.0, max=1000.0, fleet="planner"),
     Param("allow_unknown", "bool", False, "plan through unknown (-1) cells", fleet="planner"),
+    Param("max_planning_time", "double", 20.0, "time budget of one plan, all inflations tried included (Nav2 "
+          "Smac's name): an ACO planner stops at it with its best path so far; no path by then, or an answer "
+          "after it, gives TIMEOUT (207); 0: no limit", "s", min=0.0, max=1e6, settable=True,
+          fleet="planner"),
     Param("goal", "double[]", None, "goal [x, y] or [x, y, yaw] in the map frame; empty: wait for goal_pose",
           "m, m, rad", settable=True),
 ], _planner_config)

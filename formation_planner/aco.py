@@ -91,10 +91,23 @@ the ``improve_top`` shortest are shortened, so ``L_worst`` is a raw ant
 length whenever more than ``improve_top`` ants arrived). ``Q`` appears only
 in Eq. 15, the classical deposit: the improved variants deposit
 ``epsilon * L_worst / L_best`` (Eq. 17) and do not use ``q``.
+
+Large grids (our addition, every variant; parameters ``coarse_above`` and
+``coarse_cells``). On a grid with more than ``coarse_above`` free cells
+(a warehouse at 0.05 m per cell has ~10^6) the colony runs, as described
+above, on the grid coarsened to at most ``coarse_cells`` free cells, and the
+fine path is the shortest one inside the corridor of the colony's coarse
+path (:mod:`formation_planner.multilevel`). Smaller grids, the paper's maps
+among them, are planned at their own resolution as before.
+
+Time limit. :func:`run` takes an optional ``deadline``: the colony stops at
+the first iteration (or walk step) that ends after it and returns the best
+path found so far, or raises TIMEOUT (207) when no ant has reached the goal.
 """
 
 from __future__ import annotations
 
+import time
 from dataclasses import dataclass, field, replace
 from types import MappingProxyType
 
@@ -105,8 +118,9 @@ from agv_common.errors import ErrorCode, ParameterError, PlanningError
 from agv_common.grid import MOVE_COST, MOVES, GridMap
 from formation_planner.apf import ApfParams, apf_plan, force_field
 from formation_planner.cellplan import CellPlan
-from formation_planner.exact import distance_field
+from formation_planner.exact import distance_field, octile
 from formation_planner.geometry import shorten_path
+from formation_planner.multilevel import coarse_factor, plan_coarse_to_fine
 
 __all__ = [
     "AcoParams",
@@ -218,6 +232,14 @@ class AcoParams:
     stop_after : int
         Optional convergence stop: end after this many iterations without a
         better path; 0 (default) runs all ``n_iterations``.
+    coarse_above : int
+        Coarse-to-fine (module doc): grids with more free cells than this
+        are planned on a coarsened copy (default 16384, a free 128 x 128
+        grid; 0: never).
+    coarse_cells : int
+        The most free cells of that coarsened copy (default 4096): its block
+        side is the smallest integer that brings the free cells to at most
+        this many.
     apf : ApfParams
         Field parameters for ``eta_F`` and the seeding path.
     """
@@ -250,6 +272,8 @@ class AcoParams:
     improve_top: int = 3
     max_steps: int = 0
     stop_after: int = 0
+    coarse_above: int = 16384
+    coarse_cells: int = 4096
     apf: ApfParams = field(default_factory=ApfParams)
 
     def __post_init__(self) -> None:
@@ -280,7 +304,9 @@ class AcoParams:
             raise bad("tau_min", "must not exceed tau_max")
         if float(self.seed_boost) < 1.0:
             raise bad("seed_boost", "must be >= 1")
-        for name in ("seed_radius", "stagnation_T", "max_steps", "stop_after", "improve_top"):
+        if int(self.coarse_cells) < 1:
+            raise bad("coarse_cells", "must be an integer >= 1")
+        for name in ("seed_radius", "stagnation_T", "max_steps", "stop_after", "improve_top", "coarse_above"):
             if int(getattr(self, name)) < 0:
                 raise bad(name, "must be an integer >= 0")
         if not isinstance(self.apf, ApfParams):
@@ -379,13 +405,6 @@ def switches(name: str, params: AcoParams) -> AcoSwitches:
 
 
 # ------------------------------------------------------------- heuristics
-def _octile(grid: GridMap, goal: int) -> np.ndarray:
-    ix, iy = grid.unravel(np.arange(grid.n_cells))
-    gx, gy = grid.unravel(goal)
-    dx, dy = np.abs(ix - gx), np.abs(iy - gy)
-    return np.maximum(dx, dy) + (np.sqrt(2.0) - 1.0) * np.minimum(dx, dy)
-
-
 def heuristic_table(name: str, grid: GridMap, goal: int, params: AcoParams) -> np.ndarray:
     """The heuristic factor ``eta^beta`` (times ``eta_F^gamma`` when the
     switch ``apf_heuristic`` is on) of every directed edge, shape
@@ -422,7 +441,7 @@ def heuristic_table(name: str, grid: GridMap, goal: int, params: AcoParams) -> n
         if name == "geodesic-aco":
             hj = np.asarray(distance_field(grid, goal), dtype=float)
         else:
-            hj = _octile(grid, goal)
+            hj = octile(grid, goal)
         with np.errstate(divide="ignore"):
             eta = 1.0 / (d + hj[tgt])  # switch goal_heuristic: our eta_ij (module doc)
         eta = np.where(np.isfinite(eta), eta, 0.0)
@@ -638,16 +657,23 @@ def _backtrack(walk: _Walk, bt: np.ndarray) -> None:
     walk.cur[alive] = walk.stack[alive, sp[alive]]
 
 
-def _walk(col: _Colony, rng: np.random.Generator) -> _Walk:
+#: Walk steps between two looks at the clock.
+_CLOCK_STEPS = 256
+
+
+def _walk(col: _Colony, rng: np.random.Generator, deadline: float | None = None) -> _Walk:
     """One iteration's walk: every ant moves until it reaches the goal, its
-    stack empties or the step cap ``col.cap`` is spent."""
+    stack empties or the step cap ``col.cap`` is spent; all stop when the
+    clock (``time.monotonic``) passes ``deadline``."""
     walk = _Walk.at_start(col)
     table = col.grid.neighbour_table
     n_cells = col.grid.n_cells
     weight = (col.tau if col.alpha == 1.0 else col.tau**col.alpha) * col.heur  # numerators of Eqs. 12/19
-    for _ in range(col.cap):
+    for step in range(col.cap):
         idx = col.ants[walk.active]
         if idx.size == 0:
+            break
+        if deadline is not None and step % _CLOCK_STEPS == 0 and time.monotonic() > deadline:
             break
         r = rng.random(col.m)[idx]  # one draw per ant per step
         c = walk.cur[idx]
@@ -742,7 +768,7 @@ def _converged(params: AcoParams, state: _Search) -> bool:
 
 
 def run(name: str, grid: GridMap, start: int, goal: int, *, params: AcoParams | None = None,
-        rng: np.random.Generator | None = None) -> CellPlan:
+        rng: np.random.Generator | None = None, deadline: float | None = None) -> CellPlan:
     """Run one ACO variant from cell ``start`` to cell ``goal``.
 
     Parameters
@@ -756,6 +782,9 @@ def run(name: str, grid: GridMap, start: int, goal: int, *, params: AcoParams | 
         Table 2 defaults when None.
     rng : numpy.random.Generator, optional
         Random source (a fresh ``default_rng(0)`` when None).
+    deadline : float, optional
+        ``time.monotonic()`` value after which the colony stops with the
+        best path so far (module doc, "Time limit").
 
     Returns
     -------
@@ -764,13 +793,15 @@ def run(name: str, grid: GridMap, start: int, goal: int, *, params: AcoParams | 
         the best length in cells after each iteration (``inf`` before the
         first success); the same for the ant-walked paths before shortening
         (``raw_best_iteration``, ``raw_history``) and the ants that arrived
-        in each iteration.
+        in each iteration. On a grid planned coarse-to-fine (module doc,
+        "Large grids") these describe the coarse colony, in coarse cells,
+        and ``coarse_factor`` is the block side it used.
 
     Raises
     ------
     PlanningError
-        NO_VALID_PATH when no ant reached the goal; INVALID_PLANNER for an
-        unknown variant.
+        NO_VALID_PATH when no ant reached the goal; TIMEOUT when none had
+        at the deadline; INVALID_PLANNER for an unknown variant.
     ParameterError
         For a switch that does not apply to the variant (:func:`switches`).
     """
@@ -779,18 +810,39 @@ def run(name: str, grid: GridMap, start: int, goal: int, *, params: AcoParams | 
     params = params or AcoParams()
     rng = rng if rng is not None else np.random.default_rng(0)
     start, goal = int(start), int(goal)
+    switches(name, params)  # refuse a bad switch before any work
+    factor = coarse_factor(int(grid.free_flat.sum()), int(params.coarse_above), int(params.coarse_cells))
+    if factor == 1 or start == goal:
+        return _run_level(name, grid, start, goal, params, rng, deadline)
+    level_params = replace(params, coarse_above=0)
+    cp, level = plan_coarse_to_fine(
+        grid, start, goal, factor,
+        lambda g, s, t: _run_level(name, g, s, t, level_params, rng, deadline))
+    cp.coarse_factor = level.factor
+    return cp
+
+
+def _run_level(name: str, grid: GridMap, start: int, goal: int, params: AcoParams,
+               rng: np.random.Generator, deadline: float | None) -> CellPlan:
+    """:func:`run` on ``grid`` itself (no coarsening)."""
     col = _colony(name, grid, start, goal, params)
     if start == goal:
         return CellPlan(cells=np.array([start], dtype=np.int64), iterations=0,
                         best_iteration=0, history=[])
     state = _Search(rho=float(params.rho))
     it = 0
+    timed_out = False
     for it in range(1, int(params.n_iterations) + 1):
-        walk = _walk(col, rng)
+        walk = _walk(col, rng, deadline)
         _update(col, walk, state, it)
-        if _converged(params, state):
+        timed_out = deadline is not None and time.monotonic() > deadline
+        if timed_out or _converged(params, state):
             break
     if state.best_path is None:
+        if timed_out:
+            raise PlanningError(
+                ErrorCode.TIMEOUT,
+                f"{name}: no ant reached the goal before the time limit ({it} iterations of {col.m} ants)")
         raise PlanningError(
             ErrorCode.NO_VALID_PATH,
             f"{name}: no ant reached the goal in {it} iterations of {col.m} ants "
@@ -798,4 +850,4 @@ def run(name: str, grid: GridMap, start: int, goal: int, *, params: AcoParams | 
     return CellPlan(cells=np.asarray(state.best_path, dtype=np.int64), iterations=it,
                     best_iteration=state.best_iter, history=state.history,
                     raw_best_iteration=state.raw_best_iter, raw_history=state.raw_history,
-                    arrived=state.arrived)
+                    arrived=state.arrived, timed_out=timed_out)

@@ -45,6 +45,12 @@ class CellPlan:
         when no path is shortened.
     arrived : list of int
         ACO only: how many ants reached the goal in each iteration.
+    coarse_factor : int
+        Block side of the coarse grid the route was searched on (1: the
+        grid itself; :mod:`formation_planner.multilevel`).
+    timed_out : bool
+        An anytime planner stopped at its time limit; ``cells`` is the best
+        path it had found by then.
     """
 
     cells: np.ndarray
@@ -54,6 +60,8 @@ class CellPlan:
     raw_best_iteration: int = 0
     raw_history: list[float] = field(default_factory=list)
     arrived: list[int] = field(default_factory=list)
+    coarse_factor: int = 1
+    timed_out: bool = False
 
 
 def validate_cell_path(grid: GridMap, cells: ArrayLike, start: int, goal: int) -> None:

@@ -8,7 +8,7 @@ cells; multiply by ``grid.resolution`` for metres.
 
 from __future__ import annotations
 
-import heapq
+import math
 import weakref
 
 import numpy as np
@@ -18,13 +18,13 @@ from scipy.sparse.csgraph import dijkstra
 from agv_common.errors import ErrorCode, PlanningError
 from agv_common.grid import MOVE_COST, SQRT2, GridMap
 from formation_planner.cellplan import CellPlan
+from formation_planner.multilevel import block_of, coarsen
 
-__all__ = ["astar", "distance_field", "dijkstra_path", "grid_graph"]
+__all__ = ["astar", "dijkstra_path", "distance_field", "grid_graph", "octile", "prepare"]
 
 # Per-grid caches (GridMap is immutable, so they never go stale).
-_ADJ_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_ROWS_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _GRAPH_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
-_COSTS = [float(c) for c in MOVE_COST]
 
 
 def _check_cell(grid: GridMap, cell, which: str) -> int:
@@ -42,15 +42,6 @@ def _check_cell(grid: GridMap, cell, which: str) -> int:
     return c
 
 
-def _table_lists(grid: GridMap) -> list[list[int]]:
-    """The neighbour table as nested lists of plain ints, for a fast Python A*."""
-    rows = _ADJ_CACHE.get(grid)
-    if rows is None:
-        rows = grid.neighbour_table.tolist()
-        _ADJ_CACHE[grid] = rows
-    return rows
-
-
 def _walled_off(grid: GridMap, start: int, goal: int) -> PlanningError:
     w = grid.width
     return PlanningError(
@@ -60,8 +51,35 @@ def _walled_off(grid: GridMap, start: int, goal: int) -> PlanningError:
     )
 
 
+def octile(grid: GridMap, goal: int) -> np.ndarray:
+    """Octile distance in cells from every cell to ``goal``, shape (n_cells,):
+    ``max(dx, dy) + (sqrt(2) - 1) * min(dx, dy)``, the exact length on an
+    empty 8-connected grid and so a consistent A* heuristic on any."""
+    ix, iy = grid.unravel(np.arange(grid.n_cells))
+    gx, gy = grid.unravel(goal)
+    dx, dy = np.abs(ix - gx), np.abs(iy - gy)
+    return np.maximum(dx, dy) + (SQRT2 - 1.0) * np.minimum(dx, dy)
+
+
+#: Largest reduced cost of one move: its cost (<= sqrt 2) plus the most the
+#: octile heuristic changes across it (<= sqrt 2).
+_MAX_REDUCED_STEP = 2.0 * SQRT2
+
+
 def astar(grid: GridMap, start: int, goal: int) -> CellPlan:
-    """Optimal 8-connected A* with the octile heuristic.
+    """Optimal 8-connected A* with the octile heuristic, in compiled code.
+
+    A* with a consistent heuristic ``h`` settles cells in the order in which
+    Dijkstra's algorithm settles them on the *reduced* costs
+    ``w(u, v) + h(v) - h(u) >= 0``, and a cell's reduced distance is its
+    true distance plus ``h(cell) - h(start)`` (the standard equivalence,
+    e.g. Edelkamp & Schroedl, *Heuristic Search*, 2012, sec. 2.2). So this
+    runs scipy's Dijkstra on the reduced costs of :func:`grid_graph` with a
+    distance ``limit``: only cells whose reduced distance is within it (the
+    cells A* would open with ``f`` below the limit plus ``h(start)``) are
+    searched. The first limit comes from the exact distance on a coarse copy
+    of the grid (:func:`_first_limit`); it doubles until the goal is reached,
+    each try costing at most one Dijkstra over the cells it opens.
 
     Parameters
     ----------
@@ -74,9 +92,9 @@ def astar(grid: GridMap, start: int, goal: int) -> CellPlan:
     -------
     CellPlan
         ``cells`` from start to goal inclusive; its length
-        (:meth:`GridMap.path_length_cells`) is the optimum. Ties in ``f``
-        are broken by smaller heuristic, then smaller cell index, so the
-        result is deterministic.
+        (:meth:`GridMap.path_length_cells`) is the optimum. Among several
+        optimal paths the one scipy's predecessors give is returned
+        (deterministic for a given grid and query).
 
     Raises
     ------
@@ -88,51 +106,66 @@ def astar(grid: GridMap, start: int, goal: int) -> CellPlan:
     g = _check_cell(grid, goal, "goal")
     if s == g:
         return CellPlan(cells=np.array([s], dtype=np.int64))
-    table = _table_lists(grid)
-    costs = _COSTS
-    w = grid.width
-    gx, gy = g % w, g // w
-    k_diag = SQRT2 - 2.0  # octile: dx + dy + (sqrt2 - 2) * min(dx, dy)
-
-    def h(c: int) -> float:
-        dx = abs(c % w - gx)
-        dy = abs(c // w - gy)
-        return dx + dy + k_diag * (dx if dx < dy else dy)
-
-    inf = float("inf")
-    n_cells = grid.n_cells
-    best_g = [inf] * n_cells
-    parent = [-1] * n_cells
-    closed = bytearray(n_cells)
-    best_g[s] = 0.0
-    h0 = h(s)
-    heap = [(h0, h0, s)]
-    push, pop = heapq.heappush, heapq.heappop
-    while heap:
-        _, _, c = pop(heap)
-        if closed[c]:
-            continue
-        if c == g:
+    graph = grid_graph(grid)
+    h = octile(grid, g)
+    reduced = graph.data + h[graph.indices] - h[_edge_sources(grid)]
+    np.maximum(reduced, 0.0, out=reduced)  # >= 0 in exact arithmetic (h is consistent)
+    # explicit zeros stay edges in scipy.sparse.csgraph (a move straight at the goal costs 0 here)
+    rgraph = csr_matrix((reduced, graph.indices, graph.indptr), shape=graph.shape)
+    limit = _first_limit(grid, s, g, float(h[s]))
+    while True:
+        dist, pred = dijkstra(rgraph, directed=True, indices=s, return_predecessors=True, limit=limit)
+        if np.isfinite(dist[g]):
             break
-        closed[c] = 1
-        gc = best_g[c]
-        row = table[c]
-        for k in range(8):
-            n = row[k]
-            if n < 0 or closed[n]:
-                continue
-            ng = gc + costs[k]
-            if ng < best_g[n] - 1e-12:
-                best_g[n] = ng
-                parent[n] = c
-                hn = h(n)
-                push(heap, (ng + hn, hn, n))
-    else:
-        raise _walled_off(grid, s, g)
+        reached = dist[np.isfinite(dist)]
+        if reached.max() < limit - _MAX_REDUCED_STEP:  # no move leaves the reached set: all searched
+            raise _walled_off(grid, s, g)
+        limit *= 2.0
     path = [g]
     while path[-1] != s:
-        path.append(parent[path[-1]])
+        path.append(int(pred[path[-1]]))
     return CellPlan(cells=np.array(path[::-1], dtype=np.int64))
+
+
+#: Cells of the coarse copy that :func:`_first_limit` estimates the optimum on.
+_GUESS_CELLS = 4096
+
+
+def _first_limit(grid: GridMap, s: int, g: int, h_s: float) -> float:
+    """A first distance limit for :func:`astar`: the detour ``opt - h(start)``
+    estimated on the grid coarsened to about :data:`_GUESS_CELLS` cells
+    (:func:`formation_planner.multilevel.coarsen`, a block free when any
+    of its cells is; the coarse optimum times the block side estimates
+    ``opt`` to about a block per turn), plus a fifth and two blocks; an
+    eighth of ``h(start)`` on small grids, or where the coarse copy finds no
+    path."""
+    floor = 4.0 * _MAX_REDUCED_STEP
+    k = math.ceil(math.sqrt(grid.n_cells / _GUESS_CELLS))
+    if k < 4:
+        return max(floor, h_s / 8.0)
+    coarse = coarsen(grid, k)
+    cs, cg = block_of(grid, s, k, coarse), block_of(grid, g, k, coarse)
+    d = float(dijkstra(grid_graph(coarse), directed=True, indices=cs)[cg])
+    if not np.isfinite(d):
+        return max(floor, h_s / 8.0)
+    return max(floor, 1.2 * (d * k - h_s) + 2.0 * k)
+
+
+def _edge_sources(grid: GridMap) -> np.ndarray:
+    """The source cell of every stored entry of :func:`grid_graph`, cached per grid."""
+    rows = _ROWS_CACHE.get(grid)
+    if rows is None:
+        graph = grid_graph(grid)
+        rows = np.repeat(np.arange(graph.shape[0], dtype=np.int64), np.diff(graph.indptr))
+        _ROWS_CACHE[grid] = rows
+    return rows
+
+
+def prepare(grid: GridMap) -> None:
+    """Build the per-grid tables :func:`astar` and :func:`dijkstra_path` use
+    (the move graph and its edge sources), so that the first query on a map
+    does not pay for them. They are cached per grid and freed with it."""
+    _edge_sources(grid)
 
 
 def grid_graph(grid: GridMap) -> csr_matrix:

@@ -5,7 +5,9 @@
 
     fn(grid: GridMap, start: int, goal: int, params, rng) -> CellPlan
 
-that takes flat cell indices of a free start and goal and raises
+that takes flat cell indices of a free start and goal (and an optional
+``deadline=`` keyword, a ``time.monotonic()`` value that an anytime planner
+stops at) and raises
 :class:`~agv_common.errors.PlanningError` with ``NO_VALID_PATH``
 when it finds no path (the planner modules return a
 :class:`~formation_planner.cellplan.CellPlan`). :func:`plan` does everything
@@ -56,20 +58,23 @@ __all__ = [
     "validate_cell_path",
 ]
 
-#: A cell-level planner as :func:`plan` calls it: ``fn(grid, start, goal, params, rng)``.
-CellPlanner = Callable[[GridMap, int, int, Any, np.random.Generator], CellPlan]
+#: A cell-level planner as :func:`plan` calls it: ``fn(grid, start, goal, params, rng, deadline=None)``.
+CellPlanner = Callable[..., CellPlan]
 
 
-def _run_astar(grid: GridMap, start: int, goal: int, params: Any, rng: np.random.Generator) -> CellPlan:
-    return exact.astar(grid, start, goal)
+def _run_astar(grid: GridMap, start: int, goal: int, params: Any, rng: np.random.Generator,
+               deadline: float | None = None) -> CellPlan:
+    return exact.astar(grid, start, goal)  # not interruptible; at worst one Dijkstra over the grid
 
 
-def _run_apf(grid: GridMap, start: int, goal: int, params: Any, rng: np.random.Generator) -> CellPlan:
+def _run_apf(grid: GridMap, start: int, goal: int, params: Any, rng: np.random.Generator,
+             deadline: float | None = None) -> CellPlan:
     return apf.apf_plan(grid, start, goal, params=params or apf.ApfParams())
 
 
-def _run_aco(name: str, grid: GridMap, start: int, goal: int, params: Any, rng: np.random.Generator) -> CellPlan:
-    return aco.run(name, grid, start, goal, params=params, rng=rng)
+def _run_aco(name: str, grid: GridMap, start: int, goal: int, params: Any, rng: np.random.Generator,
+             deadline: float | None = None) -> CellPlan:
+    return aco.run(name, grid, start, goal, params=params, rng=rng, deadline=deadline)
 
 
 #: Planner name -> the function that runs it (read-only, in :data:`PLANNERS` order).
@@ -100,7 +105,10 @@ class PlanResult:
     centre when :func:`plan` was called with ``exact_ends=False``); empty
     when ``ok`` is False. ``length_m`` is the length of ``path`` (after
     smoothing, if asked); ``grid_length_m`` the length of the 8-connected
-    cell path, centre to centre, before either.
+    cell path, centre to centre, before either. ``coarse_factor`` > 1: the
+    route was searched on blocks of that many cells a side
+    (:mod:`formation_planner.multilevel`); ``timed_out``: an anytime
+    planner stopped at ``time_limit_s`` with its best path so far.
     """
 
     planner: str
@@ -116,6 +124,8 @@ class PlanResult:
     time_s: float = 0.0
     history_m: list[float] = field(default_factory=list)
     smoothed: bool = False
+    coarse_factor: int = 1
+    timed_out: bool = False
 
     def to_dict(self) -> dict:
         """JSON-ready dict (the ``agv-fleet plan --json`` schema)."""
@@ -138,6 +148,8 @@ class PlanResult:
             # null for iterations before the first ant reached the goal
             "history": [num(h) for h in self.history_m],
             "smoothed": self.smoothed,
+            "coarse_factor": int(self.coarse_factor),
+            "timed_out": bool(self.timed_out),
         }
 
 
@@ -172,12 +184,25 @@ def check_query(grid: GridMap, start_xy: ArrayLike, goal_xy: ArrayLike) -> tuple
 
 
 def _run_cell_planner(name: str, grid: GridMap, start: int, goal: int, params: Any,
-                      rng: np.random.Generator) -> CellPlan:
+                      rng: np.random.Generator, deadline: float | None = None) -> CellPlan:
     runner = PLANNER_REGISTRY.get(name)
     if runner is None:
         raise PlanningError(ErrorCode.INVALID_PLANNER,
                             f"unknown planner {name!r}; choose one of {', '.join(PLANNERS)}")
-    return runner(grid, start, goal, params, rng)
+    cp = runner(grid, start, goal, params, rng, deadline=deadline)
+    if deadline is not None and not cp.timed_out and time.monotonic() > deadline:
+        raise PlanningError(ErrorCode.TIMEOUT, f"{name} answered after the time limit")
+    return cp
+
+
+def _notes(plan: CellPlan | PlanResult) -> str:
+    """What a successful plan's message adds: how the route was searched."""
+    notes = []
+    if plan.coarse_factor > 1:
+        notes.append(f"route searched on blocks of {plan.coarse_factor} x {plan.coarse_factor} cells")
+    if plan.timed_out:
+        notes.append(f"best of {plan.iterations} iterations: stopped at the time limit")
+    return f" ({'; '.join(notes)})" if notes else ""
 
 
 def _polyline_length(pts: np.ndarray) -> float:
@@ -253,6 +278,7 @@ def plan(
     smooth: bool = False,
     exact_ends: bool = True,
     visible: Callable[[np.ndarray, np.ndarray], bool] | None = None,
+    time_limit_s: float | None = None,
 ) -> PlanResult:
     """Plan a path between two world points; never raises for bad queries.
 
@@ -289,6 +315,12 @@ def plan(
     exact_ends : bool
         Start and end the path at the exact query points (default); False
         keeps the cell centres (benchmarks against a grid optimum).
+    time_limit_s : float, optional
+        Planning time budget in seconds (Nav2's ``max_planning_time``). The
+        ACO planners stop at it with their best path so far (the message
+        says so); a planner that has no path by then, or that answers after
+        it (``astar`` and ``apf`` are not interrupted), gives TIMEOUT (207).
+        None or 0: no limit.
 
     Returns
     -------
@@ -296,6 +328,7 @@ def plan(
         ``ok`` False with a Nav2 error code and message on failure.
     """
     t0 = time.perf_counter()
+    deadline = time.monotonic() + float(time_limit_s) if time_limit_s else None
     try:
         if planner not in PLANNERS:
             raise PlanningError(
@@ -304,7 +337,7 @@ def plan(
             )
         start, goal = check_query(grid, start_xy, goal_xy)
         gen = rng if rng is not None else np.random.default_rng(seed)
-        cp = _run_cell_planner(planner, grid, start, goal, params, gen)
+        cp = _run_cell_planner(planner, grid, start, goal, params, gen, deadline)
         validate_cell_path(grid, cp.cells, start, goal)
         pts = grid.cells_to_world(cp.cells)
         grid_len = grid.path_length_cells(cp.cells) * grid.resolution
@@ -320,15 +353,17 @@ def plan(
         return PlanResult(
             planner=planner,
             ok=True,
-            message=f"path of {length:.4f} m through {len(cp.cells)} cells",
+            message=f"path of {length:.4f} m through {len(cp.cells)} cells{_notes(cp)}",
             path=pts,
             length_m=length,
             grid_length_m=grid_len,
             iterations=cp.iterations,
             best_iteration=cp.best_iteration,
             time_s=time.perf_counter() - t0,
-            history_m=[h * grid.resolution for h in cp.history],
+            history_m=[h * grid.resolution * cp.coarse_factor for h in cp.history],  # coarse cells: coarse m
             smoothed=smooth,
+            coarse_factor=cp.coarse_factor,
+            timed_out=cp.timed_out,
         )
     except PlanningError as exc:
         return PlanResult(
@@ -415,7 +450,7 @@ def _plan_escaping(raw_grid: GridMap, grid: GridMap, start_xy: ArrayLike, goal_x
         pts = attach_exact_ends(raw_grid, pts, start_xy, goal_xy, kw.get("visible"))
     length = _polyline_length(pts)
     note = f"{len(out) - 1} + {len(back) - 1} cells to leave/enter the {radius:g} m inflation at the start/goal"
-    return replace(inner, path=pts, length_m=length, message=f"path of {length:.4f} m ({note})")
+    return replace(inner, path=pts, length_m=length, message=f"path of {length:.4f} m ({note}){_notes(inner)}")
 
 
 #: The refusals :func:`plan_with_fallback` retries at a smaller inflation.
@@ -464,6 +499,7 @@ def plan_with_fallback(
     smooth: bool = False,
     exact_ends: bool = True,
     obstacles: ArrayLike | None = None,
+    time_limit_s: float | None = None,
 ) -> FallbackPlan:
     """:func:`plan` at each inflation radius in turn until one succeeds.
 
@@ -493,6 +529,9 @@ def plan_with_fallback(
         returns); every try keeps the radius from them too
         (:func:`~agv_common.clearance.planning_grid`; ``inflate`` is not
         used then, its grids do not know the points).
+    time_limit_s : float, optional
+        One budget in seconds for all the tries together (:func:`plan`);
+        None or 0: no limit.
 
     Returns
     -------
@@ -517,13 +556,18 @@ def plan_with_fallback(
     attempts: list[tuple[float, PlanResult]] = []
     prev_grid: GridMap | None = None
     res: PlanResult | None = None
+    deadline = time.monotonic() + float(time_limit_s) if time_limit_s else None
     for r in rs:
         grid = grow(r)
         if res is not None and prev_grid is not None and np.array_equal(grid.occupied, prev_grid.occupied):
             pass  # the same grid again: the same answer
+        elif deadline is not None and time.monotonic() >= deadline:
+            res = PlanResult(planner=planner, ok=False, error_code=int(ErrorCode.TIMEOUT), error="TIMEOUT",
+                             message=f"the {time_limit_s:g} s time limit passed before inflation {r:g} m was tried")
         else:
+            left = None if deadline is None else max(deadline - time.monotonic(), 1e-9)
             res = _plan_escaping(raw_grid, grid, start_xy, goal_xy, r, planner, params=params, seed=seed,
-                                 smooth=smooth, exact_ends=exact_ends)
+                                 smooth=smooth, exact_ends=exact_ends, time_limit_s=left)
         prev_grid = grid
         attempts.append((r, res))
         if res.ok or res.error_code not in FALLBACK_CODES:

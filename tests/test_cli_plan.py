@@ -103,3 +103,16 @@ def test_a_ros_command_without_ros_says_how_to_get_it(monkeypatch, capsys):
     assert cli.main(["demo", "--out", "/nonexistent/never-written"]) == 2
     err = capsys.readouterr().err
     assert "needs ROS 2 Jazzy (rclpy is missing)" in err and "source /opt/ros/jazzy/setup.bash" in err
+
+
+@pytest.mark.parametrize("bad", ["0", "-1", "nan"])
+def test_plan_refuses_a_time_budget_that_is_not_positive(capsys, bad):
+    rc = main(["plan", "--map", SIMPLE, "--start", "0.5,0.5", "--goal", "9.5,9.5", "--max-planning-time", bad])
+    assert rc == 2
+    assert "--max-planning-time must be > 0 s" in capsys.readouterr().err
+
+
+def test_plan_with_a_generous_time_budget_reports_no_timeout(capsys):
+    rc, out = run_json(capsys, "--map", SIMPLE, "--start", "0.5,0.5", "--goal", "9.5,9.5", "--seed", "1",
+                       "--max-planning-time", "600")
+    assert rc == 0 and out["timed_out"] is False and out["coarse_factor"] == 1

@@ -8,6 +8,7 @@ import pytest
 
 from agv_common.errors import ErrorCode, PlanningError
 from agv_common.grid import SQRT2, GridMap
+from formation_planner import exact
 from formation_planner.exact import astar, dijkstra_path, distance_field, grid_graph
 from formation_planner.maps import load_map, load_scenarios, package_map
 from formation_planner.planning import CellPlan, validate_cell_path
@@ -161,3 +162,15 @@ def test_astar_on_open_256():
     grid = GridMap(np.zeros((256, 256), bool))
     plan = astar(grid, int(grid.index(0, 0)), int(grid.index(255, 200)))
     np.testing.assert_allclose(grid.path_length_cells(plan.cells), 55 + 200 * SQRT2)
+
+
+def test_prepare_builds_the_tables_astar_uses_once():
+    g = GridMap(np.zeros((20, 30), dtype=bool))
+    assert g not in exact._ROWS_CACHE
+    exact.prepare(g)
+    rows = exact._ROWS_CACHE[g]
+    graph = exact.grid_graph(g)
+    assert rows.shape == graph.data.shape
+    np.testing.assert_array_equal(np.bincount(rows, minlength=g.n_cells), np.diff(graph.indptr))
+    exact.astar(g, 0, g.n_cells - 1)
+    assert exact._ROWS_CACHE[g] is rows  # the query reused them

@@ -279,3 +279,37 @@ def test_blocked_leader_gets_a_path_round_the_scanned_points(ros_node, node_proc
     assert spin_until(ex, lambda: len(ok()) >= 2, 10.0), proc.describe()
     assert ok()[-1]["source"] == "blocked" and ok()[-1]["blocked_points"] == "1", ok()[-1]
     assert "Traceback" not in proc.output()
+
+
+def test_a_plan_over_its_time_budget_gives_timeout_and_no_path(ros_node, node_processes, test_map):
+    """max_planning_time: an answer after the budget is Nav2's TIMEOUT (207)
+    and publishes no path; with the budget lifted the same goal plans."""
+    node, ex = ros_node
+    diags = Recorder(node, DiagnosticArray, "/diagnostics", STATUS)
+    paths = Recorder(node, Path, "/leader_path", LATCHED)
+    odom_pub = node.create_publisher(Odometry, "/agv1/odom", STATE)
+    goal_pub = node.create_publisher(PoseStamped, "/goal_pose", 10)
+    node.create_timer(0.1, lambda: odom_pub.publish(
+        odometry_msg(START[0], START[1], 0.0, 0.0, 0.0, sec_to_time(0.0), "agv1/base_link")))
+    # A* on this map takes far more than a microsecond
+    proc = node_processes(MODULE, *_planner_args(test_map), "-p", "max_planning_time:=0.000001")
+
+    def statuses(level):
+        return [s for a in diags.msgs for s in a.status if s.name.startswith("/planner") and s.level == level]
+
+    assert spin_until(ex, lambda: statuses(DiagnosticStatus.ERROR) or proc.proc.poll() is not None, 20.0), \
+        proc.describe()
+    vals = _values(statuses(DiagnosticStatus.ERROR)[0])
+    assert (vals["error"], vals["error_code"]) == ("TIMEOUT", "207"), vals
+    assert not paths.msgs and not statuses(DiagnosticStatus.OK)
+    cli = node.create_client(SetParameters, "/planner/set_parameters")
+    assert spin_until(ex, cli.service_is_ready, 20.0), proc.describe()
+    req = SetParameters.Request(parameters=[ParameterMsg(
+        name="max_planning_time", value=ParameterValue(type=ParameterType.PARAMETER_DOUBLE, double_value=0.0))])
+    fut = cli.call_async(req)
+    assert spin_until(ex, fut.done, 10.0) and fut.result().results[0].successful, proc.describe()
+    goal_pub.publish(_goal(*GOAL))
+    assert spin_until(ex, lambda: paths.msgs and statuses(DiagnosticStatus.OK), 20.0), proc.describe()
+    ok = _values(statuses(DiagnosticStatus.OK)[0])
+    assert ok["timed_out"] == "False" and ok["coarse_factor"] == "1", ok
+    assert "Traceback" not in proc.output()

@@ -454,3 +454,12 @@ def test_write_rejects_bad_input(tmp_path):
         write_nav2_map(np.zeros(3), tmp_path / "x.yaml")
     with pytest.raises(MapError):
         write_nav2_map(np.zeros((2, 2)), tmp_path / "x.yaml", resolution=0.0)
+
+
+def test_write_nav2_map_as_png_reads_back_the_same_values(tmp_path):
+    vals = np.array([[0, 100, -1], [100, 0, 0]], dtype=int)
+    y = write_nav2_map(vals, tmp_path / "m.yaml", "m.png", resolution=0.05, origin=(1.0, -2.0))
+    assert (tmp_path / "m.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    back = load_map(y)
+    np.testing.assert_array_equal(back.values, vals)
+    assert (back.resolution, tuple(back.origin[:2])) == (0.05, (1.0, -2.0))

@@ -1,4 +1,6 @@
-"""Write the shipped warehouse map: formation_planner/maps/warehouse.{yaml,pgm}.
+"""Write the shipped warehouse maps: formation_planner/maps/warehouse.{yaml,pgm}
+at 1 m per cell and warehouse-5cm.{yaml,png}, the same floor at 0.05 m per
+cell (1000 x 1000), the resolution real AGV maps come at.
 
 The AGV case of Liang et al. 2022: a 50 m x 50 m floor at 1 m resolution,
 origin (0, 0), the formation starting in the top-left corner near (1.8, 48.5)
@@ -41,7 +43,8 @@ sys.path.insert(0, str(ROOT))
 from formation_planner.maps import write_nav2_map  # noqa: E402
 
 SIZE_M = 50
-RESOLUTION = 1.0
+#: Shipped map name -> (metres per cell, image file).
+VERSIONS = {"warehouse": (1.0, "warehouse.pgm"), "warehouse-5cm": (0.05, "warehouse-5cm.png")}
 
 #: Shelf blocks as (x0, x1, y0, y1) in metres.
 SHELVES = (
@@ -56,21 +59,22 @@ SHELVES = (
 )
 
 
-def build() -> np.ndarray:
-    """Occupancy (bool, row 0 = bottom) of the warehouse floor."""
-    n = int(SIZE_M / RESOLUTION)
+def build(resolution: float) -> np.ndarray:
+    """Occupancy (bool, row 0 = bottom) of the warehouse floor at ``resolution`` m per cell."""
+    n = round(SIZE_M / resolution)
     occ = np.zeros((n, n), dtype=bool)
     for x0, x1, y0, y1 in SHELVES:
-        occ[int(y0 / RESOLUTION):int(y1 / RESOLUTION), int(x0 / RESOLUTION):int(x1 / RESOLUTION)] = True
+        occ[round(y0 / resolution):round(y1 / resolution), round(x0 / resolution):round(x1 / resolution)] = True
     return occ
 
 
 def main() -> None:
-    occ = build()
-    out = ROOT / "formation_planner" / "maps" / "warehouse.yaml"
-    write_nav2_map(occ, out, "warehouse.pgm", resolution=RESOLUTION, origin=(0.0, 0.0))
-    print(f"wrote {out} and warehouse.pgm: {occ.shape[1]} x {occ.shape[0]} cells, "  # noqa: T201
-          f"{int(occ.sum())} occupied")
+    for name, (resolution, image) in VERSIONS.items():
+        occ = build(resolution)
+        out = ROOT / "formation_planner" / "maps" / f"{name}.yaml"
+        write_nav2_map(occ, out, image, resolution=resolution, origin=(0.0, 0.0))
+        print(f"wrote {out} and {image}: {occ.shape[1]} x {occ.shape[0]} cells, "  # noqa: T201
+              f"{int(occ.sum())} occupied")
 
 
 if __name__ == "__main__":

@@ -201,7 +201,9 @@ def load_nav2_map(yaml_path) -> LoadedMap:
 def write_nav2_map(grid_or_values, yaml_path, image_name: str | None = None, *,
                    resolution: float | None = None,
                    origin: tuple[float, float] | None = None) -> pathlib.Path:
-    """Write a map as Nav2 ``map_server`` YAML + binary PGM (P5, trinary).
+    """Write a map as Nav2 ``map_server`` YAML + binary PGM (P5, trinary),
+    or + 8-bit grey PNG when ``image_name`` ends in ``.png`` (same pixel
+    values; ``map_server`` reads both, and a large map is far smaller as PNG).
 
     Pixels are written as Nav2's ``map_saver`` does: free 254, occupied 0,
     unknown 205, with ``occupied_thresh 0.65`` and ``free_thresh 0.196``, so
@@ -258,6 +260,7 @@ def write_nav2_map(grid_or_values, yaml_path, image_name: str | None = None, *,
     pix = pix[::-1]  # row 0 of the image is the map's top
     h, w = pix.shape
     header = f"P5\n{w} {h}\n255\n".encode("ascii")
+    as_png = img_name.lower().endswith(".png")
     text = (
         f"image: {img_name}\n"
         "mode: trinary\n"
@@ -269,7 +272,10 @@ def write_nav2_map(grid_or_values, yaml_path, image_name: str | None = None, *,
     )
     try:
         ypath.parent.mkdir(parents=True, exist_ok=True)
-        (ypath.parent / img_name).write_bytes(header + pix.tobytes())
+        if as_png:
+            Image.fromarray(pix, mode="L").save(ypath.parent / img_name, optimize=True)
+        else:
+            (ypath.parent / img_name).write_bytes(header + pix.tobytes())
         ypath.write_text(text, encoding="utf-8")
     except OSError as exc:
         raise MapError(f"cannot write map {str(ypath)!r}: {exc}") from None

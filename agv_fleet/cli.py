@@ -32,6 +32,7 @@ _BENCHES = {
     "formation": ("agv_fleet.bench_formation", "paper Figs 6-7 and static consensus"),
     "sim": ("agv_fleet.bench_sim", "kinematic step cost for 1..300 AGVs"),
     "planners": ("agv_fleet.bench_planners", "planner quality/speed vs exact optimum on Moving AI maps"),
+    "heldout": ("agv_fleet.bench_heldout", "apf-aco quality on generated random/room maps it was never tuned on"),
     "fleet": ("agv_fleet.bench_fleet", "control-loop latency and fleet scale over ROS 2"),
     "ablation": ("agv_fleet.bench_ablation", "fleet files offline with each control addition switched on in turn"),
     "planner-ablation": ("agv_fleet.bench_planner_ablation",

@@ -172,50 +172,104 @@ def print_quality(table: dict, queries: list[Query]) -> list[dict]:
 
 
 def upscale(grid: GridMap, size: int) -> GridMap:
-    """Nearest-neighbour resampling of a square grid to ``size`` x ``size``."""
+    """Nearest-neighbour resampling of a square grid to ``size`` x ``size``
+    cells over the same floor (resolution scaled to match)."""
     idx = (np.arange(size) * grid.height) // size
     jdx = (np.arange(size) * grid.width) // size
-    return GridMap(grid.occupied[np.ix_(idx, jdx)], 1.0, (0.0, 0.0))
+    return GridMap(grid.occupied[np.ix_(idx, jdx)], grid.resolution * grid.width / size, grid.origin)
+
+
+#: Scaling queries on the shipped 50 m x 50 m warehouse floor, world metres:
+#: the demo's corner-to-corner route, the reverse diagonal, and south to north
+#: through the centre bank.
+SCALING_QUERIES = (((2.5, 47.5), (47.0, 2.0)), ((5.3, 44.1), (45.2, 3.7)), ((24.6, 2.2), (25.1, 47.3)))
+#: Inflation of the scaling grids: an AGV of radius 0.3 m with a 0.3 m margin.
+SCALING_INFLATION_M = 0.6
+SCALING_PLANNERS = ("apf-aco", "astar")
 
 
 def run_scaling(sizes: list[int], seeds: list[int], progress) -> list[dict]:
-    """Median time of apf-aco, A* and scipy Dijkstra corner to corner on the
-    complex 10 x 10 paper map upscaled to each size."""
-    from formation_planner.exact import dijkstra_path
+    """Planning cost against map size: the shipped warehouse floor resampled
+    to ``size`` x ``size`` cells (1000 is the shipped ``warehouse-5cm``, 0.05 m
+    per cell), inflated by :data:`SCALING_INFLATION_M`, the three
+    :data:`SCALING_QUERIES`. Per size: median time of ``apf-aco`` (every
+    seed), ``astar`` and scipy's Dijkstra, and the medians of the per-query
+    ratios to Dijkstra of the same query in the same run. The grid's move
+    tables (its neighbour table and sparse graph) are built before any timing,
+    once per grid, as the planner node builds them once per map."""
+    from formation_planner.exact import dijkstra_path, prepare
 
-    base = load_map(package_map("benchmarks/paper/paper-complex-10x10.map")).grid()
+    base = load_map(package_map("warehouse")).grid()
     rows = []
     for k, n in enumerate(sizes):
-        g = upscale(base, n)
-        s, goal = g.cell_to_world(0, 0), g.cell_to_world(n - 1, n - 1)
-        ref = plan(g, s, goal, "astar")
-        t0 = time.perf_counter()
-        dijkstra_path(g, 0, g.n_cells - 1)
-        t_scipy = time.perf_counter() - t0
-        runs = [plan(g, s, goal, "apf-aco", seed=sd) for sd in seeds]
-        ok = [r for r in runs if r.ok]
+        g = upscale(base, n).inflate(SCALING_INFLATION_M)
+        prepare(g)  # the move tables, outside every timing
+        times: dict[str, list[float]] = {name: [] for name in ("dijkstra", *SCALING_PLANNERS)}
+        over: dict[str, list[float]] = {name: [] for name in SCALING_PLANNERS}
+        ratios: list[float] = []
+        factors: set[int] = set()
+        fails = 0
+        for start, goal in SCALING_QUERIES:
+            s = int(g.index(*g.world_to_cell(*start)))
+            t = int(g.index(*g.world_to_cell(*goal)))
+            t0 = time.perf_counter()
+            opt = g.path_length_cells(dijkstra_path(g, s, t).cells) * g.resolution
+            t_dij = time.perf_counter() - t0
+            times["dijkstra"].append(t_dij)
+            for name in SCALING_PLANNERS:
+                for sd in seeds if name in STOCHASTIC else [0]:
+                    r = plan(g, start, goal, name, seed=sd, exact_ends=False)
+                    if not r.ok:
+                        fails += 1
+                        continue
+                    times[name].append(r.time_s)
+                    over[name].append(r.time_s / t_dij)
+                    if name == "apf-aco":
+                        ratios.append(r.grid_length_m / opt)
+                        factors.add(r.coarse_factor)
         rows.append({
-            "size": n, "cells": n * n, "optimum_m": ref.grid_length_m,
-            "apf_aco_time_median_s": float(np.median([r.time_s for r in runs])),
-            "apf_aco_success": len(ok), "runs": len(runs),
-            "apf_aco_ratio_median": float(np.median([r.length_m / ref.grid_length_m for r in ok])) if ok else None,
-            "astar_time_s": ref.time_s, "scipy_dijkstra_time_s": t_scipy,
+            "size": n, "cells": n * n, "resolution_m": g.resolution, "free_cells": int(g.free_flat.sum()),
+            "queries": len(SCALING_QUERIES), "failures": fails,
+            "dijkstra_time_median_s": float(np.median(times["dijkstra"])),
+            **{f"{name.replace('-', '_')}_time_median_s": float(np.median(times[name])) if times[name] else None
+               for name in SCALING_PLANNERS},
+            **{f"{name.replace('-', '_')}_over_dijkstra_median": float(np.median(over[name])) if over[name] else None
+               for name in SCALING_PLANNERS},
+            "apf_aco_over_dijkstra_worst": max(over["apf-aco"]) if over["apf-aco"] else None,
+            "astar_over_dijkstra_worst": max(over["astar"]) if over["astar"] else None,
+            "apf_aco_ratio_median": float(np.median(ratios)) if ratios else None,
+            "apf_aco_ratio_worst": max(ratios) if ratios else None,
+            "apf_aco_coarse_factors": sorted(factors),
         })
         progress(k + 1, len(sizes), f"scaling {n}x{n}")
-    print(f"\n{'size':>8}{'cells':>8}{'optimum m':>11}{'apf-aco s':>11}{'len/opt':>9}{'ok':>6}"
-          f"{'A* s':>10}{'scipy s':>10}{'aco/A*':>9}")
+    print(f"\nWarehouse floor resampled, inflated {SCALING_INFLATION_M:g} m, {len(SCALING_QUERIES)} queries, "
+          f"{len(seeds)} apf-aco seeds each; ratios are per query against scipy Dijkstra in the same run")
+    hdr = (f"{'size':>10}{'m/cell':>8}{'Dijkstra s':>11}{'A* s':>9}{'A*/Dij':>8}{'worst':>7}"
+           f"{'apf-aco s':>10}{'aco/Dij':>9}{'worst':>9}{'len/opt':>9}{'worst':>8}{'factor':>8}")
+    print(hdr)
     for r in rows:
-        ratio = f"{r['apf_aco_ratio_median']:.4f}" if r["apf_aco_ratio_median"] else "-"
-        print(f"{r['size']:>5}x{r['size']:<3}{r['cells']:>7}{r['optimum_m']:>11.3f}{r['apf_aco_time_median_s']:>11.4f}"
-              f"{ratio:>9}{r['apf_aco_success']:>3}/{r['runs']:<2}{r['astar_time_s']:>10.4f}"
-              f"{r['scipy_dijkstra_time_s']:>10.4f}{r['apf_aco_time_median_s'] / r['astar_time_s']:>9.1f}")
+        print(f"{r['size']:>5}x{r['size']:<4}{r['resolution_m']:>8.4f}{r['dijkstra_time_median_s']:>11.4f}"
+              f"{_num(r['astar_time_median_s'], 9, 4)}{_num(r['astar_over_dijkstra_median'], 8, 2)}"
+              f"{_num(r['astar_over_dijkstra_worst'], 7, 2)}{_num(r['apf_aco_time_median_s'], 10, 3)}"
+              f"{_num(r['apf_aco_over_dijkstra_median'], 9, 1)}{_num(r['apf_aco_over_dijkstra_worst'], 9, 1)}"
+              f"{_num(r['apf_aco_ratio_median'], 9, 4)}{_num(r['apf_aco_ratio_worst'], 8, 4)}"
+              f"{','.join(map(str, r['apf_aco_coarse_factors'])):>8}"
+              + (f"  ({r['failures']} failed)" if r["failures"] else ""))
+    print("  factor: the block side apf-aco searched on (1 = the full grid; formation_planner.multilevel)")
+    print("  targets at real resolution (>= 1000 x 1000): apf-aco <= 10 x Dijkstra with len/opt <= 1.02, "
+          "A* <= 2 x Dijkstra")
     if len(rows) >= 2:
         c = np.log([r["cells"] for r in rows])
-        for key, label in (("apf_aco_time_median_s", "apf-aco"), ("astar_time_s", "A*"),
-                           ("scipy_dijkstra_time_s", "scipy Dijkstra")):
-            slope = np.polyfit(c, np.log([r[key] for r in rows]), 1)[0]
-            print(f"  log-log slope of {label} time vs cells: {slope:.2f}")
+        for key, label in (("apf_aco_time_median_s", "apf-aco"), ("astar_time_median_s", "A*"),
+                           ("dijkstra_time_median_s", "scipy Dijkstra")):
+            if all(r[key] for r in rows):
+                slope = np.polyfit(c, np.log([r[key] for r in rows]), 1)[0]
+                print(f"  log-log slope of {label} time vs cells: {slope:.2f}")
     return rows
+
+
+def _num(v: float | None, width: int, digits: int) -> str:
+    return f"{v:>{width}.{digits}f}" if v is not None else f"{'-':>{width}}"
 
 
 def plot_scaling(rows: list[dict], out: pathlib.Path) -> pathlib.Path:
@@ -225,15 +279,16 @@ def plot_scaling(rows: list[dict], out: pathlib.Path) -> pathlib.Path:
     import matplotlib.pyplot as plt
 
     cells = [r["cells"] for r in rows]
-    fig, ax = plt.subplots(figsize=(6, 4.5))
-    ax.loglog(cells, [r["apf_aco_time_median_s"] for r in rows], "o-", label="APF-ACO (M=30, N=50)")
-    ax.loglog(cells, [r["astar_time_s"] for r in rows], "s-", label="A* (exact)")
-    ax.loglog(cells, [r["scipy_dijkstra_time_s"] for r in rows], "^-", label="scipy csgraph Dijkstra")
+    fig, ax = plt.subplots(figsize=(6.4, 4.6))
+    for key, style, label in (("apf_aco_time_median_s", "o-", "APF-ACO (coarse-to-fine above 16384 free cells)"),
+                              ("astar_time_median_s", "s-", "A* (reduced-cost scipy Dijkstra)"),
+                              ("dijkstra_time_median_s", "^-", "scipy csgraph Dijkstra")):
+        ax.loglog(cells, [r[key] if r[key] else np.nan for r in rows], style, label=label)
     ax.set_xlabel("map cells")
-    ax.set_ylabel("planning time [s]")
-    ax.set_title("Planning cost vs map size (paper-complex map upscaled)")
+    ax.set_ylabel("planning time per query, median [s]")
+    ax.set_title("Planning cost vs map size (warehouse floor, 50 m x 50 m)")
     ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
+    ax.legend(fontsize=8)
     path = out / "scaling.png"
     fig.tight_layout()
     fig.savefig(path, dpi=120)
@@ -248,7 +303,8 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--slow-pairs", type=int, default=50,
                    help="scenario pairs for the slow rows aco and apf-aco-paper (default 50)")
     p.add_argument("--pairs", type=int, default=None, help="use only the first N scenario pairs (default all 461)")
-    p.add_argument("--sizes", default="10,20,40,80,160,256", help="map sizes of the scaling run")
+    p.add_argument("--sizes", default="64,128,256,512,1000,2000",
+                   help="map sizes (cells a side) of the scaling run (default 64,128,256,512,1000,2000)")
     p.add_argument("--scaling-seeds", type=int, default=3)
     p.add_argument("--skip-quality", action="store_true")
     p.add_argument("--skip-scaling", action="store_true")

@@ -180,6 +180,29 @@ class GridMap:
         return table
 
     @cached_property
+    def components(self) -> np.ndarray:
+        """Label of the connected free region of every cell, flat (n_cells,),
+        int64; 0 at occupied cells, 1, 2, ... for the regions.
+
+        Two free cells have a path between them (by the moves of
+        :attr:`neighbour_table`) exactly when their labels are equal. With no
+        corner cutting, a diagonal move needs both orthogonal neighbours free,
+        so it joins only cells that are already 4-connected: the regions are
+        the 4-connected components of the free cells
+        (:func:`scipy.ndimage.label` with its default cross structure).
+        """
+        labels, _ = ndimage.label(~self.occupied)
+        flat = labels.ravel().astype(np.int64)
+        flat.setflags(write=False)
+        return flat
+
+    def connected(self, a: int, b: int) -> bool:
+        """True when free cells ``a`` and ``b`` (flat indices) have a path
+        between them (:attr:`components`); False when either is occupied."""
+        la, lb = int(self.components[int(a)]), int(self.components[int(b)])
+        return la != 0 and la == lb
+
+    @cached_property
     def obstacle_distance(self) -> np.ndarray:
         """Distance in metres from each cell centre to the nearest occupied
         cell centre, shape (height, width); ``inf`` on a map with no obstacle.

@@ -37,7 +37,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from agv_common.grid import GridMap
-from formation_planner import exact
+from formation_planner import aco, exact
 from formation_planner.maps.generate import (
     ScenarioSet,
     pair_connectivity,
@@ -47,7 +47,7 @@ from formation_planner.maps.generate import (
     scenario_text,
     write_movingai_map,
 )
-from formation_planner.planning import PLANNERS, plan
+from formation_planner.planning import ACO_PLANNERS, PLANNERS, plan
 
 __all__ = ["DEFAULT_MAPS", "P95_TARGET", "WORST_TARGET", "build_map", "main"]
 
@@ -225,6 +225,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="start no new run on a map after S seconds on it (default 0: no limit); "
                         "runs go seed by seed, the pairs of a seed in a fixed random order, so a cut map keeps "
                         "whole seeds first and pairs of every length")
+    p.add_argument("--off", action="append", default=[], metavar="SWITCH", choices=aco.SWITCHES,
+                   help="switch an ACO addition off (repeatable; formation_planner.aco.SWITCHES), "
+                        "e.g. --off prune for the ablation")
     p.add_argument("--worst", type=int, default=5, help="worst runs to list (default 5)")
     p.add_argument("--plot-worst", type=int, default=0, metavar="N",
                    help="plot the N worst runs to OUT/worst-*.png (needs matplotlib; default 0)")
@@ -236,6 +239,14 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"bad map names {bad}: expected random-W-H-P or room-W-H-R")
     if args.pairs < 1 or args.seeds < 1:
         p.error("--pairs and --seeds must be >= 1")
+    params = aco.AcoParams(**{name: False for name in args.off}) if args.planner in ACO_PLANNERS else None
+    if args.off and params is None:
+        p.error(f"--off applies to the ACO planners ({', '.join(ACO_PLANNERS)}), not {args.planner!r}")
+    if params is not None:
+        try:
+            aco.switches(args.planner, params)
+        except ValueError as exc:
+            p.error(str(exc))
     maps_dir = args.out / "maps"
     maps_dir.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
@@ -272,7 +283,7 @@ def main(argv: list[str] | None = None) -> int:
                     cut = True
                     break
                 res = plan(g, q.start_xy, q.goal_xy, planner=args.planner, rng=np.random.default_rng(seed),
-                           smooth=False, exact_ends=False)
+                           smooth=False, exact_ends=False, params=params)
                 length = res.grid_length_m / g.resolution if res.ok else None
                 ratio = length / q.optimum if res.ok else None
                 cells = []
@@ -347,6 +358,7 @@ def main(argv: list[str] | None = None) -> int:
         "command": "agv-fleet bench heldout " + " ".join(sys.argv[1:] if argv is None else argv),
         "config": {"maps": names, "pairs": args.pairs, "seeds": seeds, "map_seed": args.map_seed,
                    "min_dist": args.min_dist, "planner": args.planner, "map_budget_s": args.map_budget,
+                   "switches_off": list(args.off),
                    "exact_ends": False, "smooth": False},
         "targets": {"ratio_p95": P95_TARGET, "ratio_worst": WORST_TARGET, "hit_rtol": HIT_RTOL},
         "planner_file_sha256_16": hashes,

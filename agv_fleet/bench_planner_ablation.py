@@ -62,7 +62,8 @@ SWEEP = (
     ("rho_min", (0.01, 0.03, 0.05, 0.1)),
 )
 #: Row labels of the switches.
-_SHORT = {"goal_heuristic": "goal_heuristic", "improve": "improve (shortening)", "backtrack": "backtrack",
+_SHORT = {"goal_heuristic": "goal_heuristic", "improve": "improve (shortening)", "prune": "prune (long walks)",
+          "backtrack": "backtrack",
           "apf_heuristic": "apf_heuristic (eta_F)", "apf_seeding": "apf_seeding",
           "adaptive_rho": "adaptive_rho (Eq.18)"}
 

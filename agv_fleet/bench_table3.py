@@ -38,16 +38,16 @@ MAPS = (
 )
 #: (row label, planner, AcoParams overrides). "apf-aco-paper" is the paper's
 #: Eqs. 12-13 and 16-19 as written; "apf-aco-rules" is apf-aco with the
-#: geometric shortening of ant paths switched off (the paper's algorithm plus
-#: our goal-distance heuristic), so that what the shortening adds is
-#: measured, not assumed. ``agv-fleet bench planner-ablation`` flips every
+#: geometric shortening of ant paths and the pruning of long walks switched
+#: off (the paper's algorithm plus our goal-distance heuristic), so that what
+#: they add is measured, not assumed. ``agv-fleet bench planner-ablation`` flips every
 #: switch.
 PLANNERS = (
     ("aco", "aco", {}),
     ("aco-goal", "aco-goal", {}),
     ("apf-aco-paper", "apf-aco-paper", {}),
     ("apf-aco", "apf-aco", {}),
-    ("apf-aco-rules", "apf-aco", {"improve": False}),
+    ("apf-aco-rules", "apf-aco", {"improve": False, "prune": False}),
 )
 #: Planners of the Table 1 sweeps by default.
 TABLE1_PLANNERS = ("aco", "apf-aco-paper", "apf-aco")

@@ -55,10 +55,11 @@ Variants (:func:`run` ``name``):
       exists, so this one addition is in the paper's set;
       ``AcoParams(backtrack=False)`` gives the strictly literal colony.
 
-    Not in it: the goal-distance term of the heuristic (``goal_heuristic``)
-    and the shortening of ant paths (``improve``).
+    Not in it: the goal-distance term of the heuristic (``goal_heuristic``),
+    the shortening of ant paths (``improve``) and the pruning of long walks
+    (``prune``).
 ``"apf-aco"``
-    ``apf-aco-paper`` plus our two additions (every switch on):
+    ``apf-aco-paper`` plus our three additions (every switch on):
 
     * ``goal_heuristic``: ``eta_ij = 1/(d_ij + h_j)`` with ``h_j`` the octile
       distance from ``j`` to the goal (obstacle-free, purely geometric; an
@@ -70,13 +71,22 @@ Variants (:func:`run` ``name``):
       cell that is an allowed neighbour; replace a sub-path by a free octile
       run when shorter). This looks only at the path's own cells and
       straight runs between them; no search over the map is made. It is
-      what makes ``apf-aco`` reach the optimum at iteration 1.
+      what makes ``apf-aco`` reach the optimum at iteration 1;
+    * ``prune``: an ant stops, as one that did not arrive, once its walked
+      length passes ``prune_ratio`` (default 1.5) times the shortest length
+      an ant has walked to the goal in an earlier iteration. Such an ant
+      would at best add a long path to the update. In an iteration the
+      colony waits for its slowest ant, and on room maps the slowest ants
+      backtrack through the rooms for a thousand steps where the optimum
+      is a hundred. Pruning makes the held-out room maps many times faster
+      and their paths shorter (BENCHMARKS.md section 2b); the paths of
+      the shipped and test fleets are the same with and without it.
 ``"geodesic-aco"``
     apf-aco with ``h_j`` the exact geodesic distance to the goal
     (:func:`formation_planner.exact.distance_field`): an improvement beyond
     the paper, separately named because it needs a full Dijkstra pass.
 
-Switches. Each of ``goal_heuristic``, ``improve``, ``backtrack``,
+Switches. Each of ``goal_heuristic``, ``improve``, ``prune``, ``backtrack``,
 ``apf_heuristic``, ``apf_seeding`` and ``adaptive_rho`` is a field of
 :class:`AcoParams`; None (the default) means "as the variant has it"
 (:data:`VARIANT_SWITCHES`), True or False overrides it for ``apf-aco``,
@@ -103,6 +113,12 @@ among them, are planned at their own resolution as before.
 Time limit. :func:`run` takes an optional ``deadline``: the colony stops at
 the first iteration (or walk step) that ends after it and returns the best
 path found so far, or raises TIMEOUT (207) when no ant has reached the goal.
+
+Unreachable goals (every variant). A start and goal in different free
+regions (:attr:`GridMap.components`, a labelling of the free cells, not a
+path search) are refused with NO_VALID_PATH before any ant walks: a colony
+cannot tell "no path" from "not found yet", and would spend every iteration
+(or the whole time limit) on it.
 """
 
 from __future__ import annotations
@@ -150,8 +166,8 @@ _UNIT_MOVES = MOVES / np.hypot(MOVES[:, 0], MOVES[:, 1])[:, None]
 class AcoParams:
     """ACO parameters; the first six are the paper's Table 2.
 
-    The six switches (``goal_heuristic``, ``improve``, ``backtrack``,
-    ``apf_heuristic``, ``apf_seeding``, ``adaptive_rho``) choose the parts
+    The seven switches (``goal_heuristic``, ``improve``, ``prune``,
+    ``backtrack``, ``apf_heuristic``, ``apf_seeding``, ``adaptive_rho``) choose the parts
     of the algorithm; None, their default, leaves each as the variant has it
     (:data:`VARIANT_SWITCHES`, module doc).
 
@@ -210,6 +226,11 @@ class AcoParams:
         Switch: geometric shortening of the best ``improve_top`` paths of
         each iteration before the update. Our addition; None: as the
         variant (on in ``apf-aco``, off in ``apf-aco-paper``).
+    prune : bool or None
+        Switch: an ant stops once its walked length passes ``prune_ratio``
+        times the shortest walk to the goal of the earlier iterations. Our
+        addition; None: as the variant (on in ``apf-aco``, off in
+        ``apf-aco-paper``).
     backtrack : bool or None
         Switch: an ant in a dead end backtracks along its own path; False:
         it dies there (the classical rule). Not in the paper; None: on in
@@ -226,6 +247,9 @@ class AcoParams:
         The paper's; None: on in the APF variants.
     improve_top : int
         How many of an iteration's shortest ant paths are shortened (default 3).
+    prune_ratio : float
+        With ``prune``: the walked length, as a multiple > 1 of the shortest
+        earlier walk to the goal, at which an ant stops (default 1.5).
     max_steps : int
         Step cap per ant per iteration (moves plus backtracks); 0 means
         ``4 * free cells`` (default 0).
@@ -265,11 +289,13 @@ class AcoParams:
     rho_min: float = 0.05
     goal_heuristic: bool | None = None
     improve: bool | None = None
+    prune: bool | None = None
     backtrack: bool | None = None
     apf_heuristic: bool | None = None
     apf_seeding: bool | None = None
     adaptive_rho: bool | None = None
     improve_top: int = 3
+    prune_ratio: float = 1.5
     max_steps: int = 0
     stop_after: int = 0
     coarse_above: int = 16384
@@ -304,6 +330,8 @@ class AcoParams:
             raise bad("tau_min", "must not exceed tau_max")
         if float(self.seed_boost) < 1.0:
             raise bad("seed_boost", "must be >= 1")
+        if not np.isfinite(float(self.prune_ratio)) or float(self.prune_ratio) <= 1.0:
+            raise bad("prune_ratio", "must be a finite number > 1")
         if int(self.coarse_cells) < 1:
             raise bad("coarse_cells", "must be an integer >= 1")
         for name in ("seed_radius", "stagnation_T", "max_steps", "stop_after", "improve_top", "coarse_above"):
@@ -317,7 +345,7 @@ class AcoParams:
 
 
 #: The names of the switches, fields of both :class:`AcoParams` and :class:`AcoSwitches`.
-SWITCHES = ("goal_heuristic", "improve", "backtrack", "apf_heuristic", "apf_seeding", "adaptive_rho")
+SWITCHES = ("goal_heuristic", "improve", "prune", "backtrack", "apf_heuristic", "apf_seeding", "adaptive_rho")
 
 
 @dataclass(frozen=True)
@@ -330,6 +358,8 @@ class AcoSwitches:
         Goal-distance term in ``eta`` (ours).
     improve : bool
         Shortening of the best ant paths (ours).
+    prune : bool
+        Ants stop once their walk is ``prune_ratio`` x the best (ours).
     backtrack : bool
         Backtracking out of dead ends (ours; False: ants die there).
     apf_heuristic : bool
@@ -342,6 +372,7 @@ class AcoSwitches:
 
     goal_heuristic: bool
     improve: bool
+    prune: bool
     backtrack: bool
     apf_heuristic: bool
     apf_seeding: bool
@@ -351,15 +382,15 @@ class AcoSwitches:
 #: Each variant's own switches (what None in :class:`AcoParams` stands for).
 #: ``aco-goal``'s goal term is its own ``1/|X_j - X_g|``.
 VARIANT_SWITCHES = MappingProxyType({
-    "aco": AcoSwitches(goal_heuristic=False, improve=False, backtrack=True, apf_heuristic=False,
+    "aco": AcoSwitches(goal_heuristic=False, improve=False, prune=False, backtrack=True, apf_heuristic=False,
                        apf_seeding=False, adaptive_rho=False),
-    "aco-goal": AcoSwitches(goal_heuristic=True, improve=False, backtrack=True, apf_heuristic=False,
+    "aco-goal": AcoSwitches(goal_heuristic=True, improve=False, prune=False, backtrack=True, apf_heuristic=False,
                             apf_seeding=False, adaptive_rho=False),
-    "apf-aco": AcoSwitches(goal_heuristic=True, improve=True, backtrack=True, apf_heuristic=True,
+    "apf-aco": AcoSwitches(goal_heuristic=True, improve=True, prune=True, backtrack=True, apf_heuristic=True,
                            apf_seeding=True, adaptive_rho=True),
-    "apf-aco-paper": AcoSwitches(goal_heuristic=False, improve=False, backtrack=True, apf_heuristic=True,
+    "apf-aco-paper": AcoSwitches(goal_heuristic=False, improve=False, prune=False, backtrack=True, apf_heuristic=True,
                                  apf_seeding=True, adaptive_rho=True),
-    "geodesic-aco": AcoSwitches(goal_heuristic=True, improve=True, backtrack=True, apf_heuristic=True,
+    "geodesic-aco": AcoSwitches(goal_heuristic=True, improve=True, prune=True, backtrack=True, apf_heuristic=True,
                                 apf_seeding=True, adaptive_rho=True),
 })
 
@@ -661,10 +692,12 @@ def _backtrack(walk: _Walk, bt: np.ndarray) -> None:
 _CLOCK_STEPS = 256
 
 
-def _walk(col: _Colony, rng: np.random.Generator, deadline: float | None = None) -> _Walk:
+def _walk(col: _Colony, rng: np.random.Generator, deadline: float | None = None,
+          prune_len: float = np.inf) -> _Walk:
     """One iteration's walk: every ant moves until it reaches the goal, its
-    stack empties or the step cap ``col.cap`` is spent; all stop when the
-    clock (``time.monotonic``) passes ``deadline``."""
+    stack empties, the step cap ``col.cap`` is spent or its walked length
+    passes ``prune_len`` (cells); all stop when the clock
+    (``time.monotonic``) passes ``deadline``."""
     walk = _Walk.at_start(col)
     table = col.grid.neighbour_table
     n_cells = col.grid.n_cells
@@ -686,6 +719,8 @@ def _walk(col: _Colony, rng: np.random.Generator, deadline: float | None = None)
             nxt = nb[has, km]
         if mv.size:
             _advance(col, walk, weight, mv, km, cm, nxt)
+            if prune_len < np.inf:  # switch prune (module doc)
+                walk.active[mv[walk.length[mv] > prune_len]] = False
         if not has.all():
             if col.sw.backtrack:
                 _backtrack(walk, idx[~has])
@@ -800,7 +835,8 @@ def run(name: str, grid: GridMap, start: int, goal: int, *, params: AcoParams | 
     Raises
     ------
     PlanningError
-        NO_VALID_PATH when no ant reached the goal; TIMEOUT when none had
+        NO_VALID_PATH when the goal is walled off from the start (module doc,
+        "Unreachable goals") or no ant reached the goal; TIMEOUT when none had
         at the deadline; INVALID_PLANNER for an unknown variant.
     ParameterError
         For a switch that does not apply to the variant (:func:`switches`).
@@ -811,6 +847,9 @@ def run(name: str, grid: GridMap, start: int, goal: int, *, params: AcoParams | 
     rng = rng if rng is not None else np.random.default_rng(0)
     start, goal = int(start), int(goal)
     switches(name, params)  # refuse a bad switch before any work
+    if not grid.connected(start, goal):  # module doc, "Unreachable goals"
+        raise PlanningError(ErrorCode.NO_VALID_PATH,
+                            f"{name}: the goal is walled off from the start (no free route joins them)")
     factor = coarse_factor(int(grid.free_flat.sum()), int(params.coarse_above), int(params.coarse_cells))
     if factor == 1 or start == goal:
         return _run_level(name, grid, start, goal, params, rng, deadline)
@@ -833,7 +872,8 @@ def _run_level(name: str, grid: GridMap, start: int, goal: int, params: AcoParam
     it = 0
     timed_out = False
     for it in range(1, int(params.n_iterations) + 1):
-        walk = _walk(col, rng, deadline)
+        prune_len = float(params.prune_ratio) * state.raw_best_len if col.sw.prune else np.inf
+        walk = _walk(col, rng, deadline, prune_len)
         _update(col, walk, state, it)
         timed_out = deadline is not None and time.monotonic() > deadline
         if timed_out or _converged(params, state):

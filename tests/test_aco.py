@@ -149,3 +149,16 @@ def test_unreachable_goal_and_unknown_variant():
 def test_parameter_validation(kw):
     with pytest.raises(ParameterError):
         aco.AcoParams(**kw)
+
+
+def test_a_walled_off_goal_is_refused_before_any_ant_walks():
+    occ = np.zeros((200, 200), dtype=bool)
+    occ[:, 120] = True  # a wall across the map: both ends free, no route
+    grid = GridMap(occ)
+    assert grid.free_flat.sum() > aco.AcoParams().coarse_above  # the coarse-to-fine path is taken
+    rng = np.random.default_rng(5)
+    before = rng.bit_generator.state
+    with pytest.raises(PlanningError) as err:
+        aco.run("apf-aco", grid, grid.index(10, 10), grid.index(190, 190), rng=rng)
+    assert err.value.code == ErrorCode.NO_VALID_PATH and "walled off" in str(err.value)
+    assert rng.bit_generator.state == before  # no ant drew a random number

@@ -198,7 +198,8 @@ def test_planner_ablation_bench_table_and_json(capsys):
         assert label in text
     for head in ("simple-10x10", "opt 12.7279", "len/opt", "p95", "it0", "hit"):
         assert head in text
-    assert bench.main([*tiny, "--json", "--rows", "1,16"]) == 0
+    last = len(bench.ablation_rows())
+    assert bench.main([*tiny, "--json", "--rows", f"1,{last}"]) == 0
     out = json.loads(capsys.readouterr().out)
     assert out["bench"] == "planner-ablation" and out["seeds"] == 1
     assert [r["row"] for r in out["rows"]] == ["paper (apf-aco-paper)", "full (apf-aco)"]
@@ -229,3 +230,39 @@ def test_table3_planners_option_is_checked():
     with pytest.raises(SystemExit) as err:
         bench_table3.main(["--planners", "aco,bogus", "--out", "/nonexistent/never-written"])
     assert err.value.code == 2
+
+
+def test_prune_stops_every_ant_whose_walk_passes_the_limit():
+    grid = _grid("benchmarks/movingai/room-32-32-4.map")
+    free = np.flatnonzero(grid.free_flat)
+    start, goal = int(free[0]), int(free[-1])
+    col = aco._colony("apf-aco", grid, start, goal, aco.AcoParams())
+    free_walk = aco._walk(col, np.random.default_rng(2))
+    arrived = free_walk.length[free_walk.reached]
+    assert arrived.size >= 2 and arrived.max() > arrived.min() * 1.05  # walks of several lengths
+    limit = float(np.median(arrived))
+    col = aco._colony("apf-aco", grid, start, goal, aco.AcoParams())  # fresh pheromone
+    pruned = aco._walk(col, np.random.default_rng(2), prune_len=limit)
+    assert not pruned.active.any()
+    # an ant stops in the step that takes it past the limit (a step is at most sqrt 2)
+    assert pruned.length.max() <= limit + SQRT2 + 1e-9
+    assert np.all(pruned.length[~pruned.reached] > limit)
+    assert pruned.reached.sum() < free_walk.reached.sum()
+
+
+def test_prune_is_ours_and_off_in_the_paper_variant():
+    assert aco.VARIANT_SWITCHES["apf-aco"].prune and aco.VARIANT_SWITCHES["geodesic-aco"].prune
+    assert not aco.VARIANT_SWITCHES["apf-aco-paper"].prune
+    assert not aco.VARIANT_SWITCHES["aco"].prune and not aco.VARIANT_SWITCHES["aco-goal"].prune
+    with pytest.raises(ParameterError):
+        aco.switches("aco", aco.AcoParams(prune=True))  # the classical variants take only backtrack
+    for bad in (1.0, 0.5, float("inf"), float("nan")):
+        with pytest.raises(ParameterError, match="prune_ratio"):
+            aco.AcoParams(prune_ratio=bad)
+    # off: no walk is cut, so the colony runs as before the switch existed
+    grid = _grid(COMPLEX)
+    off = aco.run("apf-aco", grid, 0, 99, params=aco.AcoParams(**SHORT, prune=False), rng=np.random.default_rng(1))
+    huge = aco.run("apf-aco", grid, 0, 99, params=aco.AcoParams(**SHORT, prune_ratio=1e9),
+                   rng=np.random.default_rng(1))
+    np.testing.assert_array_equal(off.cells, huge.cells)
+    assert off.raw_history == huge.raw_history and off.arrived == huge.arrived

@@ -114,3 +114,29 @@ def test_obstacle_distance_metres():
 def test_bad_grid_raises(kwargs):
     with pytest.raises(MapError):
         GridMap(**kwargs)
+
+
+def test_components_join_only_what_the_moves_join():
+    # the two halves touch only at a corner: no move crosses it (no corner cutting)
+    g = GridMap.from_rows(["..#", "..#", "##.", "##."])
+    c = g.components
+    top_left, bottom_right = g.index(0, 3), g.index(2, 0)
+    assert g.connected(g.index(0, 3), g.index(1, 2))
+    assert not g.connected(top_left, bottom_right)
+    assert not g.connected(top_left, g.index(2, 3))  # occupied
+    assert c[g.index(2, 3)] == 0 and len(set(c[g.free_flat].tolist())) == 2
+
+
+def test_components_match_the_move_graph_on_a_random_map():
+    from scipy.sparse.csgraph import connected_components
+
+    from formation_planner.exact import grid_graph
+
+    g = GridMap(np.random.default_rng(3).random((40, 50)) < 0.35)
+    _, ref = connected_components(grid_graph(g), directed=False)
+    free = np.flatnonzero(g.free_flat)
+    ours = g.components[free]
+    # the same partition of the free cells: each label maps to one label of the other
+    pairs = set(zip(ours.tolist(), ref[free].tolist(), strict=True))
+    assert len(pairs) == len(set(ours.tolist())) == len(set(ref[free].tolist()))
+    assert len(pairs) > 5  # the map is split, so the check means something

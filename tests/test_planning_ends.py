@@ -235,3 +235,18 @@ def test_a_goal_near_a_wall_is_reached_from_its_cell_centre_not_along_the_wall()
     np.testing.assert_array_equal(attach_exact_ends(grid, pts, (0.5, 0.5), goal), [[0.5, 0.5], [5.4, 0.9]])
     np.testing.assert_array_equal(attach_exact_ends(grid, pts, (0.5, 0.5), goal, visible),
                                   [[0.5, 0.5], [5.5, 0.5], [5.4, 0.9]])
+
+
+def test_a_radius_that_walls_the_goal_off_falls_back_to_a_smaller_one():
+    from agv_common.errors import ErrorCode
+    from formation_planner.planning import plan_with_fallback
+
+    occ = np.zeros((40, 60), dtype=bool)  # 0.25 m cells: 15 m x 10 m
+    occ[:, 30] = True
+    occ[18:22, 30] = False  # a 1 m door: open for r = 0.3, shut for r = 1.0
+    raw = GridMap(occ, resolution=0.25)
+    fb = plan_with_fallback(raw, (2.0, 5.0), (13.0, 5.0), [1.0, 0.3], "apf-aco", seed=0, time_limit_s=60.0)
+    assert fb.result.ok and fb.inflation_m == pytest.approx(0.3)
+    (r0, first), _ = fb.attempts
+    assert r0 == pytest.approx(1.0) and first.error_code == ErrorCode.NO_VALID_PATH
+    assert "walled off" in first.message

@@ -32,11 +32,10 @@ from collections.abc import Iterator
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.sparse.csgraph import connected_components
 
 from agv_common.errors import ParameterError
 from agv_common.grid import GridMap
-from formation_planner.exact import distance_field, grid_graph
+from formation_planner.exact import distance_field
 
 __all__ = [
     "ROOM_DOOR_PROBABILITY",
@@ -182,15 +181,15 @@ def room_map(width: int, height: int, room: int, rng: np.random.Generator,
 
 
 def components(grid: GridMap) -> np.ndarray:
-    """Label of the 8-connected component of every cell (the grid's moves: no
-    corner cutting), shape (n_cells,); -1 at occupied cells, 0 the largest
-    component, 1 the next largest, and so on (ties by smaller first cell)."""
+    """Label of the connected component of every cell by the grid's moves
+    (:attr:`GridMap.components`), shape (n_cells,); -1 at occupied cells,
+    0 the largest component, 1 the next largest, and so on (ties by smaller
+    first cell)."""
     free = grid.free_flat
     labels = np.full(grid.n_cells, -1, dtype=np.int64)
     if not free.any():
         return labels
-    _, raw = connected_components(grid_graph(grid), directed=False)
-    raw = raw[free]
+    raw = grid.components[free]
     uniq, first, counts = np.unique(raw, return_index=True, return_counts=True)
     order = np.lexsort((first, -counts))  # largest first, then by first cell
     rank = np.empty(len(uniq), dtype=np.int64)

@@ -152,19 +152,18 @@ def print_table(cases: list[MapCase], overall: dict, rows: list[dict]) -> None:
            f"{'hit opt':>8}{'t med ms':>10}{'A* ms':>8}{'Dijk ms':>8}  targets p95<={P95_TARGET} worst<={WORST_TARGET}")
     print(hdr)
     print("-" * len(hdr))
-    for c, r in zip(cases, rows, strict=True):
+    def line(name: str, pairs: int, skipped: int, r: dict, exact_ms: str) -> None:
         hit = "-" if r["hit_rate"] is None else f"{100 * r['hit_rate']:.0f}%"
         tmed = "-" if r["time_median_s"] is None else f"{1000 * r['time_median_s']:.0f}"
-        print(f"{c.name:<20}{len(c.scen):>6}{c.scen.skipped:>5}{r['runs']:>6}{r['successes']:>5}"
+        print(f"{name:<20}{pairs:>6}{skipped:>5}{r['runs']:>6}{r['successes']:>5}"
               f"{_fmt(r['ratio_median']):>12}{_fmt(r['ratio_p95']):>8}{_fmt(r['ratio_worst']):>8}{hit:>8}"
-              f"{tmed:>10}{1000 * r['astar_median_s']:>8.2f}{1000 * r['dijkstra_median_s']:>8.2f}"
-              f"  {'met' if r['p95_met'] else 'MISSED':<7}{'met' if r['worst_met'] else 'MISSED'}")
-    hit = "-" if overall["hit_rate"] is None else f"{100 * overall['hit_rate']:.0f}%"
-    tmed = "-" if overall["time_median_s"] is None else f"{1000 * overall['time_median_s']:.0f}"
-    print(f"{'overall':<20}{sum(len(c.scen) for c in cases):>6}{sum(c.scen.skipped for c in cases):>5}"
-          f"{overall['runs']:>6}{overall['successes']:>5}{_fmt(overall['ratio_median']):>12}"
-          f"{_fmt(overall['ratio_p95']):>8}{_fmt(overall['ratio_worst']):>8}{hit:>8}{tmed:>10}{'':>16}"
-          f"  {'met' if overall['p95_met'] else 'MISSED':<7}{'met' if overall['worst_met'] else 'MISSED'}")
+              f"{tmed:>10}{exact_ms:>16}  {'met' if r['p95_met'] else 'MISSED':<7}"
+              f"{'met' if r['worst_met'] else 'MISSED'}")
+
+    for c, r in zip(cases, rows, strict=True):
+        line(c.name, len(c.scen), c.scen.skipped, r,
+             f"{1000 * r['astar_median_s']:>8.2f}{1000 * r['dijkstra_median_s']:>8.2f}")
+    line("overall", sum(len(c.scen) for c in cases), sum(c.scen.skipped for c in cases), overall, "")
     for c in cases:
         s = c.scen
         print(f"  {c.name}: {c.grid.occupied.mean():.1%} blocked, largest component {s.component_fraction:.1%} of "

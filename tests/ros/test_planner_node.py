@@ -56,6 +56,18 @@ def test_map(tmp_path):
     return write_nav2_map(GridMap.from_rows(ROWS), tmp_path / "split.yaml")
 
 
+def _goal_rig(node):
+    """Recorders of /diagnostics and /leader_path, a /goal_pose publisher,
+    and agv1's odometry at START every 0.1 s (the leader the planner waits for)."""
+    diags = Recorder(node, DiagnosticArray, "/diagnostics", STATUS)
+    paths = Recorder(node, Path, "/leader_path", LATCHED)
+    odom_pub = node.create_publisher(Odometry, "/agv1/odom", STATE)
+    goal_pub = node.create_publisher(PoseStamped, "/goal_pose", 10)
+    node.create_timer(0.1, lambda: odom_pub.publish(
+        odometry_msg(START[0], START[1], 0.0, 0.0, 0.0, sec_to_time(0.0), "agv1/base_link")))
+    return diags, paths, goal_pub
+
+
 def _planner_args(map_yaml, goal=GOAL, planner="astar", inflation=INFLATION):
     return ["--ros-args", "-p", f"map_yaml:={map_yaml}", "-p", f"planner:={planner}",
             "-p", f"inflation_radius:={inflation}", "-p", "smooth:=true", "-p", "use_sim_time:=true",
@@ -164,12 +176,7 @@ def test_path_ends_at_the_exact_goal_with_its_yaw_and_falls_back_to_less_inflati
     cell's centre is 1.5 m from the wall), so the
     goal beyond it is planned at a smaller inflation (min_inflation_radius)."""
     node, ex = ros_node
-    diags = Recorder(node, DiagnosticArray, "/diagnostics", STATUS)
-    paths = Recorder(node, Path, "/leader_path", LATCHED)
-    odom_pub = node.create_publisher(Odometry, "/agv1/odom", STATE)
-    goal_pub = node.create_publisher(PoseStamped, "/goal_pose", 10)
-    node.create_timer(0.1, lambda: odom_pub.publish(
-        odometry_msg(START[0], START[1], 0.0, 0.0, 0.0, sec_to_time(0.0), "agv1/base_link")))
+    diags, paths, goal_pub = _goal_rig(node)
     far_goal = (10.3, 17.8, 1.0)  # in cell (10, 17), beyond the wall
     proc = node_processes(MODULE, *_planner_args(test_map, goal=far_goal, inflation=2.0),
                           "-p", "min_inflation_radius:=0.5")
@@ -285,12 +292,7 @@ def test_a_plan_over_its_time_budget_gives_timeout_and_no_path(ros_node, node_pr
     """max_planning_time: an answer after the budget is Nav2's TIMEOUT (207)
     and publishes no path; with the budget lifted the same goal plans."""
     node, ex = ros_node
-    diags = Recorder(node, DiagnosticArray, "/diagnostics", STATUS)
-    paths = Recorder(node, Path, "/leader_path", LATCHED)
-    odom_pub = node.create_publisher(Odometry, "/agv1/odom", STATE)
-    goal_pub = node.create_publisher(PoseStamped, "/goal_pose", 10)
-    node.create_timer(0.1, lambda: odom_pub.publish(
-        odometry_msg(START[0], START[1], 0.0, 0.0, 0.0, sec_to_time(0.0), "agv1/base_link")))
+    diags, paths, goal_pub = _goal_rig(node)
     # A* on this map takes far more than a microsecond
     proc = node_processes(MODULE, *_planner_args(test_map), "-p", "max_planning_time:=0.000001")
 

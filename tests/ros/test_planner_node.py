@@ -263,12 +263,8 @@ def test_blocked_leader_gets_a_path_round_the_scanned_points(ros_node, node_proc
     from agv_ros.conversions import points_to_pose_array
 
     node, ex = ros_node
-    diags = Recorder(node, DiagnosticArray, "/diagnostics", STATUS)
-    paths = Recorder(node, Path, "/leader_path", LATCHED)
-    odom_pub = node.create_publisher(Odometry, "/agv1/odom", STATE)
+    diags, paths, _ = _goal_rig(node)
     blocked_pub = node.create_publisher(PoseArray, "/agv1/blocked", 10)
-    node.create_timer(0.1, lambda: odom_pub.publish(
-        odometry_msg(START[0], START[1], 0.0, 0.0, 0.0, sec_to_time(0.0), "agv1/base_link")))
     proc = node_processes(MODULE, *_planner_args(test_map))
     assert spin_until(ex, lambda: paths.msgs and blocked_pub.get_subscription_count() > 0, 20.0), proc.describe()
     first = path_to_array(paths.msgs[0])

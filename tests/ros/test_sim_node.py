@@ -110,8 +110,9 @@ def test_realtime_mode_advances_without_waiting_for_commands(ros_node, node_proc
     pub = node.create_publisher(Twist, "/a0/cmd_vel", STATE)
     proc = node_processes("agv_ros.sim_node", *_sim_args(mode="realtime", real_time_factor="20.0",
                                                          wait_for_agents="0.0"))
-    # no command is ever answered, yet time runs (lock-step would stand still)
-    assert spin_until(ex, lambda: len(clocks) >= 20, 30.0), proc.describe()
+    # no command is ever answered, yet time runs (lock-step would stand still);
+    # /clock and /a0/odom are matched separately, so wait for both to arrive
+    assert spin_until(ex, lambda: len(clocks) >= 20 and len(odoms) >= 1, 30.0), proc.describe()
     np.testing.assert_allclose(np.diff(clocks[-10:]), DT, atol=1e-9)
     assert odoms[-1][0][0] == 1.0  # no command: the AGV stays put
     # a command moves it, and the command ages out after cmd_timeout (0.5 s of sim time)

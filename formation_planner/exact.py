@@ -79,7 +79,9 @@ def astar(grid: GridMap, start: int, goal: int) -> CellPlan:
     cells A* would open with ``f`` below the limit plus ``h(start)``) are
     searched. The first limit comes from the exact distance on a coarse copy
     of the grid (:func:`_first_limit`); it doubles until the goal is reached,
-    each try costing at most one Dijkstra over the cells it opens.
+    each try costing at most one Dijkstra over the cells it opens. A goal in
+    another free region than the start (:attr:`GridMap.components`) is
+    refused before any search.
 
     Parameters
     ----------
@@ -106,6 +108,8 @@ def astar(grid: GridMap, start: int, goal: int) -> CellPlan:
     g = _check_cell(grid, goal, "goal")
     if s == g:
         return CellPlan(cells=np.array([s], dtype=np.int64))
+    if not grid.connected(s, g):
+        raise _walled_off(grid, s, g)
     graph = grid_graph(grid)
     h = octile(grid, g)
     reduced = graph.data + h[graph.indices] - h[_edge_sources(grid)]
@@ -113,13 +117,10 @@ def astar(grid: GridMap, start: int, goal: int) -> CellPlan:
     # explicit zeros stay edges in scipy.sparse.csgraph (a move straight at the goal costs 0 here)
     rgraph = csr_matrix((reduced, graph.indices, graph.indptr), shape=graph.shape)
     limit = _first_limit(grid, s, g, float(h[s]))
-    while True:
+    while True:  # ends: the goal is reachable (checked above), and the limit doubles
         dist, pred = dijkstra(rgraph, directed=True, indices=s, return_predecessors=True, limit=limit)
         if np.isfinite(dist[g]):
             break
-        reached = dist[np.isfinite(dist)]
-        if reached.max() < limit - _MAX_REDUCED_STEP:  # no move leaves the reached set: all searched
-            raise _walled_off(grid, s, g)
         limit *= 2.0
     path = [g]
     while path[-1] != s:

@@ -39,7 +39,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from agv_common.errors import ErrorCode, ParameterError, PlanningError
-from agv_common.grid import MOVE_COST, MOVES, GridMap
+from agv_common.grid import MOVE_COST, GridMap
 from formation_planner.cellplan import CellPlan
 
 __all__ = ["CoarseToFine", "coarse_factor", "coarsen", "corridor_path", "plan_coarse_to_fine"]
@@ -118,28 +118,18 @@ def corridor_path(grid: GridMap, start: int, goal: int, mask: np.ndarray) -> Cel
     Only the masked cells enter the graph, so the cost follows the corridor's
     size, not the grid's.
     """
-    h, w = grid.height, grid.width
     iy, ix = np.nonzero(mask)
-    cells = iy * w + ix
+    cells = iy * grid.width + ix
     local = np.full(grid.n_cells, -1, dtype=np.int64)
     local[cells] = np.arange(cells.size)
     if local[start] < 0 or local[goal] < 0:
         return None
-    free = ~grid.occupied
-    rows, cols, data = [], [], []
-    for (dx, dy), cost in zip(MOVES, MOVE_COST, strict=True):
-        nx, ny = ix + dx, iy + dy
-        ok = (nx >= 0) & (nx < w) & (ny >= 0) & (ny < h)
-        nxc, nyc = np.where(ok, nx, 0), np.where(ok, ny, 0)
-        ok &= mask[nyc, nxc]
-        if dx and dy:  # no corner cutting: both orthogonal cells free on the grid
-            ok &= free[iy, nxc] & free[nyc, ix]
-        src = np.nonzero(ok)[0]
-        rows.append(src)
-        cols.append(local[nyc[src] * w + nxc[src]])
-        data.append(np.full(src.size, cost))
-    graph = csr_matrix((np.concatenate(data), (np.concatenate(rows), np.concatenate(cols))),
-                       shape=(cells.size, cells.size))
+    nb = grid.neighbour_table[cells]  # the grid's moves (no corner cutting), then kept inside the mask
+    ok = nb >= 0
+    ok[ok] = mask.ravel()[nb[ok]]
+    rows = np.broadcast_to(np.arange(cells.size)[:, None], nb.shape)[ok]
+    data = np.broadcast_to(MOVE_COST[None, :], nb.shape)[ok]
+    graph = csr_matrix((data, (rows, local[nb[ok]])), shape=(cells.size, cells.size))
     s, g = int(local[start]), int(local[goal])
     dist, pred = dijkstra(graph, directed=True, indices=s, return_predecessors=True)
     if not np.isfinite(dist[g]):

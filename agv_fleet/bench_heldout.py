@@ -227,6 +227,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--off", action="append", default=[], metavar="SWITCH", choices=aco.SWITCHES,
                    help="switch an ACO addition off (repeatable; formation_planner.aco.SWITCHES), "
                         "e.g. --off prune for the ablation")
+    p.add_argument("--prune-ratio", type=float, default=None, metavar="R",
+                   help=f"AcoParams.prune_ratio (default {aco.AcoParams().prune_ratio:g}; the choice of it is in "
+                        "BENCHMARKS.md section 2b)")
     p.add_argument("--worst", type=int, default=5, help="worst runs to list (default 5)")
     p.add_argument("--plot-worst", type=int, default=0, metavar="N",
                    help="plot the N worst runs to OUT/worst-*.png (needs matplotlib; default 0)")
@@ -238,14 +241,19 @@ def main(argv: list[str] | None = None) -> int:
         p.error(f"bad map names {bad}: expected random-W-H-P or room-W-H-R")
     if args.pairs < 1 or args.seeds < 1:
         p.error("--pairs and --seeds must be >= 1")
-    params = aco.AcoParams(**{name: False for name in args.off}) if args.planner in ACO_PLANNERS else None
-    if args.off and params is None:
-        p.error(f"--off applies to the ACO planners ({', '.join(ACO_PLANNERS)}), not {args.planner!r}")
-    if params is not None:
+    overrides: dict = {name: False for name in args.off}
+    if args.prune_ratio is not None:
+        overrides["prune_ratio"] = args.prune_ratio
+    params = None
+    if args.planner in ACO_PLANNERS:
         try:
+            params = aco.AcoParams(**overrides)
             aco.switches(args.planner, params)
         except ValueError as exc:
             p.error(str(exc))
+    elif overrides:
+        p.error(f"--off and --prune-ratio apply to the ACO planners ({', '.join(ACO_PLANNERS)}), "
+                f"not {args.planner!r}")
     maps_dir = args.out / "maps"
     maps_dir.mkdir(parents=True, exist_ok=True)
     t_start = time.perf_counter()
@@ -357,7 +365,7 @@ def main(argv: list[str] | None = None) -> int:
         "command": "agv-fleet bench heldout " + " ".join(sys.argv[1:] if argv is None else argv),
         "config": {"maps": names, "pairs": args.pairs, "seeds": seeds, "map_seed": args.map_seed,
                    "min_dist": args.min_dist, "planner": args.planner, "map_budget_s": args.map_budget,
-                   "switches_off": list(args.off),
+                   "switches_off": list(args.off), "prune_ratio": args.prune_ratio,
                    "exact_ends": False, "smooth": False},
         "targets": {"ratio_p95": P95_TARGET, "ratio_worst": WORST_TARGET, "hit_rtol": HIT_RTOL},
         "planner_file_sha256_16": hashes,

@@ -215,3 +215,13 @@ def test_bench_heldout_tiny_run(tmp_path, capsys):
     # the generated map is the one build_map gives (the file and the run agree)
     g = bench_heldout.build_map("random-64-64-10", 2026)
     assert np.array_equal(load_movingai_map(out / "maps" / "random-64-64-10.map").grid().occupied, g.occupied)
+
+
+@pytest.mark.parametrize("argv", [["--prune-ratio", "1.0"], ["--planner", "astar", "--off", "prune"],
+                                  ["--prune-ratio", "nan"]])
+def test_bench_heldout_refuses_bad_planner_settings(argv, tmp_path, capsys):
+    from agv_fleet import bench_heldout
+
+    with pytest.raises(SystemExit) as exc:
+        bench_heldout.main([*argv, "--out", str(tmp_path)])
+    assert exc.value.code == 2 and "error:" in capsys.readouterr().err

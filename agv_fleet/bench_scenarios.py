@@ -637,13 +637,13 @@ def _job(args: tuple) -> dict:
 
 def run_suite(count: int, seed: int, maps: Sequence[str], turn_slowdown: float, jobs: int = 2,
               progress_every: int = 5, stream=sys.stderr, t_max_s: float = 600.0,
-              safety: bool = True) -> list[dict]:
-    """Run scenarios ``0 .. count-1`` offline; rows sorted by index.
+              safety: bool = True, first: int = 0) -> list[dict]:
+    """Run scenarios ``first .. first+count-1`` offline; rows sorted by index.
 
     A progress line goes to ``stream`` every ``progress_every`` scenarios and
     after the last (None: silent).
     """
-    tasks = [(seed, i, maps[i % len(maps)], turn_slowdown, t_max_s, True, safety) for i in range(count)]
+    tasks = [(seed, i, maps[i % len(maps)], turn_slowdown, t_max_s, True, safety) for i in range(first, first + count)]
     t0 = time.monotonic()
     rows: list[dict] = []
 
@@ -882,6 +882,9 @@ def main(argv: list[str] | None = None) -> int:
                                 epilog="exit status: 0 every scenario passed, 1 otherwise, 2 bad arguments")
     p.add_argument("--count", type=int, default=200, help="number of scenarios (default 200)")
     p.add_argument("--seed", type=int, default=0, help="suite seed; scenario i uses default_rng([seed, i])")
+    p.add_argument("--first", type=int, default=0, metavar="I",
+                   help="index of the first scenario (default 0): runs I .. I+COUNT-1, so a suite splits "
+                        "into parts with the same scenarios")
     p.add_argument("--maps", nargs="+", default=list(MAPS),
                    help=f"maps scenario i cycles through (maps[i %% len]; default {' '.join(MAPS)})")
     p.add_argument("--turn-slowdown", type=float, default=DEFAULT_TURN_SLOWDOWN,
@@ -902,6 +905,8 @@ def main(argv: list[str] | None = None) -> int:
     args = p.parse_args(argv)
     if args.count < 1:
         p.error("--count must be >= 1")
+    if args.first < 0:
+        p.error("--first must be >= 0")
     if args.ros < 0 or args.ros > args.count:
         p.error("--ros K needs 0 <= K <= --count")
     for m in args.maps:
@@ -911,11 +916,12 @@ def main(argv: list[str] | None = None) -> int:
             p.error(f"--maps {m}: {exc}")
     t0 = time.monotonic()
     rows = run_suite(args.count, args.seed, args.maps, args.turn_slowdown, jobs=args.jobs,
-                     progress_every=args.progress, t_max_s=args.t_max, safety=args.safety == "on")
+                     progress_every=args.progress, t_max_s=args.t_max, safety=args.safety == "on",
+                     first=args.first)
     ros = run_ros(rows, args.ros, args.out or pathlib.Path("out/bench/scenarios")) if args.ros else []
     summary = summarise(rows, ros)
     ok = summary["passed"] == summary["scenarios"] and all(c["passed"] for c in ros)
-    result = {"seed": args.seed, "count": args.count, "maps": args.maps, "turn_slowdown": args.turn_slowdown,
+    result = {"seed": args.seed, "first": args.first, "count": args.count, "maps": args.maps, "turn_slowdown": args.turn_slowdown,
               "safety": args.safety,
               **summary, "wall_time_s": round(time.monotonic() - t0, 1), "exit_code": 0 if ok else 1,
               "rows": [_clean(r) for r in rows]}

@@ -33,7 +33,10 @@ of one step, in order:
    slots turn rigidly with the leader's yaw (Eq. 27 as the paper writes it).
    **Line of sight**: when the straight way to where the law pulls it
    crosses a shelf (a follower lagging round a corner), it drives toward
-   the farthest point of the path it can reach straight instead.
+   the farthest point of the path it can reach straight instead ("straight"
+   keeps ``radius + margin / 2`` from the shelves, or no nearer than the
+   AGV is already or than the path itself comes there: one that is nearer a
+   wall may still drive along it).
    Holds, in this order, while a neighbour's latest odometry was invalid or
    older than ``odom_timeout_s`` (sim time). **Settle rule**: within
    ``settle_tolerance_m`` of its slot while every reference neighbour stands
@@ -78,6 +81,23 @@ SIGHT_MIN_ERROR_M = 0.3
 #: Sampling of a straight way (m) and of the path's candidate points (m).
 SIGHT_STEP_M = 0.1
 SIGHT_STEP_PATH_M = 0.5
+#: A way counts as getting no nearer a shelf than its start within this (m).
+SIGHT_TOLERANCE_M = 0.02
+#: Grid step (m) on which a follower that does not hear the leader solves for the leader's arc length.
+ARC_STEP_M = 0.05
+
+
+def _root_nearest(s: np.ndarray, r: np.ndarray, near: float) -> float:
+    """The root of the sampled function ``r(s)`` nearest ``near`` (linear
+    between samples); the sample of smallest ``|r|`` when ``r`` never
+    changes sign."""
+    a, b = r[:-1], r[1:]
+    i = np.flatnonzero((a <= 0.0) & (b >= 0.0) | (a >= 0.0) & (b <= 0.0))
+    if i.size == 0:
+        return float(s[int(np.argmin(np.abs(r)))])
+    den = np.where(b[i] != a[i], b[i] - a[i], 1.0)
+    roots = s[i] - a[i] * (s[i + 1] - s[i]) / den
+    return float(roots[int(np.argmin(np.abs(roots - near)))])
 FRAMES = ("path", "leader")
 
 
@@ -514,14 +534,33 @@ class FormationController:
         lo, hi = self._window()
         if self._hears_leader:
             s_l = fr.project(self.nb_odom[self._leader_j, :2], lo, hi)
-        else:
+        elif self._s_leader is None:  # the first call: from the shape of now
             slots = self.shape.slots_at(self.sigma)
-            w = self.heading_weights
             est = [fr.project(self.nb_odom[j, :2], lo + slots[k, 0], hi + slots[k, 0]) - slots[k, 0]
-                   for j, k in enumerate(self.nb_index.tolist()) if w[j] > 0]
+                   for j, k in self._reference_pairs()]
+            s_l = float(np.mean(est))
+        else:
+            # neighbour k on the path at p_k: the leader's s_L solves s_L + x_k(sigma(s_L)) = p_k.
+            # Solved on a grid over the window, not by s_L = p_k - x_k(sigma of the last
+            # estimate): while the shape re-orders, x_k changes up to twice as fast as s_L,
+            # and that iteration alternates between two values for good (a follower that
+            # never settles: suite scenario 120)
+            grid = np.arange(lo, hi + 0.5 * ARC_STEP_M, ARC_STEP_M)
+            xs = self.shape.x_at(fr.sigma_at(grid))  # (G, N)
+            est = []
+            for j, k in self._reference_pairs():
+                xk = xs[:, k]
+                p_k = fr.project(self.nb_odom[j, :2], lo + float(xk.min()), hi + float(xk.max()))
+                est.append(_root_nearest(grid, grid + xk - p_k, self._s_leader))
             s_l = float(np.mean(est))
         self._s_leader = s_l
         return s_l
+
+    def _reference_pairs(self) -> list[tuple[int, int]]:
+        """``(j, k)``: neighbour ``j`` (its row in ``nb_odom``) and its agent index ``k``, for the
+        neighbours whose places tell the leader's progress (heading weight > 0)."""
+        w = self.heading_weights
+        return [(j, k) for j, k in enumerate(self.nb_index.tolist()) if w[j] > 0]
 
     def _start_heading(self) -> float:
         """The formation heading while it may still turn round the leader at
@@ -544,18 +583,21 @@ class FormationController:
         return consensus.formation_heading(np.array(ang), np.array(w))
 
     def _consensus(self, pose: np.ndarray, desired: np.ndarray, feedforward: np.ndarray,
-                   frame: PathFrame | None = None) -> tuple[np.ndarray, np.ndarray]:
+                   frame: PathFrame | None = None, arcs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
         """Eqs. 26-27 on the slot errors ``x_k - D_k`` of itself and its
         neighbours (``desired`` (N, 2) every agent's slot position); returns
-        (velocity, mean disagreement). With ``frame``, the neighbours' mean
-        error moves the own slot only as far as keeps clear of the shelves
-        (:meth:`~formation_control.pathframe.PathFrame.shifted`)."""
+        (velocity, mean disagreement). With ``frame`` (and ``arcs`` (N,), every
+        slot's arc length on it), the neighbours' errors are carried to the own
+        slot in the path's axes (:meth:`~formation_control.pathframe.PathFrame.carry`)
+        and their mean moves the own slot only as far as keeps clear of the
+        shelves (:meth:`~formation_control.pathframe.PathFrame.shifted`)."""
         s = self.settings
         e_i = pose[:2] - desired[self.me]
         e_j = self.nb_odom[:, :2] - desired[self.nb_index]
         if frame is not None:
             mine = desired[self.me][None, :]
-            e_j = np.broadcast_to(frame.shifted(mine, np.mean(e_j, axis=0))[0] - mine[0], e_j.shape)
+            mean = np.mean(frame.carry(e_j, arcs[self.nb_index], arcs[self.me]), axis=0)
+            e_j = np.broadcast_to(frame.shifted(mine, mean)[0] - mine[0], e_j.shape)
         disagreement = np.sum(e_j - e_i, axis=0)  # Eq. 27 sum with a_ij = 1: x_j - x_i - (D_j - D_i)
         gain = s.follower.epsilon / len(self.neighbours) if s.follower.normalized else s.follower.epsilon
         vel = gain * disagreement / s.dt_s + feedforward  # Eq. 26 as a velocity (Eq. 27 sum / d_i when normalized)
@@ -573,13 +615,17 @@ class FormationController:
             odo = self.nb_odom[self._reference]
             along = odo[:, 3] * np.cos(odo[:, 2] - fr.heading(s_l))  # reference speed along the path
             ff = fr.desired_rate(s_l)[self.me] * float(np.mean(along))
-        vel, error = self._consensus(pose, fr.desired(s_l, self.sigma), ff, fr)
+        arcs = s_l + self.shape.slots_at(self.sigma)[:, 0]
+        vel, error = self._consensus(pose, fr.desired(s_l, self.sigma), ff, fr, arcs)
         return self._line_of_sight(pose, vel, error, s_l), error
 
-    def _clear(self, a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    def _clear(self, a: np.ndarray, b: np.ndarray, a_clearance: float = math.inf) -> np.ndarray:
         """Per row: the straight way from ``a`` (2,) to ``b`` (K, 2) keeps
-        ``radius + margin / 2`` from every shelf (samples every 0.1 m)."""
-        need = self.shape.settings.sight_clearance_m
+        ``radius + margin / 2`` from every shelf, or ``a_clearance`` (the
+        clearance at ``a``) when that is less: an AGV already nearer a shelf
+        than the sight clearance may go where it gets no nearer (samples
+        every 0.1 m)."""
+        need = min(self.shape.settings.sight_clearance_m, a_clearance - SIGHT_TOLERANCE_M)
         n = max(2, int(math.ceil(float(np.max(np.hypot(*(b - a).T), initial=0.0)) / SIGHT_STEP_M)) + 1)
         f = np.linspace(0.0, 1.0, n)[None, :, None]
         pts = a[None, None, :] + f * (b[:, None, :] - a[None, None, :])  # (K, n, 2)
@@ -602,9 +648,10 @@ class FormationController:
             return vel
         xy = np.asarray(pose[:2], dtype=float)
         target = xy + error
-        if float(clearance(xy[None, :])[0]) >= err + self.shape.settings.sight_clearance_m:
+        here = float(clearance(xy[None, :])[0])
+        if here >= err + self.shape.settings.sight_clearance_m:
             return vel  # the free disc round the AGV holds the whole straight way
-        if self._clear(xy, target[None, :])[0]:
+        if self._clear(xy, target[None, :], here)[0]:
             return vel
         fr = self.frame
         lo = s_l + self.shape.x_min - err - 2.0
@@ -612,7 +659,12 @@ class FormationController:
         s_me, s_to = fr.project(xy, lo, hi), fr.project(target, lo, hi)
         n = max(2, int(math.ceil(abs(s_to - s_me) / SIGHT_STEP_PATH_M)) + 1)
         cand = fr.curve(np.linspace(s_to, s_me, n))  # the farthest first
-        ok = self._clear(xy, cand)
+        # a way may come as near a shelf as the path itself does there (a path
+        # planned at a small inflation passes a corner closer than the sight
+        # clearance: else no way round that corner would count as straight)
+        on = (fr.s >= min(s_me, s_to)) & (fr.s <= max(s_me, s_to))
+        floor = min(here, float(np.min(fr.clearance[on], initial=here)))
+        ok = self._clear(xy, cand, floor)
         way = cand[int(np.argmax(ok))] if ok.any() else cand[-1]
         d = way - xy
         dist = float(np.hypot(*d))

@@ -38,14 +38,17 @@ kappa y``) and no slot may lie inside ``curvature_factor / kappa`` of the
 circle's centre (its own curve would fold back). Each bound gives an allowed
 ``sigma_a(s)``; the schedule is::
 
-    sigma(s_L) = min over s of [ sigma_a(s) + g * dist(s, [s_L + x_min, s_L + x_max]) ]
+    tau(sigma(s_L)) = min over s of [ tau(sigma_a(s)) + dist(s, [s_L + x_min, s_L + x_max]) ]
 
-with ``g = 2 / ramp`` (``ramp`` is ``ramp_m``, or twice the longest move of
-a slot along the path when the formation re-orders into its column, if that
-is longer; the stretch behind the path's start does not
-count: the followers start where the fleet file put them): the whole stretch of path the formation covers must
-allow ``sigma``, and the shape changes at most from full to column over
-``ramp_m`` of the leader's travel, before a narrow stretch and after it.
+with ``tau(sigma)`` the metres of the leader's travel the shape takes to
+change from the column to ``sigma``: ``sigma`` changes by ``2 / ramp_m`` per
+metre while the slots contract or close, and while they re-order slowly
+enough that no slot moves back along the path at more than
+``REORDER_RATE`` (half) the leader's speed (the stretch behind the path's
+start does not count: the followers start where the fleet file put them).
+The whole stretch of path the formation covers must allow ``sigma``, and
+the shape changes at most at those rates, before a narrow stretch and after
+it (:attr:`PathFrame.ramp_m` is the whole way from full to column).
 ``sigma`` is a function of ``s_L`` alone, computed from the path and the
 map, so every node that has the same path and map computes the same slots.
 
@@ -57,8 +60,16 @@ centre line (at a goal near a shelf) would push the whole column behind it
 into the shelf, where the safety layer holds the followers short of their
 slots for good. Beyond the paper, :meth:`PathFrame.shifted` moves a slot only
 as far along that offset as keeps ``radius + margin / 2`` from every shelf
-(a slot that is closer already moves the whole way). The followers' law,
-the leader's formation feedback and the arrival test use the same rule.
+(a slot that is closer already moves the whole way). The offset is carried
+in the path's own axes (:meth:`PathFrame.carry`): a leader ``a`` metres
+ahead of its slot and ``l`` to its left puts every slot ``a`` ahead and
+``l`` left of its own place on the path. On a straight leg that is Eq. 27's
+shift; in a bend the same world vector would have a component along the
+path at the other slots, and a follower that does not hear the leader
+(it reads the leader's progress from its neighbours' places on the path)
+would take it for progress: in a chain of five round the last bend the
+error added up to 0.30 m at the tail. The followers' law, the leader's
+formation feedback and the arrival test use the same rule.
 
 Every error raises :class:`agv_common.errors.ParameterError`.
 """
@@ -72,7 +83,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from agv_common.errors import ParameterError
-from formation_control.shape import SIGMA_FULL, FormationShape
+from formation_control.shape import SIGMA_COLUMN_X, SIGMA_FULL, SIGMA_ORDERED, FormationShape
 
 __all__ = ["PathFrame"]
 
@@ -86,6 +97,13 @@ CORNER_CUT = 0.36
 #: bends at a radius of about 0.6 m, where two column places 1 m apart
 #: along the curve are still 0.88 m apart.
 MIN_ROUND_M = 0.5
+
+#: While the slots re-order, none moves back along the path faster than this
+#: fraction of the leader's advance: every slot's place on the path,
+#: ``s_L + x_k(sigma(s_L))``, then grows with ``s_L`` (a follower never backs
+#: up the path, and one that does not hear the leader can read ``s_L`` back
+#: from a neighbour's place without ambiguity).
+REORDER_RATE = 0.5
 
 #: :meth:`PathFrame.shifted` tries this many fractions of the offset (0 to 1).
 SHIFT_SAMPLES = 11
@@ -218,10 +236,16 @@ class PathFrame:
         self.sigma_allowed[s < 0.0] = self.rotate_sigma
         # beyond the goal no slot ever goes (the leader stops at the end)
         self.sigma_allowed[s > self.length_m + max(shape.x_max, 0.0) + 1e-9] = SIGMA_FULL
-        #: path length over which the shape goes from full to column: ``ramp_m``, or
-        #: twice the longest move along the path of the re-ordering when that is longer
-        self.ramp_m = max(st.ramp_m, 2.0 * float(np.max(np.abs(shape.column_x - shape.slots[:, 0]), initial=0.0)))
-        self._schedule_s, self._schedule = self._build_schedule()
+        # sigma per metre of the leader's travel: 2 / ramp_m while the slots contract
+        # or close; while they re-order, slow enough that no slot moves back along
+        # the path faster than REORDER_RATE times the leader's advance
+        move = float(np.max(np.abs(shape.column_x - shape.slots[:, 0]), initial=0.0))
+        self._rate_shape = 2.0 / st.ramp_m
+        self._rate_reorder = self._rate_shape if move == 0.0 else min(self._rate_shape, REORDER_RATE / (2.0 * move))
+        #: path length over which the shape goes from full to column
+        self.ramp_m = 1.5 / self._rate_shape + 0.5 / self._rate_reorder
+        self._sig_k, self._tau_k = self._tau_knots()
+        self._schedule_s, self._schedule_tau = self._build_schedule()
         #: every slot of the user's formation round the leader's start (s_L = 0)
         self._start_slots = self._on_curve(shape.slots.copy())
 
@@ -328,23 +352,42 @@ class PathFrame:
             out[bent[c0:c0 + 256]] = np.maximum(best, 0.0)
         return out
 
+    def _tau_knots(self) -> tuple[np.ndarray, np.ndarray]:
+        """``sigma`` at 0, 0.5, 1, 2 and the metres of the leader's travel
+        ``tau(sigma)`` the shape takes from the column to each (the phases at
+        their own rates)."""
+        g1, g2 = self._rate_shape, self._rate_reorder
+        sig = np.array([0.0, SIGMA_COLUMN_X, SIGMA_ORDERED, SIGMA_FULL])
+        tau = np.cumsum([0.0, SIGMA_COLUMN_X / g1, (SIGMA_ORDERED - SIGMA_COLUMN_X) / g2,
+                         (SIGMA_FULL - SIGMA_ORDERED) / g1])
+        return sig, tau
+
     def _build_schedule(self) -> tuple[np.ndarray, np.ndarray]:
+        """``tau(sigma(s_L))`` on the samples: the lower envelope of the
+        allowed shape over the stretch the formation covers, with slope 1 in
+        ``tau`` (metres of travel per phase, :meth:`_tau_knots`), so each
+        phase changes at its own rate. Kept in ``tau`` (and turned into
+        ``sigma`` after interpolating), so a sample that straddles two phases
+        does not mix their rates."""
         sh = self.shape
-        g = 2.0 / self.ramp_m
         inside = (self.s >= -1e-9) & (self.s <= self.length_m + 1e-9)
         s_l = self.s[inside]
         out = np.empty(s_l.size)
-        sa = np.minimum(self.sigma_allowed, SIGMA_FULL)
+        ta = np.interp(np.minimum(self.sigma_allowed, SIGMA_FULL), self._sig_k, self._tau_k)
         chunk = max(1, 4_000_000 // max(self.s.size, 1))
         for c0 in range(0, s_l.size, chunk):
             sl = s_l[c0:c0 + chunk, None]
             dist = np.maximum(0.0, np.maximum((sl + sh.x_min) - self.s[None, :], self.s[None, :] - (sl + sh.x_max)))
-            out[c0:c0 + chunk] = np.min(sa[None, :] + g * dist, axis=1)
-        return s_l, np.clip(out, 0.0, SIGMA_FULL)
+            out[c0:c0 + chunk] = np.min(ta[None, :] + dist, axis=1)
+        return s_l, np.clip(out, 0.0, self._tau_k[-1])
 
     def sigma(self, s_leader: float) -> float:
         """The shape ``sigma`` for a leader at arc length ``s_leader``."""
-        return float(np.interp(s_leader, self._schedule_s, self._schedule))
+        return float(self.sigma_at(s_leader))
+
+    def sigma_at(self, s_leader: ArrayLike) -> np.ndarray:
+        """:meth:`sigma` at many arc lengths (element-wise)."""
+        return np.interp(np.interp(s_leader, self._schedule_s, self._schedule_tau), self._tau_k, self._sig_k)
 
     def desired(self, s_leader: float, sigma: float | None = None) -> np.ndarray:
         """Every agent's desired position (N, 2) for a leader at ``s_leader``:
@@ -373,11 +416,44 @@ class PathFrame:
         """:meth:`desired` moved round where the leader is: every slot by the
         leader's offset from its own slot (:meth:`shifted`), the leader's row
         its position (the arrival test's and the leader's view, Eq. 27)."""
-        d = self.desired(s_leader, sigma)
+        sg = self.sigma(s_leader) if sigma is None else sigma
+        d = self.desired(s_leader, sg)
         lp = np.asarray(leader_xy, dtype=float)[:2]
-        out = self.shifted(d, lp - d[leader_index])
+        arcs = s_leader + self.shape.slots_at(sg)[:, 0]
+        out = self.shifted(d, self.carry(lp - d[leader_index], arcs[leader_index], arcs))
         out[leader_index] = lp
         return out
+
+    def carry(self, offset: ArrayLike, from_s: ArrayLike, to_s: ArrayLike) -> np.ndarray:
+        """World offsets measured at arc lengths ``from_s``, carried to ``to_s``
+        in the path's own axes.
+
+        An offset ``a T(s) + l N(s)`` (``a`` along the path, ``l`` to its left,
+        ``T`` and ``N`` the rounded curve's tangent and left normal) becomes
+        ``a T(s') + l N(s')``. On a straight leg this is the offset itself (the
+        paper's Eq. 27); in a bend a leader 0.3 m left of the path puts every
+        slot 0.3 m left of the path, instead of moving the slots round the
+        bend by the same world vector, which has a component along the path
+        there that a follower reading its neighbours' places would take for
+        the leader's progress (see the module docstring).
+
+        Parameters
+        ----------
+        offset : array_like, shape (2,) or (K, 2)
+        from_s : float or array_like, shape (K,)
+        to_s : float or array_like, shape (M,) or (K,)
+            With one offset, every ``to_s``; else row by row.
+
+        Returns
+        -------
+        numpy.ndarray, shape (M, 2) or (K, 2)
+        """
+        off = np.asarray(offset, dtype=float).reshape(-1, 2)
+        a = np.atleast_1d(self.heading(np.asarray(from_s, dtype=float)))
+        b = np.atleast_1d(self.heading(np.asarray(to_s, dtype=float)))
+        turn = b - a  # rotate each offset by the change of the path's heading
+        c, sn = np.cos(turn), np.sin(turn)
+        return np.column_stack([c * off[:, 0] - sn * off[:, 1], sn * off[:, 0] + c * off[:, 1]])
 
     def shifted(self, slots: ArrayLike, shift: ArrayLike) -> np.ndarray:
         """Slots moved by an offset, each only as far as keeps clear of the shelves.

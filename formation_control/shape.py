@@ -186,18 +186,19 @@ class FormationShape:
             return ls
         return ls * sg / SIGMA_COLUMN_X
 
+    def x_at(self, sigma: ArrayLike) -> np.ndarray:
+        """Every slot's ``x`` at the shapes ``sigma`` (shape (...,)): (..., N).
+        The user's ``x`` down to ``sigma = 1``, then linearly to the column's
+        place by ``sigma = 0.5`` (the re-order phase), then the column's."""
+        sg = np.clip(np.asarray(sigma, dtype=float), 0.0, SIGMA_FULL)[..., None]
+        w = np.clip((SIGMA_ORDERED - sg) / (SIGMA_ORDERED - SIGMA_COLUMN_X), 0.0, 1.0)
+        p = self.slots[:, 0]
+        return p + w * (self.column_x - p)
+
     def slots_at(self, sigma: float) -> np.ndarray:
         """Slots (N, 2) of the shape ``sigma`` (2: the user's, 0: the column)."""
         sg = min(max(float(sigma), 0.0), SIGMA_FULL)
-        p = self.slots
-        if sg >= SIGMA_ORDERED:
-            x = p[:, 0]
-        elif sg >= SIGMA_COLUMN_X:
-            w = (SIGMA_ORDERED - sg) / (SIGMA_ORDERED - SIGMA_COLUMN_X)
-            x = p[:, 0] + w * (self.column_x - p[:, 0])
-        else:
-            x = self.column_x
-        return np.column_stack([x, self.lateral(sg) * p[:, 1]])
+        return np.column_stack([self.x_at(sg), self.lateral(sg) * self.slots[:, 1]])
 
     def reach(self, sigma: float) -> float:
         """Distance of the farthest slot of the shape ``sigma`` from the leader."""

@@ -172,3 +172,92 @@ def test_a_follower_lagging_round_a_corner_does_not_cut_through_the_shelf():
     assert end[1] > 3.0 and abs(end[0] - 10.0) < 0.3  # round the corner, on the path's second leg
     closest_blind, _ = drive(None)
     assert closest_blind < 0.3  # straight at the slot: the disc would have hit the shelf
+
+
+def test_a_follower_that_does_not_hear_the_leader_reads_its_progress_round_a_bend():
+    """A chain agv1 <- agv2 <- agv3 on the path frame. The leader stands
+    0.3 m beside its path just past a left turn; agv2 stands in its slot
+    round where the leader is (the arrival test's), before the turn. agv3
+    hears only agv2: it must read the leader's arc length from agv2's place
+    and find itself in its slot too (a world-vector shift of the slots would
+    read as progress along the path there, and agv3 would see an error)."""
+    from formation_control.arrival import desired_positions
+    from formation_control.shape import ShapeSettings
+
+    slots = np.array([[0.0, 0.0], [-3.5, 0.0], [-6.5, 0.0]])
+    path = np.array([[0.0, 0.0], [20.0, 0.0], [20.0, 20.0]])
+    kw = dict(slots=slots, frame="path", shape=ShapeSettings(), extras=LeaderExtras(feedback_gain_per_m=0.0))
+    lead = FormationController(_settings("agv1", **kw))
+    lead.set_path(path, 0.0)
+    leader = np.array([19.7, 2.0, math.pi / 2])
+    want = desired_positions(lead.frame, lead.shape, leader)
+    f = FormationController(_settings("agv3", **kw))
+    f.set_path(path, 0.0)
+    me = np.array([*want[2], 0.0])
+    f.neighbour_odometry(0, np.array([*want[1], 0.3]), np.zeros(2), 1.0)
+    f.answer(me, np.zeros(2), 1.0)
+    np.testing.assert_allclose(f._s_leader, lead.frame.project(leader[:2]), atol=0.02)
+    assert f.error_m < 0.02, f.error_m
+
+
+def test_a_follower_nearer_a_wall_than_the_sight_clearance_still_drives_along_it():
+    """agv2 stands 0.44 m from a wall (less than ``radius + margin / 2`` = 0.5
+    m), facing along the aisle, its slot 2.5 m ahead. The straight way there
+    gets no nearer the wall, so the law's pull stands: it drives ahead. (Had
+    the line of sight asked for 0.5 m from its very first step, no way would
+    count as clear and it would turn to the aisle's centre line instead,
+    where the AGVs beside it hold it: the knot of suite scenario 49.)"""
+    from formation_control.shape import ShapeSettings
+
+    def aisle(p):  # walls at y = +-1
+        return 1.0 - np.abs(np.asarray(p, dtype=float).reshape(-1, 2)[:, 1])
+
+    graph = CommGraph(("agv1", "agv2"), (("agv2", "agv1"),), "agv1")
+    slots = np.array([[0.0, 0.0], [-1.5, -0.45]])
+    kw = dict(graph=graph, slots=slots, frame="path", clearance=aisle, shape=ShapeSettings(),
+              extras=LeaderExtras(feedback_gain_per_m=0.0))
+    f = FormationController(_settings("agv2", **kw))
+    f.set_path(np.array([[0.0, 0.0], [30.0, 0.0]]), 0.0)
+    me, vel = np.array([6.0, -0.56, 0.0]), np.array([0.3, 0.0])
+    ys = []
+    for k in range(40):  # 2 s, the leader driving on at 0.3 m/s
+        t = 1.0 + k * DT
+        f.neighbour_odometry(0, np.array([10.0 + 0.3 * k * DT, 0.0, 0.0]), np.array([0.3, 0.0]), t)
+        ans = f.answer(me, vel, t)
+        assert ans.hold_reason == ""
+        vel = ans.nominal
+        me = me + DT * np.array([vel[0] * math.cos(me[2]), vel[0] * math.sin(me[2]), vel[1]])
+        ys.append(me[1])
+    assert me[0] > 7.0, me  # it drove ahead
+    assert max(ys) < -0.4, max(ys)  # along the wall, not over to the centre line (y = 0)
+
+
+def test_a_follower_follows_a_path_that_passes_a_corner_nearer_than_the_sight_clearance():
+    """The path enters an aisle 0.4 m below a shelf's corner (planned at a
+    small inflation; the sight clearance is 0.5 m). agv2 stands 0.47 m from
+    that corner, its slot 2.3 m ahead in the aisle. No straight way keeps 0.5
+    m (or the 0.45 m it has) from the corner, but the path itself passes at
+    0.4 m: it follows the path in (suite scenario 4, where such a follower
+    stood at the corner for good and the followers behind it with it)."""
+    from formation_control.shape import ShapeSettings
+
+    def corner(p):  # a shelf filling x >= 14, y >= 48
+        q = np.asarray(p, dtype=float).reshape(-1, 2)
+        return np.hypot(np.maximum(14.0 - q[:, 0], 0.0), np.maximum(48.0 - q[:, 1], 0.0))
+
+    graph = CommGraph(("agv1", "agv2"), (("agv2", "agv1"),), "agv1")
+    slots = np.array([[0.0, 0.0], [-2.0, 0.0]])
+    kw = dict(graph=graph, slots=slots, frame="path", clearance=corner, shape=ShapeSettings(),
+              extras=LeaderExtras(feedback_gain_per_m=0.0))
+    f = FormationController(_settings("agv2", **kw))
+    f.set_path(np.array([[0.0, 47.6], [30.0, 47.6]]), 0.0)
+    me, vel = np.array([13.64, 47.7, -0.6]), np.zeros(2)
+    closest = math.inf
+    for k in range(200):  # 10 s, the leader standing at (18, 47.6)
+        t = 1.0 + k * DT
+        f.neighbour_odometry(0, np.array([18.0, 47.6, 0.0]), np.zeros(2), t)
+        vel = f.answer(me, vel, t).cmd
+        me = me + DT * np.array([vel[0] * math.cos(me[2]), vel[0] * math.sin(me[2]), vel[1]])
+        closest = min(closest, float(corner(me[None, :2])[0]))
+    assert me[0] > 15.5, me  # into the aisle, toward its slot at x = 16
+    assert closest > 0.3, closest  # the disc never touched the corner

@@ -235,3 +235,71 @@ def test_a_leader_near_a_wall_moves_the_slots_behind_it_only_as_far_as_they_keep
     np.testing.assert_allclose(free.shifted(np.array([[9.0, 0.0]]), [0.0, 0.7]), [[9.0, 0.7]])
     # a slot already too close moves the whole way (no worse than the law alone)
     np.testing.assert_allclose(fr.shifted(np.array([[9.0, 0.8]]), [0.0, -0.3]), [[9.0, 0.5]])
+
+
+def test_an_offset_is_carried_round_a_bend_in_the_paths_axes():
+    """``carry``: on a straight leg an offset stays what it is; round a left
+    right-angle an offset 0.3 m left of the path (+y on the first leg) is
+    0.3 m left of it on the second leg (-x), and 0.2 m ahead becomes 0.2 m
+    ahead (+y)."""
+    sh = FormationShape(np.array([[0.0, 0.0], [-1.0, 0.0]]), 0)
+    fr = PathFrame(np.array([[0.0, 0.0], [20.0, 0.0], [20.0, 20.0]]), sh)
+    np.testing.assert_allclose(fr.carry([0.2, 0.3], 5.0, [8.0, 12.0]), [[0.2, 0.3], [0.2, 0.3]], atol=1e-9)
+    s_after = fr.project([20.0, 10.0])
+    np.testing.assert_allclose(fr.carry([0.2, 0.3], 5.0, s_after), [[-0.3, 0.2]], atol=1e-9)
+    # row by row, and back again
+    back = fr.carry(fr.carry([[0.2, 0.3], [0.0, -0.5]], [5.0, 5.0], [s_after, s_after]), [s_after] * 2, [5.0, 5.0])
+    np.testing.assert_allclose(back, [[0.2, 0.3], [0.0, -0.5]], atol=1e-9)
+
+
+def test_a_leader_beside_its_path_moves_the_slots_round_a_bend_beside_the_path_too():
+    """A leader beside the path just past a left turn, its column behind it
+    still before the turn: every slot keeps the leader's offset in its own
+    place's path axes (ahead / to the left), not the leader's world offset,
+    which before the turn would point backwards along the path."""
+    from formation_control.arrival import desired_positions
+
+    sh = FormationShape(np.array([[0.0, 0.0], [-2.0, 0.0], [-4.0, 0.0]]), 0)
+    fr = PathFrame(np.array([[0.0, 0.0], [20.0, 0.0], [20.0, 20.0]]), sh)
+    leader = np.array([19.7, 3.0, math.pi / 2])
+    s_l = fr.project(leader[:2])
+    d = desired_positions(fr, sh, leader)
+    plain = fr.desired(s_l)
+    np.testing.assert_allclose(d[0], leader[:2])
+    th_l = float(fr.heading(s_l))
+    off = leader[:2] - plain[0]
+    ahead, left = off @ [math.cos(th_l), math.sin(th_l)], off @ [-math.sin(th_l), math.cos(th_l)]
+    assert abs(left) > 0.25 and abs(ahead) < 1e-6  # beside the path, not ahead (a projection)
+    arcs = s_l + sh.slots_at(fr.sigma(s_l))[:, 0]
+    for k in (1, 2):
+        th = float(fr.heading(arcs[k]))
+        want = left * np.array([-math.sin(th), math.cos(th)])
+        np.testing.assert_allclose(d[k] - plain[k], want, atol=1e-9)
+    assert abs(float(fr.heading(arcs[2])) - th_l) > 1.0  # the tail's axes differ from the leader's
+
+
+def test_no_slot_moves_back_along_the_path_while_the_formation_re_orders():
+    """Seven abreast into a 1.4 m corridor: the formation re-orders into a
+    column (slots move up to 6 m back along the path). Every slot's place
+    on the path, ``s_L + x_k``, still grows with the leader's ``s_L`` at no
+    less than half its rate (``REORDER_RATE``), so no follower backs up the
+    path and a follower can read ``s_L`` back from a neighbour's place. The
+    contraction is still complete when the leader enters."""
+    from formation_control.pathframe import REORDER_RATE
+
+    abreast7 = np.column_stack([np.zeros(7), 1.2 * (np.arange(7) - 3.0)])
+    abreast7 = abreast7[np.argsort(np.abs(abreast7[:, 1]), kind="stable")]  # the leader (0, 0) first
+    path = np.array([[0.0, 0.0], [120.0, 0.0]])
+
+    def clearance(p):
+        return np.where((p[:, 0] > 40.0) & (p[:, 0] < 60.0), 0.7, 6.0)
+
+    sh = FormationShape(abreast7, 0)
+    assert np.max(np.abs(sh.column_x - sh.slots[:, 0])) >= 5.9  # a long re-ordering
+    fr = PathFrame(path, sh, clearance)
+    s = np.arange(0.0, 120.0, 0.05)
+    place = s[:, None] + sh.x_at(fr.sigma_at(s))  # (S, N)
+    rate = np.diff(place, axis=0) / 0.05
+    assert rate.min() >= 1.0 - REORDER_RATE - 0.02, rate.min()  # sampled schedule: within 2 %
+    assert fr.sigma(40.0) <= 0.05 + 1e-9  # a column (lateral 0) when the leader enters
+    assert fr.sigma(60.0 - sh.x_min + fr.ramp_m + 0.1) == 2.0  # the user's shape again, a ramp after the tail left

@@ -58,8 +58,10 @@ when the AGV is inside the margin already (``h < 0`` for some point), the
 margin becomes the present worst gap (``D + min h``): the AGV may move, along
 a wall or past a neighbour, but never closer to anything than it is, instead
 of braking for good where it cannot move out (two AGVs pressed side by side
-in a narrow aisle); only if that fails too the command is the strongest
-brake.
+in a narrow aisle). Then the disc's centre, too, may not close on any point
+it is inside the margin of (:func:`centre_rows`: the look-ahead point's
+rows alone let the centre drift nearer while the AGV turns). Only if that
+fails too the command is the strongest brake.
 
 Points are the scan's returns within ``range_m``, the nearest of each of
 ``sectors`` equal angular sectors round the AGV (a wall seen by 40 beams
@@ -94,8 +96,11 @@ from agv_common.errors import ParameterError, check_nonnegative
 from agv_common.limits import AgvLimits
 
 __all__ = ["Scan", "SafetyError", "SafetyFilter", "SafetyReport", "SafetySettings", "barrier_gap", "barrier_rate",
-           "barrier_rows", "scan_points", "select_points", "solve_qp_2d"]
+           "barrier_rows", "centre_rows", "scan_points", "select_points", "solve_qp_2d"]
 
+
+#: :func:`centre_rows` holds the points this close (m) to the smallest gap.
+CENTRE_BAND_M = 0.002
 
 #: A stall is reported only while the AGV stays within this distance (m) of where it was ``stall_s`` ago.
 STALL_DISTANCE_M = 0.2
@@ -365,6 +370,31 @@ def barrier_rows(pose: ArrayLike, points: ArrayLike, point_vel: ArrayLike | None
     return a, b, gap
 
 
+def centre_rows(pose: ArrayLike, points: ArrayLike, point_vel: ArrayLike, gap: ArrayLike,
+                margin_m: float, own: ArrayLike | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Rows ``A [v, omega] >= b`` that keep the disc's centre from closing on
+    the nearest obstacle while it is inside the margin: ``g . (e v - u_o) >=
+    0`` with ``g = (c - o) / |c - o|`` (``omega`` does not move the centre)
+    for the point of smallest ``gap`` (disc to point; within
+    ``CENTRE_BAND_M``) and for every point flagged ``own`` (a heard
+    neighbour's nearest surface point: an obstacle of its own), each only
+    when its gap is below ``margin_m``. Only nearest points: along a wall the
+    points ahead come nearer while the distance to the wall does not change.
+    Used inside the margin, where the look-ahead rows alone let the centre
+    drift nearer while the AGV turns."""
+    pose = np.asarray(pose, dtype=float)
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    gap = np.asarray(gap, dtype=float).reshape(-1)
+    mine = np.zeros(gap.size, dtype=bool) if own is None else np.asarray(own, dtype=bool).reshape(-1)
+    near = (gap < margin_m) & ((gap <= float(np.min(gap, initial=math.inf)) + CENTRE_BAND_M) | mine)
+    d = pose[:2] - pts[near]
+    g = d / np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)[:, None]
+    e = np.array([math.cos(pose[2]), math.sin(pose[2])])
+    a = np.column_stack([g @ e, np.zeros(g.shape[0])])
+    b = np.sum(g * np.asarray(point_vel, dtype=float).reshape(-1, 2)[near], axis=1)
+    return a, b
+
+
 def solve_qp_2d(u0: ArrayLike, weight: ArrayLike, a: ArrayLike, b: ArrayLike,
                 tol: float = 1e-9) -> np.ndarray | None:
     """Exact minimiser of ``sum(weight * (u - u0)^2)`` subject to ``a u >= b``
@@ -483,6 +513,7 @@ class SafetyFilter:
         pts = np.zeros((0, 2)) if points is None else select_points(c, points, s.range_m, s.sectors)
         pvel = np.zeros_like(pts)
         unknown = pts
+        own = np.zeros(pts.shape[0], dtype=bool)  # rows that are a heard neighbour's nearest point
         if neighbours is not None:
             nb = np.asarray(neighbours, dtype=float).reshape(-1, 5)
             nb = nb[np.all(np.isfinite(nb), axis=1)]
@@ -500,6 +531,7 @@ class SafetyFilter:
                 surf = nb[near, :2] + s.neighbour_radius_m * d[near] / dist[near, None]
                 pts = np.vstack([pts, surf])
                 pvel = np.vstack([pvel, uj[near]])
+                own = np.concatenate([own, np.ones(surf.shape[0], dtype=bool)])
         lim = self.limits
         vbox_lo = np.array([lim.min_v_mps, -lim.max_omega_radps])
         vbox_hi = np.array([lim.max_v_mps, lim.max_omega_radps])
@@ -517,6 +549,13 @@ class SafetyFilter:
             inside = float(np.min(barrier_gap(pose, pts, s)))
             if inside < 0.0:
                 a2, b2, _ = barrier_rows(pose, pts, pvel, s, keep_out_m=s.keep_out_m + inside)
+                # and the disc itself closes on no point it is inside the margin of: the
+                # rows above hold the look-ahead point, and while the AGV turns that point
+                # keeps its distance as the centre drifts nearer (a wall collision seen in
+                # the random suite, #74). The centre moves along its yaw only: d|c - o|/dt
+                # = (c - o) / |c - o| . e v.
+                ac, bc = centre_rows(pose, pts, pvel, gap, s.margin_m, own)
+                a2, b2 = np.vstack([a2, ac]), np.concatenate([b2, bc])
                 u2, r2 = self._solve(u_nom, weight, a2, b2, lo, hi, vbox_lo, vbox_hi)
                 if r2 != "brake":
                     u, relaxed = u2, "inside"

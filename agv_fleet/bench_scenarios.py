@@ -62,6 +62,10 @@ far the leader must turn at the start (``start_turn_deg``: its yaw against
 the path's direction over the first metre; the yaw is drawn uniformly, so
 half the scenarios start facing more than 90 degrees away from the path).
 
+``--first I`` starts at scenario I (``I .. I+COUNT-1``): a suite split into
+parts runs the same fleets as in one go. SIGTERM stops a run as Ctrl-C does,
+with its worker processes.
+
 ``--ros K`` runs the first K scenarios again through the real node processes
 (:func:`agv_fleet.demo.run_demo`, lock-step; each fleet written to
 ``<out>/ros/<index>/fleet.yaml``) and prints both runs side by side:
@@ -109,6 +113,7 @@ import json
 import math
 import multiprocessing
 import pathlib
+import signal
 import sys
 import time
 import traceback
@@ -876,6 +881,10 @@ def _clean(row: dict) -> dict:
     return {k: v for k, v in row.items() if not k.startswith("_")}
 
 
+def _terminate(signum: int, frame) -> None:
+    raise SystemExit(128 + signum)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of ``agv-fleet bench scenarios``; the exit status (see the module docstring)."""
     p = argparse.ArgumentParser(prog="agv-fleet bench scenarios", description=__doc__.splitlines()[0],
@@ -915,14 +924,20 @@ def main(argv: list[str] | None = None) -> int:
         except Exception as exc:  # noqa: BLE001 - any map problem is a bad argument
             p.error(f"--maps {m}: {exc}")
     t0 = time.monotonic()
-    rows = run_suite(args.count, args.seed, args.maps, args.turn_slowdown, jobs=args.jobs,
-                     progress_every=args.progress, t_max_s=args.t_max, safety=args.safety == "on",
-                     first=args.first)
+    # SIGTERM ends the run like Ctrl-C: the worker pool is terminated on the way
+    # out instead of its processes running on as orphans
+    before = signal.signal(signal.SIGTERM, _terminate)
+    try:
+        rows = run_suite(args.count, args.seed, args.maps, args.turn_slowdown, jobs=args.jobs,
+                         progress_every=args.progress, t_max_s=args.t_max, safety=args.safety == "on",
+                         first=args.first)
+    finally:
+        signal.signal(signal.SIGTERM, before)
     ros = run_ros(rows, args.ros, args.out or pathlib.Path("out/bench/scenarios")) if args.ros else []
     summary = summarise(rows, ros)
     ok = summary["passed"] == summary["scenarios"] and all(c["passed"] for c in ros)
-    result = {"seed": args.seed, "first": args.first, "count": args.count, "maps": args.maps, "turn_slowdown": args.turn_slowdown,
-              "safety": args.safety,
+    result = {"seed": args.seed, "first": args.first, "count": args.count, "maps": args.maps,
+              "turn_slowdown": args.turn_slowdown, "safety": args.safety,
               **summary, "wall_time_s": round(time.monotonic() - t0, 1), "exit_code": 0 if ok else 1,
               "rows": [_clean(r) for r in rows]}
     if args.out is not None:

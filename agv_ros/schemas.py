@@ -371,8 +371,9 @@ FORMATION = Schema("formation", [
     Param("column_gap", "double", core_default(_SH, "column_gap_m"), "free gap between two discs when the "
           "formation falls into a column", "m", min=0.0, fleet="control", feeds="ShapeSettings.column_gap_m"),
     Param("ramp", "double", core_default(_SH, "ramp_m"), "path length over which the formation contracts "
-          "before a narrow stretch and recovers after it", "m", min=0.0, min_open=True, fleet="control",
-          feeds="ShapeSettings.ramp_m"),
+          "before a narrow stretch and recovers after it (a re-ordering into a column takes longer: no slot "
+          "moves back along the path at more than half the leader's speed)", "m", min=0.0, min_open=True,
+          fleet="control", feeds="ShapeSettings.ramp_m"),
     Param("formation_feedback", "double", core_default(_X, "feedback_gain_per_m"), "leader: divide its speed by "
           "1 + formation_feedback * max(0, largest follower slot error - feedback_deadband) (0 = off; the "
           "leader then hears no follower)", "1/m", min=0.0, fleet="control",

@@ -67,7 +67,9 @@ class ShapeSettings:
     ramp_m : float, optional
         Path length over which the shape goes from the full formation to
         the column (default 4.0); the change starts this far before a narrow
-        stretch and ends this far after it.
+        stretch and ends this far after it. A re-ordering into the column
+        takes longer where its slots move far along the path
+        (:data:`formation_control.pathframe.REORDER_RATE`).
     """
 
     radius_m: float = 0.3

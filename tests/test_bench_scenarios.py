@@ -126,3 +126,17 @@ def test_main_json(capsys) -> None:
                     "oscillation_m", "min_agv_distance_m", "min_wall_clearance_m", "t_reached_s", "t_ratio",
                     "sigma_min"):
             assert key in row
+
+
+def test_first_runs_the_same_scenarios_as_one_suite(capsys) -> None:
+    """``--first I`` runs scenario I itself (the fleet ``scenario(seed, I)``
+    draws), so a suite split into parts is the same suite; the SIGTERM
+    handler the run installs is put back."""
+    import signal
+
+    before = signal.getsignal(signal.SIGTERM)
+    bs.main(["--first", "5", "--count", "1", "--maps", "warehouse", "--json", "--jobs", "1", "--t-max", "5"])
+    out = json.loads(capsys.readouterr().out)
+    assert out["first"] == 5 and [r["index"] for r in out["rows"]] == [5]
+    assert out["rows"][0]["fleet"] == bs.scenario(0, 5, "warehouse").doc
+    assert signal.getsignal(signal.SIGTERM) is before

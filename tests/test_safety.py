@@ -296,3 +296,27 @@ def test_pressed_between_a_wall_and_a_neighbour_it_still_drives_along_them():
     # a point straight ahead inside the margin still stops it
     ahead = f.filter([0.5, 0.0], me, [0.0, 0.0], 0.0, np.array([[0.35, 0.0]]))
     assert ahead.cmd[0] <= 1e-9
+
+
+@pytest.mark.parametrize("nominal,yaw0", [([0.3, 1.5], 1.0), ([-0.3, -1.5], 0.0), ([0.5, 0.5], 2.5)])
+def test_inside_the_margin_the_disc_gets_no_nearer_a_wall_while_it_turns(nominal, yaw0):
+    """An AGV 0.08 m from a wall (inside the 0.1 m margin) asked to drive and
+    turn: the relaxed rows hold its look-ahead point's distance, and while it
+    turns that point keeps its distance as the centre drifts nearer (1.3-3.4
+    cm over 4 s for these commands before the centre rows; a wall collision
+    of random suite #74). With them the disc never gets nearer the wall."""
+    s = SafetySettings()
+    f = SafetyFilter(s, LIM, DT)
+    wall = np.column_stack([np.linspace(-2.0, 2.0, 401), np.full(401, 0.38)])  # a dense scan of the wall
+    pose, vel = np.array([0.0, 0.0, yaw0]), np.zeros(2)
+    start = 0.38 - 0.3
+    gaps = []
+    for k in range(80):
+        rep = f.filter(nominal, pose, vel, k * DT, wall)
+        assert rep.relaxed != "brake"
+        vel = rep.cmd
+        pose = pose + DT * np.array([vel[0] * math.cos(pose[2]), vel[0] * math.sin(pose[2]), vel[1]])
+        gaps.append(0.38 - pose[1] - 0.3)
+    assert min(gaps) >= start - 1e-4, min(gaps)
+    moved = math.hypot(pose[0], pose[1]) > 0.1 or abs(pose[2] - yaw0) > 0.3
+    assert moved, pose  # it was not simply braked: it drove or turned

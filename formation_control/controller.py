@@ -98,6 +98,8 @@ def _root_nearest(s: np.ndarray, r: np.ndarray, near: float) -> float:
     den = np.where(b[i] != a[i], b[i] - a[i], 1.0)
     roots = s[i] - a[i] * (s[i + 1] - s[i]) / den
     return float(roots[int(np.argmin(np.abs(roots - near)))])
+
+
 FRAMES = ("path", "leader")
 
 
@@ -542,9 +544,9 @@ class FormationController:
         else:
             # neighbour k on the path at p_k: the leader's s_L solves s_L + x_k(sigma(s_L)) = p_k.
             # Solved on a grid over the window, not by s_L = p_k - x_k(sigma of the last
-            # estimate): while the shape re-orders, x_k changes up to twice as fast as s_L,
-            # and that iteration alternates between two values for good (a follower that
-            # never settles: suite scenario 120)
+            # estimate): that iteration alternated between two values for good while the
+            # shape re-ordered (a follower that never settled: suite scenario 120). The
+            # schedule keeps s_L + x_k increasing (pathframe.REORDER_RATE): one root
             grid = np.arange(lo, hi + 0.5 * ARC_STEP_M, ARC_STEP_M)
             xs = self.shape.x_at(fr.sigma_at(grid))  # (G, N)
             est = []

@@ -1,6 +1,6 @@
 # the square facing away from the goal, 0.5 m from a shelf: no room to turn round rigidly; it arrives
 # since the followers give way when they stall (formation_control.safety) and turn round when asked backwards
-# xfail: since the third pass of issue 10 it does not arrive within 600 s (no collision; 3 followers stall 6-16 times): without the safety layer's inside fallback it arrives at 420.3 s, without the slot clamp at 589.2 s; not analysed
+# it arrives again since 2026-12-18 (329.5 s offline, 0 collisions; followers stall 2-7 times): from 2026-12-17 to then it did not arrive within 600 s
 map: warehouse
 planner: {planner: apf-aco, seed: 0, ants: 30, iterations: 50, smooth: true}
 control: {rate_hz: 20.0, epsilon: 0.1, desired_speed: 0.8, k: 0.2, lookahead: 1.0,

@@ -617,8 +617,7 @@ class FormationController:
             odo = self.nb_odom[self._reference]
             along = odo[:, 3] * np.cos(odo[:, 2] - fr.heading(s_l))  # reference speed along the path
             ff = fr.desired_rate(s_l)[self.me] * float(np.mean(along))
-        arcs = s_l + self.shape.slots_at(self.sigma)[:, 0]
-        vel, error = self._consensus(pose, fr.desired(s_l, self.sigma), ff, fr, arcs)
+        vel, error = self._consensus(pose, fr.desired(s_l, self.sigma), ff, fr, fr.slot_arcs(s_l, self.sigma))
         return self._line_of_sight(pose, vel, error, s_l), error
 
     def _clear(self, a: np.ndarray, b: np.ndarray, a_clearance: float = math.inf) -> np.ndarray:

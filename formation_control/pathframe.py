@@ -419,10 +419,14 @@ class PathFrame:
         sg = self.sigma(s_leader) if sigma is None else sigma
         d = self.desired(s_leader, sg)
         lp = np.asarray(leader_xy, dtype=float)[:2]
-        arcs = s_leader + self.shape.slots_at(sg)[:, 0]
+        arcs = self.slot_arcs(s_leader, sg)
         out = self.shifted(d, self.carry(lp - d[leader_index], arcs[leader_index], arcs))
         out[leader_index] = lp
         return out
+
+    def slot_arcs(self, s_leader: float, sigma: float) -> np.ndarray:
+        """Every slot's arc length ``s_L + x_k`` (N,) in the shape ``sigma``."""
+        return s_leader + self.shape.x_at(sigma)
 
     def carry(self, offset: ArrayLike, from_s: ArrayLike, to_s: ArrayLike) -> np.ndarray:
         """World offsets measured at arc lengths ``from_s``, carried to ``to_s``

@@ -58,9 +58,10 @@ when the AGV is inside the margin already (``h < 0`` for some point), the
 margin becomes the present worst gap (``D + min h``): the AGV may move, along
 a wall or past a neighbour, but never closer to anything than it is, instead
 of braking for good where it cannot move out (two AGVs pressed side by side
-in a narrow aisle). Then the disc's centre, too, may not close on any point
-it is inside the margin of (:func:`centre_rows`: the look-ahead point's
-rows alone let the centre drift nearer while the AGV turns). Only if that
+in a narrow aisle). Then the disc's centre, too, may not close on the
+nearest point or on a heard neighbour it is inside the margin of
+(:func:`centre_rows`: the look-ahead point's rows alone let the centre
+drift nearer while the AGV turns). Only if that
 fails too the command is the strongest brake.
 
 Points are the scan's returns within ``range_m``, the nearest of each of

@@ -455,7 +455,8 @@ def leader_speed(distance_m, gains: LeaderGains):
     return float(u) if u.ndim == 0 else u
 
 
-def leader_command(position, path, progress_index: int, gains: LeaderGains) -> LeaderCommand:
+def leader_command(position, path, progress_index: int, gains: LeaderGains,
+                   stop_within_m: float | None = None) -> LeaderCommand:
     """Leader velocity toward a look-ahead point on the path, speed from Eq. 28.
 
     Parameters
@@ -469,6 +470,11 @@ def leader_command(position, path, progress_index: int, gains: LeaderGains) -> L
         Segment index from the previous call (0 for a new path). The
         projection only moves forward from it.
     gains : LeaderGains
+    stop_within_m : float, optional
+        ``done`` (and a zero velocity) within this distance of the goal
+        (default ``gains.xy_goal_tolerance``, the arrival rule); the
+        controller passes less, so the leader stops inside the tolerance
+        rather than on its edge.
 
     Returns
     -------
@@ -524,7 +530,8 @@ def leader_command(position, path, progress_index: int, gains: LeaderGains) -> L
         j = int(np.searchsorted(cum, s_t, side="right") - 1)
         j = min(j, n_seg - 1)
         target = pts[j] + (s_t - cum[j]) / seg_len[j] * seg[j]
-    done = leader_arrived(pos, goal, gains.xy_goal_tolerance) and (total - s_proj) <= gains.lookahead_m
+    stop = gains.xy_goal_tolerance if stop_within_m is None else float(stop_within_m)
+    done = leader_arrived(pos, goal, stop) and (total - s_proj) <= gains.lookahead_m
     direction = target - pos
     dist_t = float(np.hypot(*direction))
     if done or dist_t < 1e-12:

@@ -65,6 +65,7 @@ from agv_common.angles import wrap_angle
 from agv_common.errors import ParameterError, check_nonnegative
 from agv_common.limits import AgvLimits
 from formation_control import consensus
+from formation_control.arrival import STOP_OMEGA_RADPS
 from formation_control.graph import CommGraph
 from formation_control.pathframe import PathFrame
 from formation_control.safety import SafetyFilter, SafetyReport, SafetySettings, Scan, scan_points
@@ -85,6 +86,46 @@ SIGHT_STEP_PATH_M = 0.5
 SIGHT_TOLERANCE_M = 0.02
 #: Grid step (m) on which a follower that does not hear the leader solves for the leader's arc length.
 ARC_STEP_M = 0.05
+#: The leader drives on until it is within this fraction of ``xy_goal_tolerance``
+#: (arrival is still the whole tolerance): stopped on the tolerance's edge, a
+#: nudge of its safety layer afterwards would undo the arrival (suite scenario 174).
+#: Inside the tolerance it drives straight on (no turn), at least at
+#: ``LEADER_CREEP_MPS`` (Eq. 28's speed falls to zero at the goal, and a leader
+#: slower than ``arrival.STOP_V_MPS`` would count as standing), and stops once
+#: the goal is no longer ahead of it.
+LEADER_CREEP_MPS = 0.05
+LEADER_STOP_FRACTION = 0.5
+#: No progress: a distance that has not fallen by ``PROGRESS_M`` in ``NO_PROGRESS_S``
+#: of sim time. A leader within the tolerance then stops where it is; a
+#: follower within the tolerance of its slot, beside standing reference
+#: neighbours, stops too (the safety layer holds it off its slot: suite
+#: scenarios 169 and 174 turned on the spot for good).
+PROGRESS_M = 0.01
+NO_PROGRESS_S = 2.0
+#: Make room: a follower in front of all its references in the column moves up
+#: while an unknown return (not a shelf: farther than ``ROOM_WALL_M`` from one)
+#: behind it is nearer than the column spacing less ``ROOM_SLACK_M``, at
+#: ``ROOM_GAIN_PER_S`` times the shortfall.
+ROOM_SLACK_M = 0.1
+ROOM_WALL_M = 0.1
+ROOM_GAIN_PER_S = 1.0
+
+
+class _Progress:
+    """Whether a distance has stopped falling (``PROGRESS_M`` in ``NO_PROGRESS_S``)."""
+
+    def __init__(self) -> None:
+        self.reset()
+
+    def reset(self) -> None:
+        self.best, self.since = math.inf, math.nan
+
+    def stalled(self, d: float, t: float) -> bool:
+        """Record distance ``d`` at sim time ``t``; True when it has not fallen
+        by ``PROGRESS_M`` for ``NO_PROGRESS_S``."""
+        if math.isnan(self.since) or d < self.best - PROGRESS_M:
+            self.best, self.since = d, t
+        return t - self.since >= NO_PROGRESS_S
 
 
 def _root_nearest(s: np.ndarray, r: np.ndarray, near: float) -> float:
@@ -234,7 +275,7 @@ class ControllerSettings:
             raise ControllerError(f"follower {self.agent!r} listens to nobody (no edge '{self.agent}<-...')")
         self.graph.check_gain(self.follower.epsilon)
         try:  # the shape's own checks (leader slot (0, 0), discs that overlap)
-            FormationShape(slots, self.graph.leader_index, self.shape, self.graph.hops)
+            FormationShape(slots, self.graph.leader_index, self.shape, self.graph.hops, self.graph.references())
         except ParameterError as exc:
             raise ControllerError(str(exc)) from None
 
@@ -310,7 +351,7 @@ class FormationController:
         idx = g.index
         self.me = idx[s.agent]
         self.leader_i = g.leader_index
-        self.shape = FormationShape(s.slots, self.leader_i, s.shape, g.hops)
+        self.shape = FormationShape(s.slots, self.leader_i, s.shape, g.hops, g.references())
         if s.role == "leader":
             fb = s.extras.feedback_gain_per_m > 0.0
             self.neighbours: tuple[str, ...] = tuple(n for n in g.names if n != s.agent) if fb else ()
@@ -321,6 +362,11 @@ class FormationController:
         self.nb_index = np.array([idx[n] for n in self.neighbours], dtype=int)
         self.own_slot = s.slots[self.me]
         self._reference = self.heading_weights > 0
+        # in front of every reference in the column: it cannot learn the leader's
+        # progress from them while it blocks them (see _make_room)
+        refs = self.nb_index[self._reference]
+        self._ahead_of_refs = s.role == "follower" and refs.size > 0 and \
+            bool(np.all(self.shape.column_x[refs] < self.shape.column_x[self.me]))
         self._hears_leader = s.role == "follower" and g.leader in self.neighbours
         self._leader_j = self.neighbours.index(g.leader) if self._hears_leader else -1
         m = len(self.neighbours)
@@ -347,6 +393,7 @@ class FormationController:
                                  0.5 * s.limits.max_speed_mps / r_far if r_far > 0 else math.inf)
         self.safety = SafetyFilter(s.safety, s.limits, s.dt_s)
         self._asked = False  # the leader asked for a way round (this path)
+        self._progress = _Progress()  # the leader's distance to the goal, a follower's slot error
         self._poses: dict[float, np.ndarray] = {}  # own recent poses by sim time (a scan's pose)
         self._scan_t = math.nan  # stamp of the scan whose points are cached
         self._scan_pts: np.ndarray | None = None  # its returns in the map frame
@@ -367,6 +414,7 @@ class FormationController:
         self._rotation_checked = False
         self._turned = False
         self._asked = False
+        self._progress.reset()
         self.safety.reset()
 
     def neighbour_odometry(self, j: int, pose: np.ndarray, vel: np.ndarray, t: float) -> None:
@@ -450,7 +498,15 @@ class FormationController:
                 w = float(np.clip(s.extras.rotate_gain_per_s * err, -self._rotate_omega, self._rotate_omega))
                 cmd = limit_command(np.array([0.0, w * factor]), vel, s.dt_s, s.limits)
                 return Answer(cmd)
-        lc = consensus.leader_command(pose, self.path, self.progress, s.leader)  # Eq. 28
+        tol = s.leader.xy_goal_tolerance
+        to_goal = self.path[-1] - pose[:2]
+        d_goal = float(np.hypot(*to_goal))
+        inside = d_goal <= tol
+        ahead = float(to_goal @ np.array([math.cos(pose[2]), math.sin(pose[2])]))
+        # inside the tolerance it stops when held, or when the goal is no longer ahead
+        stop = tol if inside and (self._progress.stalled(d_goal, t) or ahead <= PROGRESS_M) \
+            else LEADER_STOP_FRACTION * tol
+        lc = consensus.leader_command(pose, self.path, self.progress, s.leader, stop)  # Eq. 28
         self.progress = lc.progress_index
         self.distance_to_goal_m = lc.distance_to_goal_m
         if lc.done:
@@ -460,6 +516,9 @@ class FormationController:
                 return Answer(limit_command(np.array([0.0, w]), vel, s.dt_s, s.limits))
             self.arrived = True
             return Answer(np.zeros(2), "", True)
+        if inside:  # the last centimetres straight on: turning onto a goal beside it would swing the yaw round
+            v = max(lc.speed_mps * factor, LEADER_CREEP_MPS) * ahead / d_goal
+            return Answer(limit_command(np.array([v, 0.0]), vel, s.dt_s, s.limits))
         cmd = unicycle_command(lc.velocity * factor, pose[2], vel, s.dt_s, s.limits, s.unicycle)
         return Answer(cmd)
 
@@ -524,9 +583,16 @@ class FormationController:
         else:
             desired, error = self._path_law(pose, s_l)
         self.error_m = float(np.hypot(*error))
-        still = np.all(np.abs(self.nb_odom[self._reference, 3]) < s.settle_speed_mps)
-        if self.error_m < s.settle_tolerance_m and still:
-            desired = np.zeros(2)  # settled beside standing neighbours: stop
+        ref = self.nb_odom[self._reference]
+        still = bool(np.all(np.abs(ref[:, 3]) < s.settle_speed_mps))
+        # held off its slot: within the tolerance, no progress, and the reference
+        # neighbours neither drive nor turn (not while the leader turns round)
+        calm = still and bool(np.all(np.abs(ref[:, 4]) < STOP_OMEGA_RADPS))
+        if not calm or self.error_m > s.leader.xy_goal_tolerance:
+            self._progress.reset()
+        held = calm and self.error_m <= s.leader.xy_goal_tolerance and self._progress.stalled(self.error_m, t)
+        if still and (self.error_m < s.settle_tolerance_m or held):
+            desired = np.zeros(2)  # settled (or as near as it gets) beside standing neighbours: stop
         self.desired_xy = pose[:2] + error
         return Answer(unicycle_command(desired, pose[2], vel, s.dt_s, s.limits, s.unicycle))
 
@@ -618,7 +684,41 @@ class FormationController:
             along = odo[:, 3] * np.cos(odo[:, 2] - fr.heading(s_l))  # reference speed along the path
             ff = fr.desired_rate(s_l)[self.me] * float(np.mean(along))
         vel, error = self._consensus(pose, fr.desired(s_l, self.sigma), ff, fr, fr.slot_arcs(s_l, self.sigma))
-        return self._line_of_sight(pose, vel, error, s_l), error
+        return self._make_room(pose, self._line_of_sight(pose, vel, error, s_l), s_l), error
+
+    def _make_room(self, pose: np.ndarray, vel: np.ndarray, s_l: float) -> np.ndarray:
+        """Beyond the paper: a follower in front of all its reference
+        neighbours in the column (the user's graph and slots can make one) reads
+        the leader's progress from AGVs it blocks itself: they wait behind it
+        and it waits for them, and the column knots (suite scenario 175). While
+        the shape is re-ordered (``sigma < 1``) and its own scan shows
+        something that is not a shelf behind it, nearer than the column
+        spacing less ``ROOM_SLACK_M``, it moves up along the path at least at
+        ``ROOM_GAIN_PER_S`` times the shortfall (the safety layer keeps it off
+        the AGV ahead)."""
+        pts = self._scan_pts
+        if not self._ahead_of_refs or self.sigma >= 1.0 or pts is None or not len(pts) \
+                or self.settings.clearance is None:
+            return vel
+        spacing = self.shape.settings.column_spacing_m
+        r = self.shape.settings.radius_m
+        fr = self.frame
+        xy = np.asarray(pose[:2], dtype=float)
+        s_me = fr.project(xy, s_l + self.shape.x_min - 3.0, s_l + max(self.shape.x_max, 0.0) + 3.0)
+        tangent = np.array([math.cos(float(fr.heading(s_me))), math.sin(float(fr.heading(s_me)))])
+        rel = pts - xy
+        dist = np.hypot(rel[:, 0], rel[:, 1])
+        near = (dist < spacing - r - ROOM_SLACK_M) & (rel @ tangent < 0.0)
+        if not near.any():
+            return vel
+        cand = pts[near]
+        unknown = np.asarray(self.settings.clearance(cand), dtype=float) > ROOM_WALL_M
+        if not unknown.any():
+            return vel
+        shortfall = spacing - ROOM_SLACK_M - (float(np.min(dist[near][unknown])) + r)
+        want = min(ROOM_GAIN_PER_S * shortfall, self.settings.follower.max_speed_mps)
+        along = float(vel @ tangent)
+        return vel + tangent * max(0.0, want - along)
 
     def _clear(self, a: np.ndarray, b: np.ndarray, a_clearance: float = math.inf) -> np.ndarray:
         """Per row: the straight way from ``a`` (2,) to ``b`` (K, 2) keeps

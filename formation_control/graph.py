@@ -282,6 +282,16 @@ class CommGraph:
             return np.zeros(nb.size)
         return (self.hops[nb] == self.hops[i] - 1).astype(float)
 
+    def references(self) -> list[np.ndarray]:
+        """Per robot (``names`` order), the indices of its reference
+        neighbours: those with weight 1 in :meth:`heading_weights` (none for
+        the leader)."""
+        out = []
+        for i in range(len(self.names)):
+            nb = np.flatnonzero(self.adjacency[i])
+            out.append(nb[self.hops[nb] == self.hops[i] - 1] if i != self.leader_index else nb[:0])
+        return out
+
     def _idx(self, name: str) -> int:
         try:
             return self.index[name]

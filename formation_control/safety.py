@@ -62,7 +62,12 @@ in a narrow aisle). Then the disc's centre, too, may not close on the
 nearest point or on a heard neighbour it is inside the margin of
 (:func:`centre_rows`: the look-ahead point's rows alone let the centre
 drift nearer while the AGV turns). Only if that
-fails too the command is the strongest brake.
+fails too the command is the strongest brake. Last, a command that barely
+moves forward (``TURN_ESCAPE_V_MPS``) while the rows cut the nominal turn
+becomes a turn on the spot at the nominal yaw rate: the rows hold the
+look-ahead point, which a turn swings sideways, so an AGV facing into a
+corner could turn neither way, while a turn on the spot moves no part of
+the disc.
 
 Points are the scan's returns within ``range_m``, the nearest of each of
 ``sectors`` equal angular sectors round the AGV (a wall seen by 40 beams
@@ -105,6 +110,10 @@ CENTRE_BAND_M = 0.002
 
 #: A stall is reported only while the AGV stays within this distance (m) of where it was ``stall_s`` ago.
 STALL_DISTANCE_M = 0.2
+
+#: Turn on the spot: a filtered command slower than this (m/s, forward) whose
+#: turn the rows cut becomes a pure turn at the nominal yaw rate.
+TURN_ESCAPE_V_MPS = 0.02
 
 
 class SafetyError(ParameterError):
@@ -215,8 +224,10 @@ class SafetyReport:
     relaxed : str
         ``""``: every row held; ``"acceleration"``: the one-step acceleration
         box was dropped; ``"inside"``: inside the margin, the margin was the
-        present worst gap (see the module docstring); ``"brake"``: no
-        command satisfied the rows.
+        present worst gap (see the module docstring); ``"turn"``: nearly
+        stopped with its turn cut by the rows, the AGV turns on the spot at
+        the nominal yaw rate (a turn moves no part of the disc); ``"brake"``:
+        no command satisfied the rows.
     stalled : bool
         A stall is reported (see the module docstring).
     stall_started : bool
@@ -560,6 +571,13 @@ class SafetyFilter:
                 u2, r2 = self._solve(u_nom, weight, a2, b2, lo, hi, vbox_lo, vbox_hi)
                 if r2 != "brake":
                     u, relaxed = u2, "inside"
+        if 0.0 <= u[0] < TURN_ESCAPE_V_MPS and abs(u_nom[1] - u[1]) > 1e-3 and pts.size:
+            # the rows hold the look-ahead point, which swings sideways as the AGV
+            # turns; facing into a corner, every turn brings it nearer one face and
+            # the AGV stands for good (suite scenario 175: a follower wedged at a
+            # shelf's corner knotted a column). A turn on the spot moves no part
+            # of the disc, so it is safe whatever the rows say.
+            u, relaxed = np.array([0.0, float(np.clip(u_nom[1], lo[1], hi[1]))]), "turn"
         on = np.abs(a @ u - b) <= 1e-6 if a.size else np.zeros(0, dtype=bool)
         slowdown = 0.0 if abs(u0[0]) < 1e-9 else float(np.clip(1.0 - abs(u[0]) / abs(u0[0]), 0.0, 1.0))
         stalled = self._watch(u0, u, c, t)

@@ -36,6 +36,7 @@ whose lateral extent fits a given width.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -106,6 +107,44 @@ def footprint_radius(slots: ArrayLike, radius_m: float, margin_m: float) -> floa
     return float(np.max(np.hypot(p[:, 0], p[:, 1]), initial=0.0)) + float(radius_m) + float(margin_m)
 
 
+def _information_order(order: np.ndarray, p: np.ndarray, li: int, refs: list[np.ndarray],
+                       need: float) -> np.ndarray:
+    """The column order (front first) with no follower in front of all its
+    reference neighbours, where that is possible.
+
+    A follower that does not hear the leader estimates the leader's progress
+    from its reference neighbours' places on the path (Eq. 27's slot errors).
+    In front of all of them in a column it waits for AGVs that it blocks
+    itself, and the column knots (suite scenarios 56, 74, 125, 175, 194). Such
+    a follower moves back to just behind the nearest of its references, if
+    every pair whose order that swaps is at least ``need`` apart laterally
+    (they pass each other during the re-order) and it stays behind the
+    leader; else it keeps its place. Repeated until nothing moves (each move
+    is backwards, so at most ``N^2`` moves)."""
+    n = len(order)
+    pos = [int(k) for k in order]
+    front = pos[: pos.index(li) + 1]  # the leader and the slots ahead of it keep their places
+    dy = np.abs(p[:, None, 1] - p[None, :, 1])
+    x_rank = {k: r for r, k in enumerate(pos)}
+    for _ in range(n * n):
+        rank = {k: r for r, k in enumerate(pos)}
+        for k in pos:
+            ref = refs[k]
+            if k in front or ref.size == 0 or any(rank[int(j)] < rank[k] for j in ref):
+                continue
+            r = min(rank[int(j)] for j in ref)
+            cand = pos[:rank[k]] + pos[rank[k] + 1: r + 1] + [k] + pos[r + 1:]
+            c_rank = {m: i for i, m in enumerate(cand)}
+            ok = all(dy[a, b] >= need for a in range(n) for b in range(a + 1, n)
+                     if (c_rank[a] < c_rank[b]) != (x_rank[a] < x_rank[b]))
+            if ok:
+                pos = cand
+                break
+        else:
+            break
+    return np.array(pos, dtype=int)
+
+
 class FormationShape:
     """The slots as a function of ``sigma`` (see the module docstring).
 
@@ -122,6 +161,12 @@ class FormationShape:
         equal ``x`` the one nearer the leader in the graph takes the column
         place in front, so a follower in the column trails the AGV it hears
         rather than blocking it (default: none, ties by ``y`` only).
+    references : sequence of array_like of int, optional
+        Per agent, the indices of its reference neighbours
+        (:meth:`formation_control.graph.CommGraph.references`). A follower
+        whose references would all be behind it in the column is moved back
+        to just behind the nearest of them, where the pair can pass each
+        other at the re-order's lateral factor (see :meth:`_information_order`).
 
     Raises
     ------
@@ -131,7 +176,7 @@ class FormationShape:
     """
 
     def __init__(self, slots: ArrayLike, leader_index: int, settings: ShapeSettings | None = None,
-                 hops: ArrayLike | None = None) -> None:
+                 hops: ArrayLike | None = None, references: Sequence[ArrayLike] | None = None) -> None:
         self.settings = s = settings or ShapeSettings()
         p = np.asarray(slots, dtype=float)
         if p.ndim != 2 or p.shape[1] != 2 or not np.all(np.isfinite(p)):
@@ -164,8 +209,18 @@ class FormationShape:
         h = np.zeros(n) if hops is None else np.asarray(hops, dtype=float).reshape(n)
         # x descending; at the leader's x the leader first; then fewer hops from the leader first
         order = np.lexsort((-p[:, 1], h, not_leader, -p[:, 0]))
+        by_x = order
+        if references is not None:
+            order = _information_order(order, p, li, [np.asarray(r, dtype=int) for r in references], need)
         rank = np.empty(n, dtype=int)
         rank[order] = np.arange(n)
+        rank_x = np.empty(n, dtype=int)
+        rank_x[by_x] = np.arange(n)
+        # pairs that swap places pass each other in the re-order phase: they need
+        # the lateral room to (|dy| lat >= pair distance while their x cross)
+        swapped = np.sign(rank[:, None] - rank[None, :]) != np.sign(rank_x[:, None] - rank_x[None, :])
+        if swapped.any():
+            self.lat_safe = float(max(self.lat_safe, np.max(need / dy[swapped])))
         self.column_x = -(rank - rank[li]).astype(float) * s.column_spacing_m
         if self.lat_safe == 0.0:  # no pair needs re-ordering: the column keeps the slots' x
             self.column_x = p[:, 0].copy()

@@ -261,3 +261,55 @@ def test_a_follower_follows_a_path_that_passes_a_corner_nearer_than_the_sight_cl
         closest = min(closest, float(corner(me[None, :2])[0]))
     assert me[0] > 15.5, me  # into the aisle, toward its slot at x = 16
     assert closest > 0.3, closest  # the disc never touched the corner
+
+
+def test_the_leader_stops_inside_the_tolerance_and_where_it_is_held_within_it():
+    """The leader drives on to half the tolerance (stopped on the tolerance's
+    edge, a nudge undid the arrival: suite scenario 174); held within the
+    tolerance (no progress for NO_PROGRESS_S) it stops where it is."""
+    from formation_control.controller import LEADER_STOP_FRACTION, NO_PROGRESS_S
+
+    c = FormationController(_settings("agv1"))
+    c.set_path(np.array([[0.0, 0.0], [5.0, 0.0]]))
+    tol = c.settings.leader.xy_goal_tolerance
+    assert LEADER_STOP_FRACTION * tol < 0.2 < tol
+    edge = np.array([4.8, 0.0, 0.0])  # 0.2 m short: within the tolerance, beyond half of it
+    n = int(round(NO_PROGRESS_S / DT))
+    for k in range(n + 2):  # held there: drives on until the window is over, then stops
+        ans = c.answer(edge, np.zeros(2), 1.0 + k * DT)
+        if k < n:
+            assert not ans.arrived_now and ans.cmd[0] > 0.0, k
+        if ans.arrived_now:
+            break
+    assert ans.arrived_now and c.arrived and k >= n
+    np.testing.assert_array_equal(ans.cmd, [0.0, 0.0])
+    near = FormationController(_settings("agv1"))
+    near.set_path(np.array([[0.0, 0.0], [5.0, 0.0]]))
+    assert near.answer(np.array([4.9, 0.0, 0.0]), np.zeros(2), 1.0).arrived_now  # inside half: at once
+
+def test_a_follower_held_off_its_slot_beside_standing_neighbours_stops():
+    """0.11 m from its slot (outside settle_tolerance, inside the goal
+    tolerance), not getting nearer, the leader standing: after NO_PROGRESS_S
+    it stops instead of turning on the spot for good (suite scenarios 169,
+    174); a leader that turns, or an error beyond the tolerance, keeps it
+    correcting."""
+    from formation_control.controller import NO_PROGRESS_S
+
+    c = FormationController(_settings("agv2"))
+    pose = np.array([-1.1, 0.05, 0.0])
+    leader = np.array([0.0, 0.0, 0.0])
+    n = int(round(NO_PROGRESS_S / DT))
+    for k in range(n + 2):
+        t = 2.0 + k * DT
+        c.neighbour_odometry(0, leader, np.zeros(2), t)
+        cmd = c.answer(pose, np.zeros(2), t).cmd
+        if k < n:
+            assert np.any(cmd != 0.0), k
+    np.testing.assert_array_equal(cmd, [0.0, 0.0])  # within a step of NO_PROGRESS_S: stopped
+    t += DT
+    c.neighbour_odometry(0, leader, np.array([0.0, 0.3]), t)  # the leader turns: correct again
+    assert np.any(c.answer(pose, np.zeros(2), t).cmd != 0.0)
+    far = FormationController(_settings("agv2"))
+    for k in range(int(round(3 * NO_PROGRESS_S / DT))):  # 0.4 m off: beyond the tolerance, never stops
+        far.neighbour_odometry(0, leader, np.zeros(2), 2.0 + k * DT)
+        assert np.any(far.answer(np.array([-1.4, 0.0, 0.0]), np.zeros(2), 2.0 + k * DT).cmd != 0.0)

@@ -303,3 +303,25 @@ def test_no_slot_moves_back_along_the_path_while_the_formation_re_orders():
     assert rate.min() >= 1.0 - REORDER_RATE - 0.02, rate.min()  # sampled schedule: within 2 %
     assert fr.sigma(40.0) <= 0.05 + 1e-9  # a column (lateral 0) when the leader enters
     assert fr.sigma(60.0 - sh.x_min + fr.ramp_m + 0.1) == 2.0  # the user's shape again, a ramp after the tail left
+
+
+def test_no_follower_is_put_in_front_of_every_agv_it_hears_where_the_pair_can_pass():
+    """A chain agv1 <- agv2 <- agv3 whose slots' x put agv3 in front of agv2:
+    in a column agv3 would wait for agv2 (its only reference) while blocking
+    it. With the references the column puts agv3 behind agv2, and the
+    re-order keeps the pair apart while they pass (suite scenario 175)."""
+    slots = np.array([[0.0, 0.0], [-2.0, -1.5], [-1.0, 1.5]])  # agv3's x ahead of agv2's, 3 m apart laterally
+    plain = FormationShape(slots, 0, hops=[0, 1, 2])
+    assert plain.column_x[2] > plain.column_x[1]  # by x: agv3 in front of agv2
+    refs = [np.array([], dtype=int), np.array([0]), np.array([1])]
+    sh = FormationShape(slots, 0, hops=[0, 1, 2], references=refs)
+    np.testing.assert_allclose(sh.column_x, [0.0, -1.0, -2.0])
+    need = sh.settings.pair_distance_m
+    assert sh.lat_safe >= need / 3.0 - 1e-12  # the passing pair's lateral room
+    dmin = min(_pair_min(sh.slots_at(s)) for s in np.linspace(2.0, 0.0, 401))
+    assert dmin >= need - 1e-9
+    # laterally too close to pass (0.5 m < the pair distance): the order stays by x
+    tight = np.array([[0.0, 0.0], [-2.0, -0.25], [-1.0, 0.25]])
+    kept = FormationShape(tight, 0, hops=[0, 1, 2], references=refs)
+    np.testing.assert_allclose(kept.column_x, FormationShape(tight, 0, hops=[0, 1, 2]).column_x)
+    assert kept.column_x[2] > kept.column_x[1]

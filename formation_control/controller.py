@@ -69,7 +69,7 @@ from formation_control.arrival import STOP_OMEGA_RADPS
 from formation_control.graph import CommGraph
 from formation_control.pathframe import PathFrame
 from formation_control.safety import SafetyFilter, SafetyReport, SafetySettings, Scan, scan_points
-from formation_control.shape import FormationShape, ShapeSettings
+from formation_control.shape import SIGMA_ORDERED, FormationShape, ShapeSettings
 from formation_control.unicycle import UnicycleGains, limit_command, unicycle_command
 
 __all__ = ["FRAMES", "ROLES", "Answer", "ControllerError", "ControllerSettings", "FormationController",
@@ -593,6 +593,8 @@ class FormationController:
         held = calm and self.error_m <= s.leader.xy_goal_tolerance and self._progress.stalled(self.error_m, t)
         if still and (self.error_m < s.settle_tolerance_m or held):
             desired = np.zeros(2)  # settled (or as near as it gets) beside standing neighbours: stop
+        if not rigid and not turning:
+            desired = self._make_room(pose, desired, s_l)  # even when settled: it blocks them
         self.desired_xy = pose[:2] + error
         return Answer(unicycle_command(desired, pose[2], vel, s.dt_s, s.limits, s.unicycle))
 
@@ -684,20 +686,20 @@ class FormationController:
             along = odo[:, 3] * np.cos(odo[:, 2] - fr.heading(s_l))  # reference speed along the path
             ff = fr.desired_rate(s_l)[self.me] * float(np.mean(along))
         vel, error = self._consensus(pose, fr.desired(s_l, self.sigma), ff, fr, fr.slot_arcs(s_l, self.sigma))
-        return self._make_room(pose, self._line_of_sight(pose, vel, error, s_l), s_l), error
+        return self._line_of_sight(pose, vel, error, s_l), error
 
     def _make_room(self, pose: np.ndarray, vel: np.ndarray, s_l: float) -> np.ndarray:
         """Beyond the paper: a follower in front of all its reference
         neighbours in the column (the user's graph and slots can make one) reads
         the leader's progress from AGVs it blocks itself: they wait behind it
         and it waits for them, and the column knots (suite scenario 175). While
-        the shape is re-ordered (``sigma < 1``) and its own scan shows
+        the slots are in their column order (``sigma <= 1``) and its own scan shows
         something that is not a shelf behind it, nearer than the column
         spacing less ``ROOM_SLACK_M``, it moves up along the path at least at
         ``ROOM_GAIN_PER_S`` times the shortfall (the safety layer keeps it off
         the AGV ahead)."""
         pts = self._scan_pts
-        if not self._ahead_of_refs or self.sigma >= 1.0 or pts is None or not len(pts) \
+        if not self._ahead_of_refs or self.sigma > SIGMA_ORDERED or pts is None or not len(pts) \
                 or self.settings.clearance is None:
             return vel
         spacing = self.shape.settings.column_spacing_m

@@ -571,13 +571,14 @@ class SafetyFilter:
                 u2, r2 = self._solve(u_nom, weight, a2, b2, lo, hi, vbox_lo, vbox_hi)
                 if r2 != "brake":
                     u, relaxed = u2, "inside"
-        if 0.0 <= u[0] < TURN_ESCAPE_V_MPS and abs(u_nom[1] - u[1]) > 1e-3 and pts.size:
+        turn = float(np.clip(u_nom[1], lo[1], hi[1]))  # the nominal turn within one step's change
+        if 0.0 <= u[0] < TURN_ESCAPE_V_MPS and abs(turn - u[1]) > 1e-3 and pts.size:
             # the rows hold the look-ahead point, which swings sideways as the AGV
             # turns; facing into a corner, every turn brings it nearer one face and
             # the AGV stands for good (suite scenario 175: a follower wedged at a
             # shelf's corner knotted a column). A turn on the spot moves no part
             # of the disc, so it is safe whatever the rows say.
-            u, relaxed = np.array([0.0, float(np.clip(u_nom[1], lo[1], hi[1]))]), "turn"
+            u, relaxed = np.array([0.0, turn]), "turn"
         on = np.abs(a @ u - b) <= 1e-6 if a.size else np.zeros(0, dtype=bool)
         slowdown = 0.0 if abs(u0[0]) < 1e-9 else float(np.clip(1.0 - abs(u[0]) / abs(u0[0]), 0.0, 1.0))
         stalled = self._watch(u0, u, c, t)

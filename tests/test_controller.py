@@ -313,3 +313,50 @@ def test_a_follower_held_off_its_slot_beside_standing_neighbours_stops():
     for k in range(int(round(3 * NO_PROGRESS_S / DT))):  # 0.4 m off: beyond the tolerance, never stops
         far.neighbour_odometry(0, leader, np.zeros(2), 2.0 + k * DT)
         assert np.any(far.answer(np.array([-1.4, 0.0, 0.0]), np.zeros(2), 2.0 + k * DT).cmd != 0.0)
+
+
+def test_a_follower_in_front_of_every_agv_it_hears_makes_room_in_a_column():
+    """A chain agv1 <- agv2 <- agv3 whose slots are too close laterally to
+    swap: the column keeps agv3 in front of agv2, its only reference. agv3
+    reads the leader's progress from agv2, which it blocks, so neither moves
+    (suite scenario 175's knot). With something that is not a shelf closer
+    behind it than the column spacing in its own scan, agv3 moves up; with
+    nothing there, or a shelf there, it does not."""
+    from formation_control.safety import Scan
+    from formation_control.shape import ShapeSettings
+
+    graph = CommGraph(("agv1", "agv2", "agv3"), (("agv2", "agv1"), ("agv3", "agv2")), "agv1")
+    slots = np.array([[0.0, 0.0], [-2.0, -0.25], [-1.0, 0.25]])
+
+    def aisle(p):  # a straight 1.0 m aisle along x: room for a column only
+        p = np.atleast_2d(np.asarray(p, dtype=float))
+        return 0.5 - np.abs(p[:, 1])
+
+    kw = dict(graph=graph, slots=slots, frame="path", clearance=aisle, shape=ShapeSettings(),
+              extras=LeaderExtras(feedback_gain_per_m=0.0), safety=_settings("agv3").safety)
+    path = np.array([[0.0, 0.0], [40.0, 0.0]])
+    beams = np.arange(-math.pi, math.pi, math.radians(1.0))
+
+    def along_speed(behind_m: float | None, lateral_m: float = 0.0) -> tuple[float, FormationController]:
+        c = FormationController(_settings("agv3", **kw))
+        c.set_path(path, 0.0)
+        spacing = c.shape.settings.column_spacing_m
+        me = np.array([20.0, 0.0, 0.0])
+        ranges = np.full(beams.size, np.inf)
+        if behind_m is not None:  # one return straight behind (lateral_m: toward the wall)
+            k = int(np.argmin(np.abs(beams - math.atan2(lateral_m, -behind_m))))
+            ranges[k] = math.hypot(behind_m, lateral_m)
+        scan = Scan(ranges, float(beams[0]), math.radians(1.0), 0.05, 8.0, 1.0)
+        agv2 = np.array([20.0 - spacing, 0.0, 0.0])  # agv2 where agv3's estimate puts it: agv3 settled
+        for t in (1.0, 1.05):
+            c.neighbour_odometry(0, agv2, np.zeros(2), t)
+            ans = c.answer(me, np.zeros(2), t, scan._replace(t=t))
+        return float(ans.nominal[0]), c
+
+    v_free, c = along_speed(None)
+    assert c._ahead_of_refs and c.sigma <= 1.0  # in front of its only reference, in a column
+    assert abs(v_free) < 0.02
+    v_pressed, _ = along_speed(0.45)  # something 0.45 m behind its centre (0.15 m behind the disc)
+    assert v_pressed > 0.04
+    v_shelf, _ = along_speed(0.45, lateral_m=0.5 - 1e-3)  # that return lies on the aisle's wall
+    assert abs(v_shelf) < 0.02

@@ -320,3 +320,36 @@ def test_inside_the_margin_the_disc_gets_no_nearer_a_wall_while_it_turns(nominal
     assert min(gaps) >= start - 1e-4, min(gaps)
     moved = math.hypot(pose[0], pose[1]) > 0.1 or abs(pose[2] - yaw0) > 0.3
     assert moved, pose  # it was not simply braked: it drove or turned
+
+
+def test_an_agv_facing_into_a_corner_turns_on_the_spot_out_of_it(monkeypatch):
+    """Inside the margin of two walls that meet ahead of it, the look-ahead
+    point's rows forbid every turn (each swings the point nearer one wall):
+    the AGV asked to turn stood for good (a follower wedged at a shelf's
+    corner knotted a column, suite scenario 175). A turn on the spot moves no
+    part of the disc, so the filter turns it and the disc gets no nearer."""
+    from formation_control import safety
+
+    s = SafetySettings()
+    d = 0.36  # both walls inside the 0.4 m of radius + margin
+    line = np.linspace(-1.5, d, 40)
+    corner = np.vstack([np.column_stack([np.full(40, d), line]), np.column_stack([line, np.full(40, d)])])
+
+    def drive(escape_v: float) -> tuple[np.ndarray, list[str]]:
+        monkeypatch.setattr(safety, "TURN_ESCAPE_V_MPS", escape_v)
+        f = SafetyFilter(s, LIM, DT)
+        pose, vel, relaxed = np.array([0.0, 0.0, math.pi / 4]), np.zeros(2), []
+        for k in range(40):
+            rep = f.filter([0.1, 0.5], pose, vel, k * DT, corner)
+            relaxed.append(rep.relaxed)
+            vel = rep.cmd
+            pose = pose + DT * np.array([vel[0] * math.cos(pose[2]), vel[0] * math.sin(pose[2]), vel[1]])
+        return pose, relaxed
+
+    escape = safety.TURN_ESCAPE_V_MPS
+    stuck, _ = drive(0.0)  # without the turn on the spot
+    np.testing.assert_allclose(stuck, [0.0, 0.0, math.pi / 4], atol=1e-9)
+    pose, relaxed = drive(escape)
+    assert "turn" in relaxed
+    assert pose[2] - math.pi / 4 > 0.3  # it turned left, as asked
+    assert min(d - pose[0], d - pose[1]) >= d - 1e-9  # and the disc never moved toward a wall

@@ -48,6 +48,8 @@ __all__ = ["main", "run_demo", "SUMMARY_KEYS", "DEFAULT_FLEET", "ERROR_DEFINITIO
 
 #: The shipped fleet file of the paper's AGV case.
 DEFAULT_FLEET = pathlib.Path(__file__).resolve().parent / "fleets" / "warehouse.yaml"
+#: After the run, how long (wall s) the recording may take to receive the last step's messages.
+DRAIN_S = 10.0
 
 #: What each key of summary.json means.
 SUMMARY_KEYS = {
@@ -174,6 +176,7 @@ class _Monitor:
         self.rows: list[np.ndarray] = []  # (n, 5) per complete step
         self.desired_rows: list[np.ndarray] = []  # (n, 2) per complete step, for the path of that step
         self._status: tuple[int, tuple] | None = None  # (rows, status()) of the last answer
+        self.frozen = False  # set when the run ends: later odometry is not a step of it
         self.collisions: list[dict] = []
         self.arrival = {n: None for n in self.names}
         self.first_wall = None
@@ -191,6 +194,8 @@ class _Monitor:
         from agv_ros.conversions import MessageError, odometry_to_arrays
 
         def cb(msg) -> None:
+            if self.frozen:
+                return
             try:
                 pose, vel, t = odometry_to_arrays(msg)
             except MessageError:
@@ -553,6 +558,14 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
                 if why:
                     reason = f"node process exited: {why}"
                     break
+            mon.frozen = True  # the run's figures end here
+            if rec is not None and mon.t_rows:
+                # the recording ends at the same step; on a loaded machine its
+                # messages arrive late: spin until they are in (at most DRAIN_S)
+                rec.finish_at(mon.t_rows[-1])
+                drain_until = time.monotonic() + DRAIN_S
+                while not rec.caught_up() and time.monotonic() < drain_until:
+                    ex.spin_once(timeout_sec=0.02)
             for _ in range(5):  # collect in-flight diagnostics
                 ex.spin_once(timeout_sec=0.02)
         finally:

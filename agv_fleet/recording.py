@@ -20,9 +20,11 @@ span and the file's size.
 from __future__ import annotations
 
 import argparse
+import math
 import os
 import pathlib
 import re
+import struct
 import sys
 import time
 from dataclasses import dataclass
@@ -126,12 +128,32 @@ class Recorder:
         self._every = discover_every_s
         self._next = 0.0
         self._closed = False
+        self._stamped: set[str] = set()
+        self.last_stamp: dict[str, float] = {}  # stamped topics: the newest stamp recorded (s)
+        self.cutoff: float | None = None  # stamped messages newer than this are not recorded
 
-    def subscribe(self, topic: str, type_name: str, qos) -> None:
+    def subscribe(self, topic: str, type_name: str, qos, *, stamped: bool = False) -> None:
         """Record ``topic`` from now on, with subscription QoS ``qos``
-        (before its publishers exist: nothing of it is missed)."""
+        (before its publishers exist: nothing of it is missed). ``stamped``:
+        its messages begin with a time (a ``std_msgs/Header`` or a
+        ``builtin_interfaces/Time``), read for :meth:`finish_at`."""
+        if stamped:
+            self._stamped.add(topic)
         if topic not in self._channels:
             self._add(topic, [type_name], qos)
+
+    def finish_at(self, t: float) -> None:
+        """End the recording of stamped topics at sim time ``t``: newer
+        messages are not recorded, and :meth:`caught_up` tells when every
+        stamped topic has delivered ``t`` (a loaded machine delivers them
+        late: spin until then, then :meth:`close`)."""
+        self.cutoff = float(t)
+
+    def caught_up(self) -> bool:
+        """Every stamped topic that delivered anything has reached :attr:`cutoff`."""
+        if self.cutoff is None:
+            return True
+        return all(ts >= self.cutoff - 1e-9 for ts in self.last_stamp.values())
 
     def poll(self) -> None:
         """Subscribe to topics that appeared since the last discovery."""
@@ -172,9 +194,16 @@ class Recorder:
         self._subs.append(self.node.create_subscription(cls, topic, self._callback(topic, cid), qos, raw=True))
 
     def _callback(self, topic: str, cid: int):
+        stamped = topic in self._stamped
+
         def cb(data: bytes) -> None:
             if self._closed:
                 return
+            if stamped:
+                stamp = _stamp_s(data)
+                if self.cutoff is not None and stamp > self.cutoff + 1e-9:
+                    return
+                self.last_stamp[topic] = max(stamp, self.last_stamp.get(topic, -math.inf))
             t = time.time_ns()
             self._writer.add_message(channel_id=cid, log_time=t, data=data, publish_time=t,
                                      sequence=self.counts[topic])  # 0, 1, 2, ... per topic
@@ -191,6 +220,15 @@ class Recorder:
             self.node.destroy_subscription(sub)
         self._writer.finish()
         self._file.close()
+
+
+def _stamp_s(data: bytes) -> float:
+    """The time (s) a serialised message begins with: after the 4-byte CDR
+    encapsulation header (its second byte 1: little endian), int32 seconds
+    and uint32 nanoseconds (``builtin_interfaces/Time``, the start of every
+    ``std_msgs/Header``)."""
+    sec, nsec = struct.unpack_from("<iI" if data[1] == 1 else ">iI", data, 4)
+    return sec + 1e-9 * nsec
 
 
 def fleet_recorder(node, fleet, path) -> Recorder:
@@ -210,15 +248,15 @@ def fleet_recorder(node, fleet, path) -> Recorder:
 
     rec = Recorder(node, path, exclude=("_markers",))
     rec.subscribe("/map", "nav_msgs/msg/OccupancyGrid", LATCHED)
-    rec.subscribe("/clock", "rosgraph_msgs/msg/Clock", deep(CLOCK))
+    rec.subscribe("/clock", "rosgraph_msgs/msg/Clock", deep(CLOCK), stamped=True)
     rec.subscribe("/diagnostics", "diagnostic_msgs/msg/DiagnosticArray", deep(STATUS))
     for topic in fleet.path_topics:
         rec.subscribe(topic, "nav_msgs/msg/Path", LATCHED)
     for a in fleet.agvs:
-        rec.subscribe(f"/{a.name}/odom", "nav_msgs/msg/Odometry", deep(STATE))
+        rec.subscribe(f"/{a.name}/odom", "nav_msgs/msg/Odometry", deep(STATE), stamped=True)
         rec.subscribe(f"/{a.name}/cmd_vel", "geometry_msgs/msg/Twist", deep(STATE))
         if fleet.sim.get("scan_enabled", True):
-            rec.subscribe(f"/{a.name}/scan", "sensor_msgs/msg/LaserScan", deep(STATE))
+            rec.subscribe(f"/{a.name}/scan", "sensor_msgs/msg/LaserScan", deep(STATE), stamped=True)
     return rec
 
 

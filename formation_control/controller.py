@@ -501,7 +501,7 @@ class FormationController:
         tol = s.leader.xy_goal_tolerance
         to_goal = self.path[-1] - pose[:2]
         d_goal = float(np.hypot(*to_goal))
-        inside = d_goal <= tol
+        inside = d_goal <= tol and fr.length_m - s_l <= s.leader.lookahead_m  # at the path's end, not a pass by it
         ahead = float(to_goal @ np.array([math.cos(pose[2]), math.sin(pose[2])]))
         # inside the tolerance it stops when held, or when the goal is no longer ahead
         stop = tol if inside and (self._progress.stalled(d_goal, t) or ahead <= PROGRESS_M) \

@@ -360,3 +360,14 @@ def test_a_follower_in_front_of_every_agv_it_hears_makes_room_in_a_column():
     assert v_pressed > 0.04
     v_shelf, _ = along_speed(0.45, lateral_m=0.5 - 1e-3)  # that return lies on the aisle's wall
     assert abs(v_shelf) < 0.02
+
+
+def test_a_leader_passing_near_its_goal_early_on_the_path_follows_the_path():
+    """Inside the goal tolerance but with most of the path still ahead (the
+    path passes the goal and comes back to it): not the last straight creep
+    of the goal, which would stop it there with the goal beside it."""
+    c = FormationController(_settings("agv1"))
+    c.set_path(np.array([[0.0, 0.0], [6.0, 0.0], [6.0, 1.0], [2.0, 1.0], [2.0, 0.2], [4.0, 0.2]]))
+    by = np.array([4.0, 0.0, 0.0])  # 0.2 m from the goal (4, 0.2), about 10 m of path still ahead
+    ans = c.answer(by, np.zeros(2), 1.0)
+    assert not ans.arrived_now and ans.cmd[0] >= 0.05 - 1e-9  # one step's acceleration along the path

@@ -25,7 +25,9 @@ import time
 from collections.abc import Mapping, Sequence
 from typing import TextIO
 
+from agv_fleet.discovery import DiscoveryError, fleet_discovery
 from agv_fleet.fleet import FleetError, NodeSpec, load_fleet, node_commands
+from agv_fleet.placement import PlacementError, apply_launch_prefixes, select_nodes
 from agv_fleet.processes import DEFAULT_GRACE_S, ProcessGroup, child_env
 from agv_fleet.shm import clean_zombie_segments
 from agv_fleet.supervision import Supervisor
@@ -131,6 +133,17 @@ def _parser() -> argparse.ArgumentParser:
                          "Foxglove, ros2 bag)")
     ap.add_argument("--grace", type=float, default=DEFAULT_GRACE_S,
                     help=f"seconds between SIGTERM and SIGKILL on stop (default {DEFAULT_GRACE_S:g})")
+    ap.add_argument("--only", default=None, metavar="PATTERNS",
+                    help="start only these nodes (comma-separated labels or globs, e.g. 'agv_sim,planner' or "
+                         "'agv[2-4]/formation'): the part of a fleet spread over several hosts that runs here "
+                         "(msgs_doc/multihost.md)")
+    ap.add_argument("--launch-prefix", action="append", default=[], metavar="PATTERNS=COMMAND",
+                    help="run the matching nodes under COMMAND, e.g. '*/formation=ip netns exec host2' "
+                         "(repeatable; agv_fleet/placement.py)")
+    ap.add_argument("--discovery-server", default=None, metavar="ADDRESS[:PORT]",
+                    help="every node a client of this Fast DDS discovery server (no multicast needed); started "
+                         "here when ADDRESS is one of this host's (agv_fleet/discovery.py)")
+    ap.add_argument("--list-nodes", action="store_true", help="print the fleet's node labels and exit")
     return ap
 
 
@@ -145,8 +158,9 @@ class _Recording:
         from agv_fleet.recording import fleet_recorder
         from agv_ros.runtime import make_executor
 
-        if env.get("ROS_AUTOMATIC_DISCOVERY_RANGE"):  # the nodes' discovery, for this process too
-            os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
+        for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DISCOVERY_SERVER"):  # the nodes' discovery, here too
+            if env.get(key):
+                os.environ[key] = env[key]
         self.ctx = Context()
         rclpy.init(context=self.ctx, domain_id=int(env.get("ROS_DOMAIN_ID") or 0),
                    signal_handler_options=SignalHandlerOptions.NO)
@@ -188,12 +202,32 @@ def main(argv: list[str] | None = None) -> int:
         sys.stderr.write(f"agv-fleet up: invalid fleet: {exc}\n")
         return 2
 
+    if ns.list_nodes:
+        sys.stdout.write("\n".join(fleet.node_labels) + "\n")
+        return 0
+
     tmp = None
     if ns.log_dir is None:
         tmp = tempfile.mkdtemp(prefix="agv-fleet-")
         workdir = pathlib.Path(tmp)
     else:
         workdir = pathlib.Path(ns.log_dir)
+    env = fleet_env(ns.domain_id, ns.discovery_range)
+    server = None
+    try:
+        if ns.discovery_server is not None:
+            extra, server = fleet_discovery(ns.discovery_server, workdir / "discovery_server.log",
+                                            lambda line: sys.stderr.write(f"agv-fleet up: {line}\n"))
+            env.update(extra)
+        specs = node_commands(fleet, workdir, env=env, odom_watchers=1 if ns.record else 0)
+        if ns.only is not None:
+            specs = select_nodes(specs, ns.only)
+        specs = apply_launch_prefixes(specs, ns.launch_prefix)
+    except (PlacementError, DiscoveryError) as exc:
+        sys.stderr.write(f"agv-fleet up: {exc}\n")
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+        return 2
     stop = threading.Event()
     received: list[int] = []
 
@@ -203,22 +237,23 @@ def main(argv: list[str] | None = None) -> int:
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     rc = 0
-    env = fleet_env(ns.domain_id, ns.discovery_range)
-    group = FleetProcessGroup(
-        node_commands(fleet, workdir, env=env, odom_watchers=1 if ns.record else 0),
-        stream=sys.stdout, log_dir=ns.log_dir, grace_s=ns.grace,
-    )
-    rec = _Recording(fleet, ns.record, env) if ns.record else None
+    group = FleetProcessGroup(specs, stream=sys.stdout, log_dir=ns.log_dir, grace_s=ns.grace)
+    rec = None
     supervisor = Supervisor(group, fleet.supervision, lambda line: sys.stderr.write(f"agv-fleet up: {line}\n"))
     try:
         removed = clean_zombie_segments()
         if removed:
             sys.stderr.write(f"agv-fleet up: removed {removed} Fast DDS shared-memory segment(s) left by killed "
                              f"processes\n")
+        if server is not None:  # before the first client
+            server.start()
+        rec = _Recording(fleet, ns.record, env) if ns.record else None
         group.start()
         sys.stderr.write(f"agv-fleet up: started {len(group.procs)} nodes "
                          f"({', '.join(f'{k} pid {v}' for k, v in group.pids.items())}); Ctrl-C stops them\n")
         while not stop.is_set():
+            if server is not None:
+                server.check()
             why = supervisor.check()  # respawns, ignores or gives up by each node's policy
             if why:
                 sys.stderr.write(f"agv-fleet up: {why}; stopping the fleet\n")
@@ -230,8 +265,13 @@ def main(argv: list[str] | None = None) -> int:
                 stop.wait(0.2)
         if received:
             sys.stderr.write(f"agv-fleet up: {signal.Signals(received[0]).name} received, stopping the fleet\n")
+    except DiscoveryError as exc:
+        sys.stderr.write(f"agv-fleet up: {exc}\n")
+        rc = 2
     finally:
         codes = group.stop()
+        if server is not None:
+            server.stop()
         if rec is not None:
             rec.close()
         for s, h in old.items():

@@ -41,6 +41,7 @@ import shutil
 import sys
 import threading
 import time
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -115,6 +116,15 @@ def _parser() -> argparse.ArgumentParser:
                         "agv-fleet bag info, Foxglove or ros2 bag)")
     p.add_argument("--no-record", action="store_true", help="do not record")
     p.add_argument("--no-gif", action="store_true", help="do not write the animation run.gif")
+    p.add_argument("--discovery-range", default=None, choices=("LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT"),
+                   help="ROS_AUTOMATIC_DISCOVERY_RANGE of the monitor and every node (default: inherited, else "
+                        "LOCALHOST)")
+    p.add_argument("--launch-prefix", action="append", default=[], metavar="PATTERNS=COMMAND",
+                   help="run the matching nodes under COMMAND, e.g. '*/formation=ip netns exec host2' "
+                        "(repeatable; agv_fleet/placement.py, msgs_doc/multihost.md)")
+    p.add_argument("--discovery-server", default=None, metavar="ADDRESS[:PORT]",
+                   help="the monitor and every node clients of this Fast DDS discovery server (no multicast "
+                        "needed); started here when ADDRESS is one of this host's (agv_fleet/discovery.py)")
     return p
 
 
@@ -465,17 +475,29 @@ def _planner_from_log(path: pathlib.Path) -> tuple[str | None, float | None]:
 def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float = 600.0,
              domain_id: int | None = None, progress_s: float = 10.0, verbose: bool = False,
              stream=sys.stdout, record: str | os.PathLike | None = None, gif: bool = True,
-             on_step=None) -> dict:
+             on_step=None, discovery_range: str | None = None, launch_prefixes: Sequence[str] = (),
+             discovery_server: str | None = None) -> dict:
     """Run the demo and write its outputs; returns the summary dict.
     ``record``: an MCAP file to record every topic to (None: no recording);
     ``gif``: also write the animation ``run.gif``; ``on_step(t, group,
     supervisor)``: called in the loop with the latest sim time (the chaos
-    run kills nodes from it).
+    run kills nodes from it); ``discovery_range``:
+    ``ROS_AUTOMATIC_DISCOVERY_RANGE`` of the monitor and the nodes (None:
+    inherited, else ``LOCALHOST``); ``launch_prefixes``: ``'PATTERNS=COMMAND'``
+    rules that run nodes elsewhere (:mod:`agv_fleet.placement`);
+    ``discovery_server``: ``'ADDRESS[:PORT]'``, the monitor and every node
+    clients of that Fast DDS discovery server, started here when ADDRESS
+    is this host's (:mod:`agv_fleet.discovery`).
 
     Raises
     ------
     agv_fleet.fleet.FleetError
         For an invalid fleet file (nothing is started).
+    agv_fleet.placement.PlacementError
+        For a launch prefix that cannot be applied (nothing is started).
+    agv_fleet.discovery.DiscoveryError
+        For a discovery server that cannot be used or started (no node is
+        started).
     """
     import tempfile
 
@@ -485,7 +507,9 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
     from rclpy.signals import SignalHandlerOptions
 
     from agv_fleet.bringup import FleetProcessGroup
+    from agv_fleet.discovery import DiscoveryError, fleet_discovery
     from agv_fleet.fleet import load_fleet, node_commands
+    from agv_fleet.placement import PlacementError, apply_launch_prefixes
     from agv_fleet.processes import child_env, claim_domain_id
     from agv_fleet.recording import fleet_recorder
     from agv_fleet.shm import clean_zombie_segments
@@ -501,16 +525,41 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
     out.mkdir(parents=True, exist_ok=True)
     if domain_id is None:  # a claimed id stays held by this process until it exits
         domain_id = int(os.environ.get("ROS_DOMAIN_ID") or claim_domain_id())
-    env = child_env(domain_id=domain_id)
+    env = child_env(domain_id=domain_id, discovery_range=discovery_range)
     say = (lambda s: print(s, file=stream, flush=True)) if stream is not None else (lambda s: None)  # noqa: T201
     workdir = tempfile.mkdtemp(prefix="agv-demo-")
-    # the simulator waits for the monitor (and the recorder) too: no step goes unrecorded
-    specs = node_commands(fleet, workdir, env=env, odom_watchers=2 if record is not None else 1)
+    server = None
+    try:
+        if discovery_server is not None:
+            (out / "logs").mkdir(parents=True, exist_ok=True)
+            extra, server = fleet_discovery(discovery_server, out / "logs" / "discovery_server.log", say)
+            env.update(extra)
+        # the simulator waits for the monitor (and the recorder) too: no step goes unrecorded
+        specs = node_commands(fleet, workdir, env=env, odom_watchers=2 if record is not None else 1)
+        specs = apply_launch_prefixes(specs, launch_prefixes)
+        if server is not None:  # before the first client
+            server.start()
+    except (PlacementError, DiscoveryError):
+        shutil.rmtree(workdir, ignore_errors=True)
+        raise
     ctx = Context()
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = env["ROS_AUTOMATIC_DISCOVERY_RANGE"]
-    rclpy.init(context=ctx, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node("demo_monitor", context=ctx,
-                             parameter_overrides=[Parameter("use_sim_time", value=True)])
+    before = os.environ.get("ROS_DISCOVERY_SERVER")
+    if "ROS_DISCOVERY_SERVER" in env:  # read when the first node makes the participant, and only then
+        os.environ["ROS_DISCOVERY_SERVER"] = env["ROS_DISCOVERY_SERVER"]
+    try:
+        rclpy.init(context=ctx, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+        node = rclpy.create_node("demo_monitor", context=ctx,
+                                 parameter_overrides=[Parameter("use_sim_time", value=True)])
+    except BaseException:
+        if server is not None:
+            server.stop()
+        raise
+    finally:
+        if before is None:
+            os.environ.pop("ROS_DISCOVERY_SERVER", None)
+        else:
+            os.environ["ROS_DISCOVERY_SERVER"] = before
     mon = _Monitor(node, fleet)
     rec = fleet_recorder(node, fleet, record) if record is not None else None
     ex = make_executor("events", context=ctx)  # far cheaper per callback than SingleThreadedExecutor
@@ -554,6 +603,8 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
                 if time.monotonic() - wall0 > wall_timeout_s:
                     reason = f"wall-time timeout ({wall_timeout_s:g} s)"
                     break
+                if server is not None:
+                    server.check()
                 why = supervisor.check()
                 if why:
                     reason = f"node process exited: {why}"
@@ -575,6 +626,8 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
                 rec.close()
             shutdown_executor(ex, [node])
             ctx.try_shutdown()
+            if server is not None:
+                server.stop()
             shutil.rmtree(workdir, ignore_errors=True)  # the nodes' parameter files and the simulator's state
     wall_total = time.monotonic() - wall0
 
@@ -688,15 +741,18 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
 
 def main(argv: list[str] | None = None) -> int:
     """``agv-fleet demo`` entry point; returns the exit code."""
+    from agv_fleet.discovery import DiscoveryError
     from agv_fleet.fleet import FleetError
+    from agv_fleet.placement import PlacementError
 
     args = _parser().parse_args(argv)
     try:
         record = None if args.no_record else (args.record or pathlib.Path(args.out) / "run.mcap")
         summary = run_demo(args.fleet, args.out, timeout_s=args.timeout, wall_timeout_s=args.wall_timeout,
                            domain_id=args.domain_id, progress_s=args.progress, verbose=args.verbose,
-                           record=record, gif=not args.no_gif)
-    except FleetError as exc:
+                           record=record, gif=not args.no_gif, discovery_range=args.discovery_range,
+                           launch_prefixes=args.launch_prefix, discovery_server=args.discovery_server)
+    except (FleetError, PlacementError, DiscoveryError) as exc:
         print(f"agv-fleet demo: {exc}", file=sys.stderr)  # noqa: T201
         return 2
     if summary["end_reason"].startswith("interrupted"):

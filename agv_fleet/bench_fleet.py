@@ -43,6 +43,7 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -295,15 +296,19 @@ def _timed_sim_class():
 
 
 def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, workdir: pathlib.Path,
-                  start_timeout_s: float = 180.0, safety: bool = True) -> dict:
+                  start_timeout_s: float = 180.0, safety: bool = True,
+                  prefixes: Sequence[Sequence[str]] = ()) -> dict:
     """One lock-step run of ``n`` AGVs (see the module docstring).
 
     ``layout``: ``per-process`` (one process per formation node),
     ``one-process`` (all formation nodes in one process, one odometry
-    subscription per topic) or ``one-process-per-node-subs`` (all in one
-    process, every node its own subscriptions). ``safety`` False: every
-    formation node's safety layer off and the simulator without scans (the
-    layer's cost is the difference).
+    subscription per topic), ``one-process-per-node-subs`` (all in one
+    process, every node its own subscriptions) or ``two-processes`` (the
+    formation nodes split into two host processes, the first half and the
+    second). ``safety`` False: every formation node's safety layer off and
+    the simulator without scans (the layer's cost is the difference).
+    ``prefixes``: with ``two-processes``, the launch prefix of each host
+    process (``ip netns exec <host>``: the row over three hosts).
     """
     import rclpy
     import yaml
@@ -344,12 +349,15 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
         else:
             specs = [{"namespace": f"/{name}", "parameters": _formation_params(fleet, name, safety)}
                      for name in fleet["agents"]]
-            sf = run_dir / "specs.yaml"
-            sf.write_text(yaml.safe_dump(specs))
-            argv = [sys.executable, "-m", mod, "--executor", executor, "--spec-file", str(sf)]
-            if layout == "one-process-per-node-subs":
-                argv += ["--odom-dispatch", "per-node"]
-            _spawn(procs, "host", argv)
+            parts = [specs] if layout != "two-processes" else [specs[:(n + 1) // 2], specs[(n + 1) // 2:]]
+            for k, part in enumerate(parts):
+                sf = run_dir / f"specs{k}.yaml"
+                sf.write_text(yaml.safe_dump(part))
+                argv = [sys.executable, "-m", mod, "--executor", executor, "--spec-file", str(sf)]
+                if layout == "one-process-per-node-subs":
+                    argv += ["--odom-dispatch", "per-node"]
+                prefix = list(prefixes[k]) if k < len(prefixes) else []
+                _spawn(procs, f"host{k}" if len(parts) > 1 else "host", [*prefix, *argv])
         overrides = {"map_yaml": "none", "agents": fleet["agents"],
                      "start_poses": [float(v) for v in fleet["start"].ravel()], "dt": DT,
                      "lockstep_timeout": 0.5, "wait_for_agents": start_timeout_s, "diagnostics_period": 1.0,
@@ -361,7 +369,7 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
         ex.add_node(path_node)
         pids = {"sim (this process)": os.getpid()}
         for label, pid in procs.pids.items():  # per-process: labelled by AGV name
-            pids[label if layout == "per-process" else "formation host"] = pid
+            pids[label if layout == "per-process" else f"formation {label}"] = pid
         next_say = time.monotonic() + 10.0
 
         def warm() -> bool:  # raises when there is no progress or a formation process died
@@ -403,8 +411,9 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
         form = [k for k in pids if not k.startswith("sim")]
         lead = sim.state.pose[0]
         err = sim.state.pose[:, :2] - (lead[:2] + fleet["slots"])  # heading stays 0 on the straight path
+        name = "three hosts" if prefixes else layout
         return {
-            "n": n, "layout": layout if safety else f"{layout} (no safety)", "safety": safety,
+            "n": n, "layout": name if safety else f"{name} (no safety)", "safety": safety,
             "executor": executor, "steps": int(sim.n_steps - k0),
             "wall_s": wall, "startup_s": startup_s, "sim_s": sim_s, "rtf": sim_s / wall,
             "steps_per_s": (sim.n_steps - k0) / wall,
@@ -497,7 +506,7 @@ def _plot(path: pathlib.Path, floor: dict | None, rows: list[dict]) -> None:
 
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
     for layout, mk in (("per-process", "o-"), ("one-process", "s-"), ("one-process-per-node-subs", "^--"),
-                       ("one-process (no safety)", "x:")):
+                       ("one-process (no safety)", "x:"), ("two-processes", "D"), ("three hosts", "*")):
         ns = sorted({r["n"] for r in rows if r["layout"] == layout})
         if not ns:
             continue
@@ -551,8 +560,36 @@ def _parser() -> argparse.ArgumentParser:
                    help="executor of every process, ping-pong included (default events)")
     p.add_argument("--no-warehouse", action="store_true", help="skip the warehouse formation-quality run")
     p.add_argument("--out", default="out/bench/fleet", help="output directory (default out/bench/fleet)")
+    p.add_argument("--multi-host", default=None, metavar="N[,N]",
+                   help="also run N AGVs over three hosts (network namespaces on a bridge; root needed): the "
+                        "simulator on one, the formation nodes in two halves on the others, beside the same two "
+                        "halves on this host (default 25, none with --quick; 0 for none)")
     p.add_argument("--pong", action="store_true", help=argparse.SUPPRESS)
+    p.add_argument("--scale-worker", default=None, help=argparse.SUPPRESS)
     return p
+
+
+def _three_host_row(n: int, steps: int, warmup: int, executor: str, work: pathlib.Path) -> dict:
+    """:func:`measure_scale` of ``two-processes`` with this bench's simulator on
+    host 0 and each half of the formation nodes on host 1 and 2
+    (:class:`agv_fleet.netns.VirtualHosts`), over UDP: the run is a child
+    process started on host 0 that prints its row as JSON."""
+    from agv_fleet.netns import VirtualHosts
+
+    with VirtualHosts(3, tag=f"bf{os.getpid()}", net=76) as hosts:
+        job = {"n": n, "layout": "two-processes", "steps": steps, "warmup": warmup, "executor": executor,
+               "workdir": str(work / "three-hosts"), "prefixes": [hosts.prefix(1), hosts.prefix(2)]}
+        env = child_env(discovery_range="SUBNET", extra={"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"})
+        done = subprocess.run([*hosts.prefix(0), sys.executable, "-m", "agv_fleet.bench_fleet", "--scale-worker",
+                               json.dumps(job)], env=env, cwd=REPO_ROOT, capture_output=True, text=True, timeout=900)
+        traffic = [hosts.traffic_bytes(i) for i in range(3)]
+    rows = [line[4:] for line in done.stdout.splitlines() if line.startswith("ROW ")]
+    if done.returncode != 0 or not rows:
+        raise RuntimeError(f"N={n} three hosts: the run on host 0 failed (exit {done.returncode}): "
+                           f"{done.stderr.strip()[-1500:]}")
+    row = json.loads(rows[-1])
+    row["host_traffic_mb"] = [round((rx + tx) / 2**20, 1) for rx, tx in traffic]
+    return row
 
 
 def _ints(text: str | None, default: list[int]) -> list[int]:
@@ -566,6 +603,12 @@ def main(argv: list[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     if args.pong:
         return _pong(args.executor)
+    if args.scale_worker is not None:  # one row, run by _three_host_row on a namespace host
+        job = json.loads(args.scale_worker)
+        row = measure_scale(job["n"], job["layout"], job["steps"], job["warmup"], job["executor"],
+                            pathlib.Path(job["workdir"]), prefixes=job["prefixes"])
+        print("ROW " + json.dumps(row), flush=True)  # noqa: T201
+        return 0
     if not os.environ.get("ROS_DOMAIN_ID"):  # a domain no other run on this machine holds
         os.environ["ROS_DOMAIN_ID"] = str(claim_domain_id())
     os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE") or "LOCALHOST"
@@ -590,14 +633,29 @@ def main(argv: list[str] | None = None) -> int:
         for _ in range(args.repeat):
             runs += [(n, "one-process", True)] + ([(n, "one-process-per-node-subs", True)] if before else [])
             runs += [(n, "one-process", False)] if ablation else []
+    multi = _ints(args.multi_host, [] if args.quick else [25])
+    multi = [n for n in multi if n > 0]
+    if multi:
+        from agv_fleet.netns import unavailable_reason
+
+        why = unavailable_reason()
+        if why:
+            _say(f"no row over three hosts: {why}")
+            multi = []
+    for n in multi:  # the same split on one host, then over three
+        runs += [(n, "two-processes", True), (n, "three hosts", True)]
     rows = []
     for n, layout, safety in runs:
         _say(f"N={n} {layout}{'' if safety else ' (no safety)'}: starting ({steps} steps after "
              f"{args.warmup} warm-up steps)")
-        r = measure_scale(n, layout, steps, args.warmup, args.executor, work, safety=safety)
+        if layout == "three hosts":
+            r = _three_host_row(n, steps, args.warmup, args.executor, work)
+        else:
+            r = measure_scale(n, layout, steps, args.warmup, args.executor, work, safety=safety)
         rows.append(r)
         _say(f"  N={n} {r['layout']}: {r['steps_per_s']:.1f} steps/s, RTF {r['rtf']:.2f}, latency median "
-             f"{r['latency_median_ms']:.2f} ms (start-up {r['startup_s']:.1f} s)")
+             f"{r['latency_median_ms']:.2f} ms (start-up {r['startup_s']:.1f} s)"
+             + (f"; MiB through each host's interface: {r['host_traffic_mb']}" if "host_traffic_mb" in r else ""))
     wh = None
     if not args.no_warehouse:
         _say("warehouse demo (formation quality)")

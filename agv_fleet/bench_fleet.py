@@ -303,9 +303,9 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
     ``layout``: ``per-process`` (one process per formation node),
     ``one-process`` (all formation nodes in one process, one odometry
     subscription per topic), ``one-process-per-node-subs`` (all in one
-    process, every node its own subscriptions) or ``two-processes`` (the
-    formation nodes split into two host processes, the first half and the
-    second). ``safety`` False: every formation node's safety layer off and
+    process, every node its own subscriptions), ``two-processes`` or
+    ``four-processes`` (the formation nodes split into that many host
+    processes in file order). ``safety`` False: every formation node's safety layer off and
     the simulator without scans (the layer's cost is the difference).
     ``prefixes``: with ``two-processes``, the launch prefix of each host
     process (``ip netns exec <host>``: the row over three hosts).
@@ -349,7 +349,8 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
         else:
             specs = [{"namespace": f"/{name}", "parameters": _formation_params(fleet, name, safety)}
                      for name in fleet["agents"]]
-            parts = [specs] if layout != "two-processes" else [specs[:(n + 1) // 2], specs[(n + 1) // 2:]]
+            k_parts = {"two-processes": 2, "four-processes": 4}.get(layout, 1)
+            parts = [list(p) for p in np.array_split(np.array(specs, dtype=object), k_parts) if len(p)]
             for k, part in enumerate(parts):
                 sf = run_dir / f"specs{k}.yaml"
                 sf.write_text(yaml.safe_dump(part))
@@ -506,7 +507,8 @@ def _plot(path: pathlib.Path, floor: dict | None, rows: list[dict]) -> None:
 
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
     for layout, mk in (("per-process", "o-"), ("one-process", "s-"), ("one-process-per-node-subs", "^--"),
-                       ("one-process (no safety)", "x:"), ("two-processes", "D"), ("three hosts", "*")):
+                       ("one-process (no safety)", "x:"), ("two-processes", "D-"), ("four-processes", "v-"),
+                       ("three hosts", "*")):
         ns = sorted({r["n"] for r in rows if r["layout"] == layout})
         if not ns:
             continue
@@ -545,6 +547,8 @@ def _parser() -> argparse.ArgumentParser:
                    help="comma list of N with formation nodes one per process (default 3,10,25)")
     p.add_argument("--host-sizes", default=None,
                    help="comma list of N with every formation node in one process (default 100)")
+    p.add_argument("--split-sizes", default=None,
+                   help="comma list of N with the formation nodes in two and in four host processes (default none)")
     p.add_argument("--before", action=argparse.BooleanOptionalAction, default=None,
                    help="also run the one-process sizes with one odometry subscription per node, the old way "
                         "(default: yes, no with --quick)")
@@ -633,6 +637,8 @@ def main(argv: list[str] | None = None) -> int:
         for _ in range(args.repeat):
             runs += [(n, "one-process", True)] + ([(n, "one-process-per-node-subs", True)] if before else [])
             runs += [(n, "one-process", False)] if ablation else []
+    for n in _ints(args.split_sizes, []):
+        runs += [(n, "two-processes", True), (n, "four-processes", True)]
     multi = _ints(args.multi_host, [] if args.quick else [25])
     multi = [n for n in multi if n > 0]
     if multi:

@@ -103,7 +103,21 @@ PLANNER_PARAMS: dict[str, Param] = {r.name: r for r in PLANNER.fleet_rows("plann
 CONTROL_PARAMS: dict[str, Param] = {r.name: r for r in FORMATION.fleet_rows("control")}
 SIM_PARAMS: dict[str, Param] = {r.name: r for r in SIM.fleet_rows("sim")}
 
-_TOP_KEYS = ("map", "planner", "control", "sim", "agvs", "graph", "supervision")
+_TOP_KEYS = ("map", "planner", "control", "sim", "agvs", "graph", "supervision", "hosting")
+
+#: Fleets of up to this many AGVs run one process per formation node by default.
+ONE_PROCESS_PER_AGV_MAX = 8
+#: Larger fleets host their formation nodes in this many processes by default
+#: (each hosting several nodes on one executor, as ROS 2 composition does).
+DEFAULT_FORMATION_PROCESSES = 2
+
+
+def default_agvs_per_process(n: int) -> int:
+    """How many formation nodes share one process when the fleet file does not
+    say (``hosting.agvs_per_process``): 1 up to :data:`ONE_PROCESS_PER_AGV_MAX`
+    AGVs, else as many as puts them into :data:`DEFAULT_FORMATION_PROCESSES`
+    processes (BENCHMARKS.md section 5 has the measurement behind it)."""
+    return 1 if n <= ONE_PROCESS_PER_AGV_MAX else math.ceil(n / DEFAULT_FORMATION_PROCESSES)
 _AGV_KEYS = ("name", "role", "start", "goal", "slot")
 
 
@@ -164,6 +178,10 @@ class Fleet:
     supervision : Supervision
         What ``agv-fleet up`` and the demo do when a node exits
         (:mod:`agv_fleet.supervision`).
+    hosts : tuple of tuple of str
+        The AGVs whose formation nodes share one process
+        (``formation_host<i>``, :func:`node_commands`), in file order; empty:
+        one process per formation node.
     """
 
     map_yaml: str
@@ -177,6 +195,7 @@ class Fleet:
     groups: tuple[tuple[str, ...], ...] = ()
     namespace: str = ""
     supervision: Supervision = field(default_factory=Supervision)
+    hosts: tuple[tuple[str, ...], ...] = ()
 
     @property
     def names(self) -> list[str]:
@@ -230,9 +249,22 @@ class Fleet:
     def node_labels(self) -> list[str]:
         """The label of every node process (:func:`node_commands`): ``agv_sim``,
         each planner (``planner``, or ``<leader>/planner`` with several
-        formations), ``<agv>/formation`` for every AGV."""
+        formations), then ``<agv>/formation`` for every AGV, or
+        ``formation_host<i>`` (1, 2, ...) for each process of :attr:`hosts`."""
         return (["agv_sim"] + [f"{f.namespace}/planner" if f.namespace else "planner" for f in self.formations]
-                + [f"{a.name}/formation" for a in self.agvs])
+                + self.formation_labels)
+
+    @property
+    def formation_labels(self) -> list[str]:
+        """The labels of the formation nodes' processes (:attr:`node_labels`)."""
+        if self.hosts:
+            return [f"formation_host{i + 1}" for i in range(len(self.hosts))]
+        return [f"{a.name}/formation" for a in self.agvs]
+
+    @property
+    def process_agvs(self) -> list[tuple[str, ...]]:
+        """The AGVs of each formation process, in :attr:`formation_labels` order."""
+        return list(self.hosts) if self.hosts else [(a.name,) for a in self.agvs]
 
     @property
     def path_topics(self) -> list[str]:
@@ -346,6 +378,22 @@ def _top_level(doc) -> None:
     for req in ("map", "agvs"):
         if req not in doc:
             raise _err(req, "required key is missing")
+
+
+def _hosting(raw, agvs: list[AgvSpec]) -> tuple[tuple[str, ...], ...]:
+    """The ``hosting`` section -> :attr:`Fleet.hosts`."""
+    k = default_agvs_per_process(len(agvs))
+    if raw is not None:
+        if not isinstance(raw, Mapping):
+            raise _err("hosting", f"must be a mapping such as {{agvs_per_process: 4}}, got {raw!r}")
+        _check_keys(raw, ("agvs_per_process",), "hosting.")
+        k = raw.get("agvs_per_process", k)
+        if not isinstance(k, int) or isinstance(k, bool) or k < 1:
+            raise _err("hosting.agvs_per_process", f"must be an integer >= 1, got {k!r}")
+    if k == 1:
+        return ()
+    names = [a.name for a in agvs]
+    return tuple(tuple(names[i:i + k]) for i in range(0, len(names), k))
 
 
 def _load_map(value, base: pathlib.Path | None):
@@ -636,7 +684,7 @@ def parse_fleet(doc, base_dir=None, source: str = "") -> Fleet:
         _check_slots(every, g, radius, sim_grid)
     fleet = Fleet(map_yaml=str(map_path), agvs=tuple(agvs), graph=graph, planner=planner,
                   control=control, sim=sim, source=source, parked=parked,
-                  groups=groups if len(groups) > 1 else ())
+                  groups=groups if len(groups) > 1 else (), hosts=_hosting(doc.get("hosting"), agvs))
     try:
         sup = parse_supervision(doc.get("supervision"), fleet.node_labels)
     except SupervisionError as exc:
@@ -747,10 +795,11 @@ def sim_parameters(fleet: Fleet, odom_watchers: int = 0) -> dict[str, object]:
     for a in fleet.agvs:
         poses += [float(v) for v in a.start]
     params: dict[str, object] = {"map_yaml": fleet.map_yaml, "agents": fleet.names, "start_poses": poses}
-    if odom_watchers > 0:
+    if odom_watchers > 0:  # one subscription per process that needs the topic (a host shares one: run_many)
+        procs = fleet.process_agvs
         params["odom_subscribers"] = [
-            1 + sum(1 for senders in fleet.graph.values() if a.name in senders) + (a.role == "leader")
-            + odom_watchers for a in fleet.agvs]
+            sum(1 for names in procs if a.name in names or any(a.name in fleet.graph.get(r, ()) for r in names))
+            + (a.role == "leader") + odom_watchers for a in fleet.agvs]
     if fleet.parked:
         params["parked_names"] = [a.name for a in fleet.parked]
         params["parked_poses"] = [float(v) for a in fleet.parked for v in a.start]
@@ -800,7 +849,10 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
     list of NodeSpec
         The simulator first, then the planner of each formation (label
         ``planner``, or ``<leader>/planner`` with several formations), then
-        one formation node per AGV.
+        one formation node per AGV, or, with :attr:`Fleet.hosts`, one
+        ``formation_host<i>`` process per group of AGVs (a spec file
+        ``formation_host<i>.specs.yaml`` for
+        :func:`agv_ros.formation_node.run_many`).
     """
     wd = pathlib.Path(workdir)
     wd.mkdir(parents=True, exist_ok=True)
@@ -817,8 +869,9 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
         ns = f"/{f.namespace}" if f.namespace else "/"
         jobs.append((label, "agv_ros.planner_node", "planner", ns, planner_parameters(f),
                      ["-r", "map:=/map"] if f.namespace else []))
-    jobs += [(f"{a.name}/formation", "agv_ros.formation_node", "formation", f"/{a.name}",
-              formation_parameters(fleet, a.name), []) for a in fleet.agvs]
+    if not fleet.hosts:
+        jobs += [(f"{a.name}/formation", "agv_ros.formation_node", "formation", f"/{a.name}",
+                  formation_parameters(fleet, a.name), []) for a in fleet.agvs]
     specs = []
     for label, module, node, ns, params, remaps in jobs:
         full = f"{ns.rstrip('/')}/{node}"
@@ -828,4 +881,12 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
                 "--params-file", str(pf), "-p", f"use_sim_time:={sim_time}"]
         restart = [*argv, "-p", "resume:=true"] if label == "agv_sim" else []
         specs.append(NodeSpec(name=label, argv=argv, env=dict(base), params_file=str(pf), restart_argv=restart))
+    for label, names in zip(fleet.formation_labels, fleet.hosts, strict=False) if fleet.hosts else ():
+        # several formation nodes on one executor (agv_ros.formation_node.run_many)
+        sf = wd / f"{label}.specs.yaml"
+        doc = [{"namespace": f"/{n}", "parameters": {**formation_parameters(fleet, n), "use_sim_time": use_sim_time}}
+               for n in names]
+        sf.write_text(yaml.safe_dump(doc, sort_keys=False, default_flow_style=None), encoding="utf-8")
+        argv = [py, "-m", "agv_ros.formation_node", "--spec-file", str(sf), "--host-name", label]
+        specs.append(NodeSpec(name=label, argv=argv, env=dict(base), params_file=str(sf)))
     return specs

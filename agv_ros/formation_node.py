@@ -453,7 +453,7 @@ class FormationNode(Node):
 
 # ------------------------------------------------------------------ hosting
 def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events",
-             shared_clock: bool = True, shared_odom: bool = True, stop=None) -> int:
+             shared_clock: bool = True, shared_odom: bool = True, stop=None, host_name: str = "formation_host") -> int:
     """Host several formation nodes in one process and spin them.
 
     Parameters
@@ -478,6 +478,9 @@ def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events"
         callbacks: a simulator counting ``odom`` subscribers sees one per topic.
     stop : callable, optional
         Returns True to end spinning (a stop signal, a test); default: until shutdown.
+    host_name : str
+        Name of the process's own node (``/formation_host`` by default; each
+        process of a fleet gets its own, ``/formation_host1`` ...).
 
     Returns
     -------
@@ -485,7 +488,7 @@ def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events"
         0, or 1 if a node refused to start.
     """
 
-    host = rclpy.create_node("formation_host", context=context,
+    host = rclpy.create_node(host_name, context=context,
                              parameter_overrides=[Parameter("use_sim_time", value=shared_clock)])
     nodes: list[FormationNode] = []
     dispatch = OdomDispatch() if shared_odom else None
@@ -538,7 +541,8 @@ def main(args: list[str] | None = None) -> int:
     (default events), ``--spec-file FILE``, ``--odom-dispatch
     {shared,per-node}`` (with ``--spec-file``: one odometry subscription per
     topic for all hosted nodes, the default, or one per node; see
-    :func:`run_many`).
+    :func:`run_many`), ``--host-name NAME`` (with ``--spec-file``: the
+    process's own node).
     """
     from rclpy.utilities import remove_ros_args
 
@@ -547,6 +551,7 @@ def main(args: list[str] | None = None) -> int:
     parser.add_argument("--executor", choices=EXECUTORS, default="events")
     parser.add_argument("--spec-file", default=None)
     parser.add_argument("--odom-dispatch", choices=("shared", "per-node"), default="shared")
+    parser.add_argument("--host-name", default="formation_host")
     opts, _ = parser.parse_known_args(remove_ros_args(argv))
     if not opts.spec_file:
         return run_node(argv, FormationNode, logger_name="formation", logged=(FormationNodeError,),
@@ -562,7 +567,7 @@ def main(args: list[str] | None = None) -> int:
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
         try:
             return run_many(specs, executor=opts.executor, shared_odom=opts.odom_dispatch == "shared",
-                            stop=signals.requested)
+                            stop=signals.requested, host_name=opts.host_name)
         finally:
             rclpy.try_shutdown()
 

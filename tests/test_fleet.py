@@ -168,3 +168,45 @@ def test_file_errors_and_relative_map(tmp_path, example_doc):
     f.write_text(yaml.safe_dump(doc))
     with pytest.raises(FleetError, match=r"fleet\.yaml: agvs\[0\]\.start: .*inside a wall"):
         load_fleet(f)
+
+
+def test_formation_nodes_share_processes_as_the_hosting_section_or_the_fleet_size_says(example_doc, tmp_path):
+    from agv_fleet.fleet import ONE_PROCESS_PER_AGV_MAX, default_agvs_per_process, sim_parameters
+
+    assert load_fleet(EXAMPLE).hosts == ()  # 3 AGVs: one process each
+    assert default_agvs_per_process(ONE_PROCESS_PER_AGV_MAX) == 1
+    assert default_agvs_per_process(ONE_PROCESS_PER_AGV_MAX + 1) > 1
+    doc = copy.deepcopy(example_doc)
+    doc["hosting"] = {"agvs_per_process": 2}
+    fleet = parse_fleet(doc)
+    assert fleet.hosts == (("agv1", "agv2"), ("agv3",))
+    assert fleet.node_labels == ["agv_sim", "planner", "formation_host1", "formation_host2"]
+    # agv1's odometry: host 1 (agv1 itself, agv2 hears it) and host 2 (agv3 hears it), the planner, 1 watcher
+    assert sim_parameters(fleet, odom_watchers=1)["odom_subscribers"] == [4, 3, 2]
+    specs = node_commands(fleet, tmp_path)
+    host = specs[-1]
+    assert host.name == "formation_host2"
+    assert host.argv[1:] == ["-m", "agv_ros.formation_node", "--spec-file", host.params_file,
+                             "--host-name", "formation_host2"]
+    hosted = yaml.safe_load(pathlib.Path(specs[-2].params_file).read_text())
+    assert [h["namespace"] for h in hosted] == ["/agv1", "/agv2"]
+    assert hosted[1]["parameters"]["role"] == "follower" and hosted[1]["parameters"]["use_sim_time"] is True
+    assert hosted[1]["parameters"]["slots"] == [0.0, 0.0, -0.3, 1.0, -1.3, 0.0]
+    doc["supervision"] = {"nodes": {"formation_host1": {"policy": "ignore"}}}
+    assert parse_fleet(doc).supervision.policy("formation_host1").policy == "ignore"
+
+
+@pytest.mark.parametrize(("value", "text"), [
+    (0, "hosting.agvs_per_process: must be an integer >= 1, got 0"),
+    ("all", "hosting.agvs_per_process: must be an integer >= 1"),
+    ({"per": 2}, "hosting.per: unknown key"),
+    (3, None),
+])
+def test_a_bad_hosting_section_is_refused(example_doc, value, text):
+    doc = copy.deepcopy(example_doc)
+    doc["hosting"] = value if isinstance(value, dict) else {"agvs_per_process": value}
+    if text is None:
+        assert parse_fleet(doc).hosts == (("agv1", "agv2", "agv3"),)
+    else:
+        with pytest.raises(FleetError, match=text):
+            parse_fleet(doc)

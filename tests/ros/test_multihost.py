@@ -23,12 +23,14 @@ from agv_fleet.processes import child_env
 SHIPPED = pathlib.Path(demo.__file__).resolve().parent / "fleets" / "warehouse.yaml"
 
 
-def _short_fleet(tmp_path: pathlib.Path) -> pathlib.Path:
+def _short_fleet(tmp_path: pathlib.Path, hosting: dict | None = None) -> pathlib.Path:
     """The shipped fleet to a goal 8 m away, off its cell centre."""
     doc = yaml.safe_load(SHIPPED.read_text())
     doc["map"] = "warehouse"
     doc["agvs"][0]["goal"] = [7.3, 44.4]
-    path = tmp_path / "short.yaml"
+    if hosting:
+        doc["hosting"] = hosting
+    path = tmp_path / ("short_hosted.yaml" if hosting else "short.yaml")
     path.write_text(yaml.safe_dump(doc, sort_keys=False))
     return path
 
@@ -37,18 +39,21 @@ def _summary(out: pathlib.Path) -> dict:
     return json.loads((out / "summary.json").read_text())
 
 
-def _three_hosts(tmp_path: pathlib.Path, common: list[str], label: str, multicast: bool) -> tuple[dict, list]:
-    """The demo over three hosts; with ``multicast`` False the hosts drop multicast
-    and find each other through a discovery server on host 0 (checked by hand:
-    without the server nothing is discovered there)."""
+def _three_hosts(tmp_path: pathlib.Path, common: list[str], label: str, multicast: bool,
+                 placement: tuple[str, str]) -> tuple[dict, list]:
+    """The demo over three hosts: the monitor and the simulator on host 0, the
+    nodes ``placement[0]`` on host 1, ``placement[1]`` on host 2. With
+    ``multicast`` False the hosts drop multicast and find each other through
+    a discovery server on host 0 (checked by hand: without the server nothing
+    is discovered there)."""
     with VirtualHosts(3, tag=f"agv{os.getpid()}{label[0]}", net=78, multicast=multicast) as hosts:
         h1, h2 = (" ".join(hosts.prefix(i)) for i in (1, 2))
         extra = [] if multicast else ["--discovery-server", f"{hosts.addresses[0]}:11811"]
         env = child_env(discovery_range="SUBNET", extra={"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"})  # no shared memory
         done = subprocess.run(
             [*hosts.prefix(0), sys.executable, "-m", "agv_fleet.cli", "demo", *common, "--out", str(tmp_path / label),
-             "--discovery-range", "SUBNET", *extra, "--launch-prefix", f"planner,agv1/formation={h1}",
-             "--launch-prefix", f"agv2/formation,agv3/formation={h2}"],
+             "--discovery-range", "SUBNET", *extra, "--launch-prefix", f"{placement[0]}={h1}",
+             "--launch-prefix", f"{placement[1]}={h2}"],
             env=env, capture_output=True, text=True, timeout=240)
         traffic = [hosts.traffic_bytes(i) for i in range(3)]
     assert done.returncode == 0, done.stdout[-2000:] + done.stderr[-2000:]
@@ -61,13 +66,17 @@ def test_the_demo_over_three_hosts_gives_the_one_host_result(tmp_path):
     if why:
         pytest.skip(why)
     fleet = _short_fleet(tmp_path)
-    common = ["--fleet", str(fleet), "--timeout", "200", "--wall-timeout", "150", "--progress", "100",
-              "--no-record", "--no-gif", "--domain-id", os.environ["ROS_DOMAIN_ID"]]
-    assert demo.main([*common, "--out", str(tmp_path / "one")]) == 0
+    common = ["--timeout", "200", "--wall-timeout", "150", "--progress", "100", "--no-record", "--no-gif",
+              "--domain-id", os.environ["ROS_DOMAIN_ID"]]
+    assert demo.main(["--fleet", str(fleet), *common, "--out", str(tmp_path / "one")]) == 0
     one = _summary(tmp_path / "one")
-    # host 0: the monitor and the simulator; host 1: the planner and the leader's node; host 2: the followers
-    for label, multicast in (("multicast", True), ("server", False)):
-        three, traffic = _three_hosts(tmp_path, common, label, multicast)
+    # by multicast, with the followers' two formation nodes in one process (hosting); by a discovery server,
+    # every node in its own process
+    hosted = _short_fleet(tmp_path, {"agvs_per_process": 2})  # formation_host1: agv1, agv2; formation_host2: agv3
+    runs = (("multicast", True, hosted, ("planner,formation_host1", "formation_host2")),
+            ("server", False, fleet, ("planner,agv1/formation", "agv2/formation,agv3/formation")))
+    for label, multicast, path, placement in runs:
+        three, traffic = _three_hosts(tmp_path, ["--fleet", str(path), *common], label, multicast, placement)
         for rx, tx in traffic:  # every host sent and received the fleet's messages over its interface
             assert rx > 100_000 and tx > 100_000, (label, traffic)
         assert three["goal_reached"] is True and three["collisions"] == 0, label

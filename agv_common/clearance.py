@@ -42,6 +42,11 @@ __all__ = ["clearance", "planning_grid"]
 _TREES: weakref.WeakKeyDictionary[GridMap, tuple[cKDTree | None, np.ndarray]] = weakref.WeakKeyDictionary()
 
 
+#: Nearest boundary centres looked at first (:func:`clearance`); the ball
+#: query runs only for the points whose ball holds more.
+_NEAREST_K = 8
+
+
 def _boundary_tree(grid: GridMap) -> tuple[cKDTree | None, np.ndarray]:
     """KD-tree over the world centres of the occupied cells that have a free
     4-neighbour (cells off the map do not count as free); ``None`` when there
@@ -140,18 +145,27 @@ def clearance(grid: GridMap, points: ArrayLike, *, border_is_wall: bool = True) 
     tree, centres = _boundary_tree(grid)
     if tree is not None:
         half = 0.5 * res
-        _, nearest = tree.query(p)
-        first = _square_distance(p, centres[nearest], half)
-        # every square nearer than `first` has its centre inside this ball
-        radius = first + half * np.sqrt(2.0) * (1.0 + 1e-12) + 1e-12 * res
-        balls = tree.query_ball_point(p, radius)
-        counts = np.fromiter((len(b) for b in balls), dtype=np.int64, count=len(balls))
-        cand = np.fromiter((j for b in balls for j in b), dtype=np.int64, count=int(counts.sum()))
-        owner = np.repeat(np.arange(len(p)), counts)
-        dist = _square_distance(p[owner], centres[cand], half)
-        # the ball always holds the nearest centre, so no point has an empty list
-        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-        best = np.minimum(np.minimum.reduceat(dist, starts), first)
+        reach = half * np.sqrt(2.0) * (1.0 + 1e-12) + 1e-12 * res
+        # the few nearest centres first: exact wherever the k-th of them lies outside the ball
+        k = min(_NEAREST_K, len(centres))
+        d_c, near = tree.query(p, k=k)
+        near = near.reshape(len(p), k)
+        d_c = d_c.reshape(len(p), k)
+        gap = np.maximum(np.abs(p[:, None, :] - centres[near]) - half, 0.0)
+        sq = np.hypot(gap[..., 0], gap[..., 1])  # (n, k) point-to-square distances
+        best = sq.min(axis=1)
+        # every square nearer than the nearest centre's has its centre inside this ball
+        radius = sq[:, 0] + reach
+        rest = np.flatnonzero(d_c[:, -1] <= radius) if k < len(centres) else np.zeros(0, dtype=np.int64)
+        if rest.size:  # the ball may hold more centres than the k nearest: all of them
+            q = p[rest]
+            balls = tree.query_ball_point(q, radius[rest])
+            counts = np.fromiter((len(b) for b in balls), dtype=np.int64, count=len(balls))
+            cand = np.fromiter((j for b in balls for j in b), dtype=np.int64, count=int(counts.sum()))
+            owner = np.repeat(np.arange(len(q)), counts)
+            dist = _square_distance(q[owner], centres[cand], half)
+            starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+            best[rest] = np.minimum(np.minimum.reduceat(dist, starts), best[rest])
     if border_is_wall:
         edge = np.minimum.reduce([p[:, 0] - x0, x1 - p[:, 0], p[:, 1] - y0, y1 - p[:, 1]])
         best = np.minimum(best, edge)

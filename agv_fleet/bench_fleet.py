@@ -597,9 +597,10 @@ def _three_host_row(n: int, steps: int, warmup: int, executor: str, work: pathli
 
 
 def _ints(text: str | None, default: list[int]) -> list[int]:
+    """A comma list of sizes (0 entries dropped: ``--host-sizes 0`` runs none)."""
     if text is None:
         return default
-    return [int(v) for v in text.split(",") if v.strip()]
+    return [n for n in (int(v) for v in text.split(",") if v.strip()) if n > 0]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -640,7 +641,6 @@ def main(argv: list[str] | None = None) -> int:
     for n in _ints(args.split_sizes, []):
         runs += [(n, "two-processes", True), (n, "four-processes", True)]
     multi = _ints(args.multi_host, [] if args.quick else [25])
-    multi = [n for n in multi if n > 0]
     if multi:
         from agv_fleet.netns import unavailable_reason
 

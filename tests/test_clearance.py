@@ -182,3 +182,23 @@ def test_planning_grid_equals_the_exact_clearance_test_at_every_free_centre():
             if free.size:
                 expect.ravel()[free[clearance(g, g.cells_to_world(free)) < r - 1e-9]] = True
             np.testing.assert_array_equal(planning_grid(g, r).occupied, expect)
+
+
+def test_the_nearest_centres_shortcut_and_the_ball_query_agree(monkeypatch):
+    """clearance() looks at the few nearest boundary centres first and runs the
+    ball query only where the ball may hold more: both ways give the same
+    distances, whichever way each point goes."""
+    from agv_common import clearance as mod
+    from formation_planner.maps import load_map
+
+    rng = np.random.default_rng(7)
+    for name in ("warehouse", "movingai-room"):
+        grid = load_map(name).grid()
+        x0, x1, y0, y1 = grid.extent
+        pts = np.column_stack([rng.uniform(x0, x1, 3000), rng.uniform(y0, y1, 3000)])
+        got = {}
+        for k in (1, 8, 10_000):  # 1: nearly every point takes the ball query; 10_000: none does
+            monkeypatch.setattr(mod, "_NEAREST_K", k)
+            got[k] = mod.clearance(grid, pts)
+        np.testing.assert_array_equal(got[1], got[10_000])
+        np.testing.assert_array_equal(got[8], got[10_000])

@@ -16,7 +16,10 @@ the AGVs and the communication graph::
 Rules (every violation raises :class:`FleetError` naming the key at fault):
 
 * Top-level keys: ``map`` (required), ``agvs`` (required), ``planner``,
-  ``control``, ``sim``, ``graph`` (optional). Unknown keys are refused at
+  ``control``, ``sim``, ``graph``, ``supervision``
+  (:mod:`agv_fleet.supervision`), ``hosting`` (``{agvs_per_process: K}``:
+  the formation nodes of K AGVs share one process; default
+  :func:`default_agvs_per_process`) (optional). Unknown keys are refused at
   every level.
 * ``planner`` / ``control`` / ``sim`` hold parameters of the planner node,
   of every formation node and of the simulator node; the accepted keys and
@@ -104,6 +107,7 @@ CONTROL_PARAMS: dict[str, Param] = {r.name: r for r in FORMATION.fleet_rows("con
 SIM_PARAMS: dict[str, Param] = {r.name: r for r in SIM.fleet_rows("sim")}
 
 _TOP_KEYS = ("map", "planner", "control", "sim", "agvs", "graph", "supervision", "hosting")
+_AGV_KEYS = ("name", "role", "start", "goal", "slot")
 
 #: Fleets of up to this many AGVs run one process per formation node by default.
 ONE_PROCESS_PER_AGV_MAX = 8
@@ -118,7 +122,6 @@ def default_agvs_per_process(n: int) -> int:
     AGVs, else as many as puts them into :data:`DEFAULT_FORMATION_PROCESSES`
     processes (BENCHMARKS.md section 5 has the measurement behind it)."""
     return 1 if n <= ONE_PROCESS_PER_AGV_MAX else math.ceil(n / DEFAULT_FORMATION_PROCESSES)
-_AGV_KEYS = ("name", "role", "start", "goal", "slot")
 
 
 class FleetError(ValueError):
@@ -881,7 +884,7 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
                 "--params-file", str(pf), "-p", f"use_sim_time:={sim_time}"]
         restart = [*argv, "-p", "resume:=true"] if label == "agv_sim" else []
         specs.append(NodeSpec(name=label, argv=argv, env=dict(base), params_file=str(pf), restart_argv=restart))
-    for label, names in zip(fleet.formation_labels, fleet.hosts, strict=False) if fleet.hosts else ():
+    for label, names in zip(fleet.formation_labels, fleet.hosts, strict=True) if fleet.hosts else ():
         # several formation nodes on one executor (agv_ros.formation_node.run_many)
         sf = wd / f"{label}.specs.yaml"
         doc = [{"namespace": f"/{n}", "parameters": {**formation_parameters(fleet, n), "use_sim_time": use_sim_time}}

@@ -616,10 +616,11 @@ class FormationController:
             # shape re-ordered (a follower that never settled: suite scenario 120). The
             # schedule keeps s_L + x_k increasing (pathframe.REORDER_RATE): one root
             grid = np.arange(lo, hi + 0.5 * ARC_STEP_M, ARC_STEP_M)
-            xs = self.shape.x_at(fr.sigma_at(grid))  # (G, N)
+            pairs = self._reference_pairs()
+            xs = self.shape.x_at(fr.sigma_at(grid), [k for _j, k in pairs])  # (G, references)
             est = []
-            for j, k in self._reference_pairs():
-                xk = xs[:, k]
+            for c, (j, _k) in enumerate(pairs):
+                xk = xs[:, c]
                 p_k = fr.project(self.nb_odom[j, :2], lo + float(xk.min()), hi + float(xk.max()))
                 est.append(_root_nearest(grid, grid + xk - p_k, self._s_leader))
             s_l = float(np.mean(est))
@@ -684,7 +685,7 @@ class FormationController:
         if s.follower.feedforward:
             odo = self.nb_odom[self._reference]
             along = odo[:, 3] * np.cos(odo[:, 2] - fr.heading(s_l))  # reference speed along the path
-            ff = fr.desired_rate(s_l)[self.me] * float(np.mean(along))
+            ff = fr.desired_rate(s_l, rows=[self.me])[0] * float(np.mean(along))
         vel, error = self._consensus(pose, fr.desired(s_l, self.sigma), ff, fr, fr.slot_arcs(s_l, self.sigma))
         return self._line_of_sight(pose, vel, error, s_l), error
 

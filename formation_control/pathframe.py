@@ -389,12 +389,16 @@ class PathFrame:
         """:meth:`sigma` at many arc lengths (element-wise)."""
         return np.interp(np.interp(s_leader, self._schedule_s, self._schedule_tau), self._tau_k, self._sig_k)
 
-    def desired(self, s_leader: float, sigma: float | None = None) -> np.ndarray:
+    def desired(self, s_leader: float, sigma: float | None = None, rows: ArrayLike | None = None) -> np.ndarray:
         """Every agent's desired position (N, 2) for a leader at ``s_leader``:
         ``D_k = P(s_L + x_k) + y_k N(s_L + x_k)`` with the slots of ``sigma``
-        (default: the schedule's)."""
+        (default: the schedule's); only the agents ``rows`` (in that order)
+        when given (each row is computed on its own: the same values)."""
         sg = self.sigma(s_leader) if sigma is None else sigma
         sl = self.shape.slots_at(sg)
+        start = self._start_slots
+        if rows is not None:
+            sl, start = sl[rows], start[rows]
         x = sl[:, 0].copy()
         sl[:, 0] += s_leader
         out = self._on_curve(sl)
@@ -408,7 +412,7 @@ class PathFrame:
             # so followers one behind the other join one after the other
             lead_in = np.minimum(-x[waiting], JOIN_M)
             f = np.clip((s_leader + x[waiting] + lead_in) / lead_in, 0.0, 1.0)[:, None]
-            out[waiting] = self._start_slots[waiting] + f * (join - self._start_slots[waiting])
+            out[waiting] = start[waiting] + f * (join - start[waiting])
         return out
 
     def desired_round(self, s_leader: float, leader_xy: ArrayLike, leader_index: int,
@@ -501,7 +505,9 @@ class PathFrame:
         normal = np.column_stack([-np.sin(th), np.cos(th)])
         return self.curve(sk_y[:, 0]) + sk_y[:, 1:2] * normal
 
-    def desired_rate(self, s_leader: float, step_m: float = 0.05) -> np.ndarray:
-        """``dD_k / ds_L`` (N, 2): multiply by the leader's speed along the
-        path for each slot's velocity (the feed-forward)."""
-        return (self.desired(s_leader + step_m) - self.desired(s_leader - step_m)) / (2.0 * step_m)
+    def desired_rate(self, s_leader: float, step_m: float = 0.05, rows: ArrayLike | None = None) -> np.ndarray:
+        """``dD_k / ds_L`` (N, 2), or of the agents ``rows`` only: multiply by
+        the leader's speed along the path for each slot's velocity (the
+        feed-forward)."""
+        ahead, behind = self.desired(s_leader + step_m, rows=rows), self.desired(s_leader - step_m, rows=rows)
+        return (ahead - behind) / (2.0 * step_m)

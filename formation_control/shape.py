@@ -243,14 +243,17 @@ class FormationShape:
             return ls
         return ls * sg / SIGMA_COLUMN_X
 
-    def x_at(self, sigma: ArrayLike) -> np.ndarray:
-        """Every slot's ``x`` at the shapes ``sigma`` (shape (...,)): (..., N).
-        The user's ``x`` down to ``sigma = 1``, then linearly to the column's
-        place by ``sigma = 0.5`` (the re-order phase), then the column's."""
+    def x_at(self, sigma: ArrayLike, cols: ArrayLike | None = None) -> np.ndarray:
+        """Every slot's ``x`` at the shapes ``sigma`` (shape (...,)): (..., N),
+        or the slots ``cols`` only: (..., len(cols)). The user's ``x`` down to
+        ``sigma = 1``, then linearly to the column's place by ``sigma = 0.5``
+        (the re-order phase), then the column's."""
         sg = np.clip(np.asarray(sigma, dtype=float), 0.0, SIGMA_FULL)[..., None]
         w = np.clip((SIGMA_ORDERED - sg) / (SIGMA_ORDERED - SIGMA_COLUMN_X), 0.0, 1.0)
-        p = self.slots[:, 0]
-        return p + w * (self.column_x - p)
+        p, c = self.slots[:, 0], self.column_x
+        if cols is not None:
+            p, c = p[cols], c[cols]
+        return p + w * (c - p)
 
     def slots_at(self, sigma: float) -> np.ndarray:
         """Slots (N, 2) of the shape ``sigma`` (2: the user's, 0: the column)."""

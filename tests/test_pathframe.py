@@ -325,3 +325,18 @@ def test_no_follower_is_put_in_front_of_every_agv_it_hears_where_the_pair_can_pa
     kept = FormationShape(tight, 0, hops=[0, 1, 2], references=refs)
     np.testing.assert_allclose(kept.column_x, FormationShape(tight, 0, hops=[0, 1, 2]).column_x)
     assert kept.column_x[2] > kept.column_x[1]
+
+
+def test_the_desired_positions_of_some_agents_are_those_of_the_whole_formation():
+    """PathFrame.desired / desired_rate with ``rows`` (what one AGV's law needs)
+    give exactly the rows of the whole formation's, a slot behind the path's
+    start included; FormationShape.x_at with ``cols`` the columns of the whole."""
+    shape = FormationShape(np.array([[0.0, 0.0], [-1.0, 1.0], [-1.0, -1.0], [-2.0, 0.0], [-3.0, 0.5]]), 0)
+    fr = PathFrame(np.array([[0.0, 0.0], [6.0, 0.0], [6.0, 6.0], [12.0, 6.0]]), shape, start_heading=0.5)
+    for s_l in (0.0, 0.5, 4.0, 7.5, 11.0):
+        for sigma in (None, 0.3, 1.0, 2.0):
+            whole = fr.desired(s_l, sigma)
+            np.testing.assert_array_equal(fr.desired(s_l, sigma, rows=[3, 1]), whole[[3, 1]])
+        np.testing.assert_array_equal(fr.desired_rate(s_l, rows=[4]), fr.desired_rate(s_l)[[4]])
+    sig = np.linspace(0.0, 2.0, 41)
+    np.testing.assert_array_equal(shape.x_at(sig, [2, 0]), shape.x_at(sig)[:, [2, 0]])

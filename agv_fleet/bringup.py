@@ -27,7 +27,7 @@ from typing import TextIO
 
 from agv_fleet.discovery import DiscoveryError, fleet_discovery
 from agv_fleet.fleet import FleetError, NodeSpec, load_fleet, node_commands
-from agv_fleet.placement import PlacementError, apply_launch_prefixes, select_nodes
+from agv_fleet.placement import PlacementError, add_placement_arguments, apply_launch_prefixes, select_nodes
 from agv_fleet.processes import DEFAULT_GRACE_S, ProcessGroup, child_env
 from agv_fleet.shm import clean_zombie_segments
 from agv_fleet.supervision import Supervisor
@@ -137,12 +137,7 @@ def _parser() -> argparse.ArgumentParser:
                     help="start only these nodes (comma-separated labels or globs, e.g. 'agv_sim,planner' or "
                          "'agv[2-4]/formation'): the part of a fleet spread over several hosts that runs here "
                          "(msgs_doc/multihost.md)")
-    ap.add_argument("--launch-prefix", action="append", default=[], metavar="PATTERNS=COMMAND",
-                    help="run the matching nodes under COMMAND, e.g. '*/formation=ip netns exec host2' "
-                         "(repeatable; agv_fleet/placement.py)")
-    ap.add_argument("--discovery-server", default=None, metavar="ADDRESS[:PORT]",
-                    help="every node a client of this Fast DDS discovery server (no multicast needed); started "
-                         "here when ADDRESS is one of this host's (agv_fleet/discovery.py)")
+    add_placement_arguments(ap)
     ap.add_argument("--list-nodes", action="store_true", help="print the fleet's node labels and exit")
     return ap
 

@@ -98,6 +98,8 @@ ERROR_DEFINITION = ("for each follower i: |x_i - D_i|, D_i its slot position for
 
 
 def _parser() -> argparse.ArgumentParser:
+    from agv_fleet.placement import add_placement_arguments
+
     p = argparse.ArgumentParser(prog="agv-fleet demo", description=__doc__.split("\n\n")[0])
     p.add_argument("--fleet", default=str(DEFAULT_FLEET), help="fleet YAML (default: the shipped warehouse case)")
     p.add_argument("--out", default="out/demo", help="output directory (default out/demo)")
@@ -119,12 +121,7 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--discovery-range", default=None, choices=("LOCALHOST", "SUBNET", "OFF", "SYSTEM_DEFAULT"),
                    help="ROS_AUTOMATIC_DISCOVERY_RANGE of the monitor and every node (default: inherited, else "
                         "LOCALHOST)")
-    p.add_argument("--launch-prefix", action="append", default=[], metavar="PATTERNS=COMMAND",
-                   help="run the matching nodes under COMMAND, e.g. '*/formation=ip netns exec host2' "
-                        "(repeatable; agv_fleet/placement.py, msgs_doc/multihost.md)")
-    p.add_argument("--discovery-server", default=None, metavar="ADDRESS[:PORT]",
-                   help="the monitor and every node clients of this Fast DDS discovery server (no multicast "
-                        "needed); started here when ADDRESS is one of this host's (agv_fleet/discovery.py)")
+    add_placement_arguments(p, clients="the monitor and every node")
     return p
 
 

@@ -18,6 +18,7 @@ real machines: msgs_doc/multihost.md.
 
 from __future__ import annotations
 
+import argparse
 import fnmatch
 import shlex
 from collections.abc import Sequence
@@ -25,7 +26,8 @@ from dataclasses import replace
 
 from agv_fleet.fleet import NodeSpec
 
-__all__ = ["PlacementError", "apply_launch_prefixes", "node_labels", "parse_launch_prefix", "select_nodes"]
+__all__ = ["PlacementError", "add_placement_arguments", "apply_launch_prefixes", "node_labels", "parse_launch_prefix",
+           "select_nodes"]
 
 
 class PlacementError(ValueError):
@@ -126,3 +128,15 @@ def apply_launch_prefixes(specs: Sequence[NodeSpec], rules: Sequence[str]) -> li
         out.append(replace(s, argv=[*words, *s.argv],
                            restart_argv=[*words, *s.restart_argv] if s.restart_argv else []))
     return out
+
+
+def add_placement_arguments(parser: argparse.ArgumentParser, clients: str = "every node") -> None:
+    """``--launch-prefix`` and ``--discovery-server``, as ``agv-fleet up`` and
+    ``agv-fleet demo`` take them; ``clients``: who becomes a client of the
+    discovery server (for the help text)."""
+    parser.add_argument("--launch-prefix", action="append", default=[], metavar="PATTERNS=COMMAND",
+                        help="run the matching nodes under COMMAND, e.g. '*/formation=ip netns exec host2' "
+                             "(repeatable; agv_fleet/placement.py, msgs_doc/multihost.md)")
+    parser.add_argument("--discovery-server", default=None, metavar="ADDRESS[:PORT]",
+                        help=f"use this Fast DDS discovery server ({clients} its clients; no multicast needed); "
+                             "started here when ADDRESS is one of this host's (agv_fleet/discovery.py)")

@@ -583,7 +583,7 @@ def _three_host_row(n: int, steps: int, warmup: int, executor: str, work: pathli
     with VirtualHosts(3, tag=f"bf{os.getpid()}", net=76) as hosts:
         job = {"n": n, "layout": "two-processes", "steps": steps, "warmup": warmup, "executor": executor,
                "workdir": str(work / "three-hosts"), "prefixes": [hosts.prefix(1), hosts.prefix(2)]}
-        env = child_env(discovery_range="SUBNET", extra={"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"})
+        env = hosts.child_env()
         done = subprocess.run([*hosts.prefix(0), sys.executable, "-m", "agv_fleet.bench_fleet", "--scale-worker",
                                json.dumps(job)], env=env, cwd=REPO_ROOT, capture_output=True, text=True, timeout=900)
         traffic = [hosts.traffic_bytes(i) for i in range(3)]

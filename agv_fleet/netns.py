@@ -20,6 +20,8 @@ import os
 import shutil
 import subprocess
 
+from agv_fleet.processes import child_env
+
 __all__ = ["NetnsError", "VirtualHosts", "unavailable_reason"]
 
 
@@ -134,6 +136,13 @@ class VirtualHosts:
     def prefix(self, i: int) -> list[str]:
         """The command words that run a program on host ``i``."""
         return ["ip", "netns", "exec", self.names[i]]
+
+    @staticmethod
+    def child_env() -> dict[str, str]:
+        """Environment of a ROS process on these hosts: discovery over the
+        subnet, and UDP only (no shared memory between the "hosts" of one
+        machine, so every message crosses the bridge)."""
+        return child_env(discovery_range="SUBNET", extra={"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"})
 
     def traffic_bytes(self, i: int) -> tuple[int, int]:
         """(received, sent) bytes of host ``i``'s interface so far."""

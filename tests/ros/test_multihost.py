@@ -18,7 +18,6 @@ import yaml
 
 from agv_fleet import demo
 from agv_fleet.netns import VirtualHosts, unavailable_reason
-from agv_fleet.processes import child_env
 
 SHIPPED = pathlib.Path(demo.__file__).resolve().parent / "fleets" / "warehouse.yaml"
 
@@ -49,7 +48,7 @@ def _three_hosts(tmp_path: pathlib.Path, common: list[str], label: str, multicas
     with VirtualHosts(3, tag=f"agv{os.getpid()}{label[0]}", net=78, multicast=multicast) as hosts:
         h1, h2 = (" ".join(hosts.prefix(i)) for i in (1, 2))
         extra = [] if multicast else ["--discovery-server", f"{hosts.addresses[0]}:11811"]
-        env = child_env(discovery_range="SUBNET", extra={"FASTDDS_BUILTIN_TRANSPORTS": "UDPv4"})  # no shared memory
+        env = hosts.child_env()  # UDP only: no shared memory between the hosts
         done = subprocess.run(
             [*hosts.prefix(0), sys.executable, "-m", "agv_fleet.cli", "demo", *common, "--out", str(tmp_path / label),
              "--discovery-range", "SUBNET", *extra, "--launch-prefix", f"{placement[0]}={h1}",

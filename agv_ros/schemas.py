@@ -411,7 +411,8 @@ FORMATION = Schema("formation", [
           "from the centre are ignored by the safety layer", "m", min=0.0, min_open=True, fleet="control",
           feeds="SafetySettings.range_m"),
     Param("replan_on_stall", "bool", core_default(_X, "replan_on_stall"), "leader: on a stall, publish the scan "
-          "returns in its way on /<agv>/blocked so that the planner re-plans round them", fleet="control",
+          "returns in its way that the map does not show on /<agv>/blocked so that the planner re-plans "
+          "round them (no re-plan when there are none)", fleet="control",
           feeds="LeaderExtras.replan_on_stall"),
     Param("stall_time", "double", core_default(_SF, "stall_s"), "sim seconds the safety layer may hold a "
           "command that asks to move before the AGV reports a stall and resolves it", "s", min=0.0,

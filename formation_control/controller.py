@@ -102,13 +102,17 @@ LEADER_STOP_FRACTION = 0.5
 #: scenarios 169 and 174 turned on the spot for good).
 PROGRESS_M = 0.01
 NO_PROGRESS_S = 2.0
+#: A scan return farther than this from every obstacle of the map is one the
+#: map does not show (a parked AGV, a pallet); nearer, it is the map's own.
+UNKNOWN_M = 0.1
 #: Make room: a follower in front of all its references in the column moves up
-#: while an unknown return (not a shelf: farther than ``ROOM_WALL_M`` from one)
-#: behind it is nearer than the column spacing less ``ROOM_SLACK_M``, at
-#: ``ROOM_GAIN_PER_S`` times the shortfall.
+#: while an unknown return (``UNKNOWN_M``) behind it is nearer than the column
+#: spacing less ``ROOM_SLACK_M``, at ``ROOM_GAIN_PER_S`` times the shortfall.
 ROOM_SLACK_M = 0.1
-ROOM_WALL_M = 0.1
 ROOM_GAIN_PER_S = 1.0
+#: A follower that does not hear the leader counts the turn round the start
+#: as over once its references are this much farther from the start than their slots.
+TURN_LEFT_M = 1.0
 
 
 class _Progress:
@@ -454,9 +458,22 @@ class FormationController:
         blocked = None
         if rep.stall_started and s.role == "leader" and s.extras.replan_on_stall and not self._asked \
                 and not self.arrived:
-            blocked = rep.obstacle_points
-            self._asked = True  # once per path: the planner answers with a new path (or reports why not)
+            # only what the map does not show: a stall against shelves (or against its
+            # own followers, which it hears) would get the same path, started anew
+            # with a turn round its start (suite scenario 96: four such re-plans 1 m
+            # before the goal, each swinging the column's slots into a shelf)
+            unknown = rep.obstacle_points[self._unknown(rep.obstacle_points)]
+            if len(unknown):
+                blocked = unknown
+                self._asked = True  # once per path: the planner answers with a new path (or reports why not)
         return Answer(rep.cmd, law.hold_reason, law.arrived_now, rep, law.cmd, blocked)
+
+    def _unknown(self, points: np.ndarray) -> np.ndarray:
+        """Per point (K, 2): farther than ``UNKNOWN_M`` from the map's obstacles
+        (every point without a map)."""
+        if self.settings.clearance is None or not len(points):
+            return np.ones(len(points), dtype=bool)
+        return np.asarray(self.settings.clearance(points), dtype=float) > UNKNOWN_M
 
     def _scan_world(self, pose: np.ndarray, t: float, scan: Scan | None) -> np.ndarray | None:
         """The latest scan's returns (K, 2) in the map frame (see :meth:`answer`)."""
@@ -568,7 +585,11 @@ class FormationController:
             self.sigma = self.frame.sigma(s_l)
             if not self._turned:  # the leader turns round at the start (once per path)
                 heading = self._start_heading()
-                turning = self.frame.rigid_now(0.0 if not self._hears_leader else s_l, heading)
+                if self._hears_leader:
+                    s_turn = s_l
+                else:  # the references' places tell the turn only while they turn round the start
+                    s_turn = math.inf if self._references_left_start() else 0.0
+                turning = self.frame.rigid_now(s_turn, heading)
                 self._turned = not turning
         if rigid:
             slots = self.shape.slots_at(self.sigma)
@@ -632,6 +653,20 @@ class FormationController:
         neighbours whose places tell the leader's progress (heading weight > 0)."""
         w = self.heading_weights
         return [(j, k) for j, k in enumerate(self.nb_index.tolist()) if w[j] > 0]
+
+    def _references_left_start(self) -> bool:
+        """A follower that does not hear the leader: every reference neighbour
+        is more than ``TURN_LEFT_M`` farther from the path's start than its
+        slot in the turning shape (it drives along the path: the turn round the
+        start is over). Without this, the bearing :meth:`_start_heading` reads
+        from references far down the path can differ from the path's heading
+        for good, and the follower kept its slot round the start while the
+        formation drove on (suite scenario 131)."""
+        slots = self.shape.slots_at(self.frame.rotate_sigma)
+        p0 = self.frame.points[0]
+        pairs = self._reference_pairs()
+        return bool(pairs) and all(
+            math.hypot(*(self.nb_odom[j, :2] - p0)) > math.hypot(*slots[k]) + TURN_LEFT_M for j, k in pairs)
 
     def _start_heading(self) -> float:
         """The formation heading while it may still turn round the leader at
@@ -715,7 +750,7 @@ class FormationController:
         if not near.any():
             return vel
         cand = pts[near]
-        unknown = np.asarray(self.settings.clearance(cand), dtype=float) > ROOM_WALL_M
+        unknown = self._unknown(cand)
         if not unknown.any():
             return vel
         shortfall = spacing - ROOM_SLACK_M - (float(np.min(dist[near][unknown])) + r)

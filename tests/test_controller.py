@@ -371,3 +371,71 @@ def test_a_leader_passing_near_its_goal_early_on_the_path_follows_the_path():
     by = np.array([4.0, 0.0, 0.0])  # 0.2 m from the goal (4, 0.2), about 10 m of path still ahead
     ans = c.answer(by, np.zeros(2), 1.0)
     assert not ans.arrived_now and ans.cmd[0] >= 0.05 - 1e-9  # one step's acceleration along the path
+
+
+def test_a_follower_that_does_not_hear_the_leader_ends_the_turn_round_the_start_once_its_reference_left():
+    """A chain agv1 <- agv2 <- agv3 whose leader starts facing away from its
+    path (the formation turns round the start first). agv3 reads the turn
+    from agv2's bearing round the start; once agv2 drives along the path,
+    far beyond its slot's reach from the start, that bearing says nothing
+    about the turn: agv3 must take its slot along the path (suite scenario
+    131: it kept its slot round the start and lagged the formation for good)."""
+    from formation_control.arrival import desired_positions
+    from formation_control.shape import ShapeSettings
+
+    slots = np.array([[0.0, 0.0], [-1.0, 0.0], [-1.0, 1.0]])
+    path = np.array([[0.0, 0.0], [20.0, 0.0]])
+    kw = dict(slots=slots, frame="path", shape=ShapeSettings(), extras=LeaderExtras(feedback_gain_per_m=0.0))
+    lead = FormationController(_settings("agv1", **kw))
+    lead.set_path(path, math.pi)
+    # mid-turn: agv2 in its slot of the formation heading pi/2, round the start: agv3 still turns
+    turning = FormationController(_settings("agv3", **kw))
+    turning.set_path(path, math.pi)
+    turning.neighbour_odometry(0, np.array([0.0, -1.0, math.pi / 2]), np.zeros(2), 1.0)
+    turning.answer(np.array([-1.0, -1.0, math.pi / 2]), np.zeros(2), 1.0)
+    assert not turning._turned
+    # later: the leader at s = 10 m, agv2 in its slot along the path
+    leader = np.array([10.0, 0.0, 0.0])
+    want = desired_positions(lead.frame, lead.shape, leader)
+    f = FormationController(_settings("agv3", **kw))
+    f.set_path(path, math.pi)
+    f.neighbour_odometry(0, np.array([*want[1], 0.0]), np.array([0.6, 0.0]), 30.0)
+    f.answer(np.array([*want[2], 0.0]), np.array([0.6, 0.0]), 30.0)
+    assert f._turned
+    np.testing.assert_allclose(f._s_leader, 10.0, atol=0.05)
+    assert f.error_m < 0.05, f.error_m
+
+
+@pytest.mark.parametrize("on_map", [False, True], ids=["unknown obstacle", "the map's shelf"])
+def test_a_stalled_leader_asks_for_a_way_round_only_what_the_map_does_not_show(on_map):
+    """A leader alone on a straight path, its scan showing a wall 0.4 m
+    ahead across the path (its disc 0.1 m from it: the layer's margin). It stalls; it asks the planner for a way round
+    the returns only when the map does not show them (a re-plan round a
+    shelf of the map gives the same path, restarted: suite scenario 96)."""
+    from formation_control.safety import SafetySettings, Scan
+
+    graph = CommGraph(("agv1",), (), "agv1")
+
+    def clearance(p):
+        d = np.abs(np.asarray(p, dtype=float)[:, 0] - 1.3) if on_map else np.full(len(p), 5.0)
+        return d
+
+    kw = dict(graph=graph, slots=np.zeros((1, 2)), frame="path", clearance=clearance,
+              extras=LeaderExtras(feedback_gain_per_m=0.0), safety=SafetySettings())
+    lead = FormationController(_settings("agv1", **kw))
+    lead.set_path(np.array([[0.0, 0.0], [10.0, 0.0]]), 0.0)
+    angles = np.linspace(-math.pi, math.pi, 360, endpoint=False)
+    ranges = np.where(np.cos(angles) > 0.2, 0.4 / np.maximum(np.cos(angles), 1e-9), np.inf)  # a wall at x = 1.3
+    pose, vel = np.array([0.9, 0.0, 0.0]), np.zeros(2)
+    asked, stalled = [], False
+    for k in range(200):  # 10 s
+        t = k * DT
+        ans = lead.answer(pose, vel, t, Scan(ranges, -math.pi, 2 * math.pi / 360, 0.05, 8.0, t))
+        stalled |= ans.safety.stalled
+        if ans.blocked is not None:
+            asked.append(ans.blocked)
+    assert stalled
+    if on_map:
+        assert asked == []
+    else:
+        assert len(asked) == 1 and np.all(np.abs(asked[0][:, 0] - 1.3) < 0.05)

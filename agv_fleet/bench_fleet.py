@@ -48,6 +48,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from agv_fleet.processes import REPO_ROOT, ProcessGroup, child_env, claim_domain_id
+from agv_ros.signals import StopSignals
 
 __all__ = ["main", "make_fleet", "machine_busy_s", "proc_cpu_s", "proc_rss_mb"]
 
@@ -155,16 +156,30 @@ def _spawn(procs: ProcessGroup, label: str, argv: list[str]) -> subprocess.Popen
     return procs.spawn(label, argv, env=child_env(), cwd=REPO_ROOT).proc
 
 
+#: Ctrl-C and SIGTERM only record the request (rclpy installs no handlers of
+#: its own here): the spin loops end, the ``finally`` blocks stop the child
+#: processes, and :func:`main` returns 130. With the default SIGTERM action
+#: the bench ended at once and left its formation processes running.
+_STOP = StopSignals(label="agv-fleet bench fleet")
+
+
+class _Stopped(Exception):
+    """A stop signal came (see :data:`_STOP`)."""
+
+
 def _spin_until(ex, ctx, done, timeout_sec: float = 0.1) -> None:
-    """:func:`agv_ros.runtime.spin` until ``done()``; raises RuntimeError when
-    the context was shut down first (Ctrl-C / SIGTERM: no result to report)."""
+    """:func:`agv_ros.runtime.spin` until ``done()``; raises :class:`_Stopped`
+    on Ctrl-C / SIGTERM and RuntimeError when the context was shut down first
+    (no result to report either way)."""
     import rclpy
 
     from agv_ros.runtime import spin
 
-    spin(ex, ctx, stop=done, timeout_sec=timeout_sec)
+    spin(ex, ctx, stop=lambda: _STOP.requested() or done(), timeout_sec=timeout_sec)
+    if _STOP.requested():
+        raise _Stopped(_STOP.received)
     if not rclpy.ok(context=ctx):
-        raise RuntimeError("the ROS context was shut down (Ctrl-C or SIGTERM)")
+        raise RuntimeError("the ROS context was shut down")
 
 
 # ------------------------------------------------------------------ ping-pong floor
@@ -207,6 +222,7 @@ def measure_floor(procs: ProcessGroup, executor: str, rounds: int) -> dict:
     from geometry_msgs.msg import Twist
     from nav_msgs.msg import Odometry
     from rclpy.context import Context
+    from rclpy.signals import SignalHandlerOptions
 
     from agv_ros.conversions import odometry_msg, sec_to_time
     from agv_ros.qos import STATE
@@ -214,7 +230,7 @@ def measure_floor(procs: ProcessGroup, executor: str, rounds: int) -> dict:
 
     _spawn(procs, "pong", [sys.executable, "-m", "agv_fleet.bench_fleet", "--pong", "--executor", executor])
     ctx = Context()
-    rclpy.init(context=ctx)
+    rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node("bench_ping", context=ctx)
     pub = node.create_publisher(Odometry, "/bench/ping", STATE)
     got: list[float] = []
@@ -315,6 +331,7 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
     from nav_msgs.msg import Path
     from rclpy.context import Context
     from rclpy.parameter import Parameter
+    from rclpy.signals import SignalHandlerOptions
 
     from agv_ros.conversions import array_to_path, sec_to_time
     from agv_ros.qos import LATCHED
@@ -326,7 +343,7 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
     procs = _procs(run_dir)
     mod = "agv_ros.formation_node"
     ctx = Context()
-    rclpy.init(context=ctx)
+    rclpy.init(context=ctx, signal_handler_options=SignalHandlerOptions.NO)
     sim = None
     ex = None
     try:
@@ -604,10 +621,20 @@ def _ints(text: str | None, default: list[int]) -> list[int]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    """``agv-fleet bench fleet`` entry point; returns the exit code."""
+    """``agv-fleet bench fleet`` entry point; returns the exit code (130 after
+    Ctrl-C or SIGTERM, every child process stopped)."""
     args = _parser().parse_args(argv)
     if args.pong:
         return _pong(args.executor)
+    with _STOP:
+        try:
+            return _main(args, argv)
+        except _Stopped as exc:
+            _say(f"stopped by {exc}: no figures; every child process was stopped")
+            return 130
+
+
+def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
     if args.scale_worker is not None:  # one row, run by _three_host_row on a namespace host
         job = json.loads(args.scale_worker)
         row = measure_scale(job["n"], job["layout"], job["steps"], job["warmup"], job["executor"],

@@ -11,6 +11,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from collections.abc import Callable, Sequence
@@ -95,3 +96,35 @@ def pid_alive(pid: int) -> bool:
             return f.read().rsplit(") ", 1)[1][0] != "Z"
     except (FileNotFoundError, ProcessLookupError, IndexError):
         return False
+
+
+def proc_stat(pid: int) -> tuple[int, int, str] | None:
+    """(ppid, pgrp, state) of a process, None when gone."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            rest = f.read().rsplit(") ", 1)[1].split()
+    except (FileNotFoundError, ProcessLookupError, IndexError):
+        return None
+    return int(rest[1]), int(rest[2]), rest[0]
+
+
+def _processes() -> dict[int, tuple[int, int, str]]:
+    out = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            s = proc_stat(int(d))
+            if s is not None and s[2] != "Z":
+                out[int(d)] = s
+    return out
+
+
+def proc_family(roots: set[int]) -> set[int]:
+    """``roots``, every process in their process groups, and all descendants."""
+    procs = _processes()
+    fam = {p for p, (_pp, pg, _s) in procs.items() if p in roots or pg in roots}
+    grew = True
+    while grew:
+        kids = {p for p, (pp, _pg, _s) in procs.items() if pp in fam} - fam
+        fam |= kids
+        grew = bool(kids)
+    return fam

@@ -41,6 +41,9 @@ from agv_fleet.bringup import FleetProcessGroup
 from agv_fleet.fleet import load_fleet, node_commands
 from formation_planner.maps import write_nav2_map
 
+from .helpers import proc_family as _family
+from .helpers import proc_stat as _stat
+
 LOOPS = int(os.environ.get("AGV_BRINGUP_LOOPS", "15"))
 ROUND_DEADLINE_S = 30.0
 #: /dev/shm names of Fast DDS (shared-memory transport and data-sharing); others (e.g. LTTng's
@@ -74,38 +77,6 @@ class _Stream(io.TextIOBase):
 
     def text(self) -> str:
         return "".join(self.lines)
-
-
-def _stat(pid: int) -> tuple[int, int, str] | None:
-    """(ppid, pgrp, state) of a process, None when gone."""
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            rest = f.read().rsplit(") ", 1)[1].split()
-    except (FileNotFoundError, ProcessLookupError, IndexError):
-        return None
-    return int(rest[1]), int(rest[2]), rest[0]
-
-
-def _processes() -> dict[int, tuple[int, int, str]]:
-    out = {}
-    for d in os.listdir("/proc"):
-        if d.isdigit():
-            s = _stat(int(d))
-            if s is not None and s[2] != "Z":
-                out[int(d)] = s
-    return out
-
-
-def _family(roots: set[int]) -> set[int]:
-    """``roots``, every process in their process groups, and all descendants."""
-    procs = _processes()
-    fam = {p for p, (_pp, pg, _s) in procs.items() if p in roots or pg in roots}
-    grew = True
-    while grew:
-        kids = {p for p, (pp, _pg, _s) in procs.items() if pp in fam} - fam
-        fam |= kids
-        grew = bool(kids)
-    return fam
 
 
 def _shm_files(pids: set[int]) -> set[str]:

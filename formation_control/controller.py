@@ -110,6 +110,14 @@ UNKNOWN_M = 0.1
 #: spacing less ``ROOM_SLACK_M``, at ``ROOM_GAIN_PER_S`` times the shortfall.
 ROOM_SLACK_M = 0.1
 ROOM_GAIN_PER_S = 1.0
+#: The settle rule asks a follower that does not hear the leader for this
+#: fraction of ``settle_tolerance_m`` along the path (the whole of it across):
+#: one that reads the leader's progress from
+#: a neighbour's place inherits that neighbour's shortfall along the path, and
+#: followers that all stop the tolerance short, approaching from behind, add
+#: it up down a chain (suite scenario 96: 0.05 m a hop, 0.34 m at the ninth
+#: AGV). Along the path an AGV corrects by driving, without turning.
+SETTLE_ALONG = 0.2
 #: A follower that does not hear the leader counts the turn round the start
 #: as over once its references are this much farther from the start than their slots.
 TURN_LEFT_M = 1.0
@@ -568,10 +576,16 @@ class FormationController:
         return leader_pose[:2] + slots @ consensus.rotation(leader_pose[2]).T
 
     def _window(self) -> tuple[float, float]:
-        """Search window for the leader's arc length (global on the first call)."""
+        """Search window for the leader's arc length (global on the first call),
+        never past the path's end: the leader stops there, and the path's
+        straight extension beyond the goal may run back past the leader (a path
+        that ends with a hook to an exact goal behind its last cell centre:
+        suite scenario 96, where the leader's arc length jumped 3.8 m ahead
+        onto the extension and every slot with it)."""
+        end = self.frame.length_m
         if self._s_leader is None:
-            return -math.inf, math.inf
-        return self._s_leader - 1.0, self._s_leader + 3.0
+            return -math.inf, end
+        return min(self._s_leader - 1.0, end), min(self._s_leader + 3.0, end)
 
     def _follower(self, pose: np.ndarray, vel: np.ndarray, t: float) -> Answer:
         s = self.settings
@@ -612,7 +626,11 @@ class FormationController:
         if not calm or self.error_m > s.leader.xy_goal_tolerance:
             self._progress.reset()
         held = calm and self.error_m <= s.leader.xy_goal_tolerance and self._progress.stalled(self.error_m, t)
-        if still and (self.error_m < s.settle_tolerance_m or held):
+        settled = self.error_m < s.settle_tolerance_m
+        if settled and not rigid and not turning and not self._hears_leader:  # along the path: a fifth of it
+            th = float(self.frame.heading(s_l + float(self.shape.x_at(self.sigma, [self.me])[0])))
+            settled = abs(error[0] * math.cos(th) + error[1] * math.sin(th)) < SETTLE_ALONG * s.settle_tolerance_m
+        if still and (settled or held):
             desired = np.zeros(2)  # settled (or as near as it gets) beside standing neighbours: stop
         if not rigid and not turning:
             desired = self._make_room(pose, desired, s_l)  # even when settled: it blocks them

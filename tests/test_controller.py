@@ -439,3 +439,49 @@ def test_a_stalled_leader_asks_for_a_way_round_only_what_the_map_does_not_show(o
         assert asked == []
     else:
         assert len(asked) == 1 and np.all(np.abs(asked[0][:, 0] - 1.3) < 0.05)
+
+
+def _chain_on_a_straight_path(leader_s: float):
+    """agv1 <- agv2 <- agv3 on the path frame, the leader at ``leader_s`` on a
+    straight 20 m path, agv2 standing in its slot; returns (agv3's controller,
+    agv3's slot, the leader's controller)."""
+    from formation_control.arrival import desired_positions
+    from formation_control.shape import ShapeSettings
+
+    kw = dict(slots=np.array([[0.0, 0.0], [-1.5, 0.0], [-3.0, 0.0]]), frame="path", shape=ShapeSettings(),
+              extras=LeaderExtras(feedback_gain_per_m=0.0))
+    path = np.array([[0.0, 0.0], [20.0, 0.0]])
+    lead = FormationController(_settings("agv1", **kw))
+    lead.set_path(path, 0.0)
+    want = desired_positions(lead.frame, lead.shape, np.array([leader_s, 0.0, 0.0]))
+    f = FormationController(_settings("agv3", **kw))
+    f.set_path(path, 0.0)
+    f.neighbour_odometry(0, np.array([*want[1], 0.0]), np.zeros(2), 1.0)
+    return f, want[2], lead
+
+
+@pytest.mark.parametrize("offset, drives", [((-0.03, 0.0), True), ((0.0, 0.03), False)],
+                         ids=["3 cm behind its slot", "3 cm beside it"])
+def test_a_follower_that_does_not_hear_the_leader_settles_closer_along_the_path(offset, drives):
+    """Within the settle tolerance (5 cm) of its slot beside a standing
+    neighbour, a follower that reads the leader's progress from that
+    neighbour still closes a shortfall along the path (a fifth of the
+    tolerance): shortfalls that each follower keeps add up down a chain
+    (suite scenario 96: 0.34 m at the ninth AGV). Across the path it stops
+    (a correction there would turn it on the spot)."""
+    f, slot, _ = _chain_on_a_straight_path(10.0)
+    ans = f.answer(np.array([slot[0] + offset[0], slot[1] + offset[1], 0.0]), np.zeros(2), 1.0)
+    assert f.error_m < 0.05
+    assert (ans.cmd[0] > 0.0) == drives, ans.cmd
+
+
+def test_the_leaders_arc_length_never_passes_the_paths_end():
+    """Past the goal the path goes on straight (slots ahead of the leader
+    exist there), but the leader's arc length stops at the path's end: on a
+    path that ends in a hook that extension runs back past the leader, and
+    the leader's arc length jumped onto it, 3.8 m ahead (suite scenario 96)."""
+    _, _, lead = _chain_on_a_straight_path(10.0)
+    for x in (19.0, 19.8, 20.6, 21.5):  # driving on past the goal at x = 20
+        lead.answer(np.array([x, 0.0, 0.0]), np.array([0.5, 0.0]), 1.0)
+        assert lead._s_leader <= lead.frame.length_m + 1e-9, (x, lead._s_leader)
+    np.testing.assert_allclose(lead._s_leader, lead.frame.length_m)

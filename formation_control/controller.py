@@ -40,7 +40,9 @@ of one step, in order:
    Holds, in this order, while a neighbour's latest odometry was invalid or
    older than ``odom_timeout_s`` (sim time). **Settle rule**: within
    ``settle_tolerance_m`` of its slot while every reference neighbour stands
-   still, it stops instead of correcting (no spinning on the spot).
+   still, it stops instead of correcting (no spinning on the spot); one that
+   does not hear the leader must also be within ``SETTLE_ALONG`` of that
+   along the path (shortfalls there add up down a chain).
 4. Both convert the planar request to ``(v, omega)`` inside the limits with
    :func:`unicycle.unicycle_command`.
 5. **Safety layer** (not in the paper): the command passes through
@@ -111,12 +113,12 @@ UNKNOWN_M = 0.1
 ROOM_SLACK_M = 0.1
 ROOM_GAIN_PER_S = 1.0
 #: The settle rule asks a follower that does not hear the leader for this
-#: fraction of ``settle_tolerance_m`` along the path (the whole of it across):
-#: one that reads the leader's progress from
-#: a neighbour's place inherits that neighbour's shortfall along the path, and
-#: followers that all stop the tolerance short, approaching from behind, add
-#: it up down a chain (suite scenario 96: 0.05 m a hop, 0.34 m at the ninth
-#: AGV). Along the path an AGV corrects by driving, without turning.
+#: fraction of ``settle_tolerance_m`` along the path (the whole of it across).
+#: Reading the leader's progress from a neighbour's place, it inherits that
+#: neighbour's shortfall along the path; followers that each stop the
+#: tolerance short, approaching from behind, add it up down a chain (suite
+#: scenario 96: 0.05 m a hop, 0.34 m at the ninth AGV). Along the path an
+#: AGV corrects by driving, without turning on the spot.
 SETTLE_ALONG = 0.2
 #: A follower that does not hear the leader counts the turn round the start
 #: as over once its references are this much farther from the start than their slots.

@@ -24,7 +24,8 @@ from agv_fleet.processes import REPO_ROOT, ChildProcess, child_env
 from agv_ros.conversions import clock_msg
 from agv_ros.qos import CLOCK
 
-__all__ = ["REPO_ROOT", "FakeClock", "NodeProcess", "pid_alive", "spin_until", "subprocess_env"]
+__all__ = ["REPO_ROOT", "FakeClock", "NodeProcess", "pid_alive", "proc_family", "proc_stat", "spin_until",
+           "subprocess_env"]
 
 
 def spin_until(executor: Executor, predicate: Callable[[], bool], timeout_s: float,
@@ -91,11 +92,8 @@ class FakeClock:
 
 def pid_alive(pid: int) -> bool:
     """Whether process ``pid`` exists and is not a zombie (from /proc)."""
-    try:
-        with open(f"/proc/{pid}/stat") as f:
-            return f.read().rsplit(") ", 1)[1][0] != "Z"
-    except (FileNotFoundError, ProcessLookupError, IndexError):
-        return False
+    s = proc_stat(pid)
+    return s is not None and s[2] != "Z"
 
 
 def proc_stat(pid: int) -> tuple[int, int, str] | None:
@@ -109,6 +107,7 @@ def proc_stat(pid: int) -> tuple[int, int, str] | None:
 
 
 def _processes() -> dict[int, tuple[int, int, str]]:
+    """:func:`proc_stat` of every live (not zombie) process."""
     out = {}
     for d in os.listdir("/proc"):
         if d.isdigit():

@@ -41,8 +41,8 @@ from agv_fleet.bringup import FleetProcessGroup
 from agv_fleet.fleet import load_fleet, node_commands
 from formation_planner.maps import write_nav2_map
 
+from .helpers import pid_alive
 from .helpers import proc_family as _family
-from .helpers import proc_stat as _stat
 
 LOOPS = int(os.environ.get("AGV_BRINGUP_LOOPS", "15"))
 ROUND_DEADLINE_S = 30.0
@@ -141,7 +141,7 @@ def test_bringup_shutdown_loop_leaves_nothing_behind(tmp_path):
         worst = max(worst, time.monotonic() - r0)
         assert all(c == 0 for c in codes.values()), f"round {k}: exit codes {codes}\n{stream.text()[-3000:]}"
         forced += [f"round {k}: {line}" for line in stream.text().splitlines() if FORCED_EXIT in line]
-        left = [p for p in fam if _stat(p) is not None and _stat(p)[2] != "Z"]
+        left = [p for p in fam if pid_alive(p)]
         assert not left, f"round {k}: orphans {left}"
         assert not _family(roots), f"round {k}: processes left in the nodes' groups"
         # leaked = still on disk although no live process maps it (a segment that

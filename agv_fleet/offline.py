@@ -276,6 +276,7 @@ def run_offline(fleet: Fleet, *, t_max_s: float = 600.0, settle_s: float = 30.0,
     rng = np.random.default_rng(sim.scan_seed)
     ranges, t_scan = None, math.nan  # the latest scan of every AGV and its time
     amin, inc = scan_cfg.angle_min_rad, scan_cfg.angle_increment_rad
+    arcs: list = [None] * n  # every controller's ArcEstimate of the step before
     while True:
         t = state.t_s
         pose, vel = state.pose[:n], state.vel[:n]
@@ -285,6 +286,8 @@ def run_offline(fleet: Fleet, *, t_max_s: float = 600.0, settle_s: float = 30.0,
         for i, c in enumerate(ctls):
             for j, k in enumerate(nb_idx[i].tolist()):
                 c.neighbour_odometry(j, pose[k], vel[k], t)
+                if arcs[k] is not None:  # the estimate published with the command of the step before
+                    c.neighbour_arc(j, arcs[k])
             scan = None if ranges is None else \
                 Scan(ranges[i], amin, inc, scan_cfg.range_min_m, scan_cfg.range_max_m, t_scan)
             ans = c.answer(pose[i], vel[i], t, scan)  # as the node: the latest scan
@@ -295,6 +298,7 @@ def run_offline(fleet: Fleet, *, t_max_s: float = 600.0, settle_s: float = 30.0,
                 g.record.replans.append(again)
                 if again.ok:
                     g.set_path(again.path, float(pose[i, 2]))
+        arcs = [c.arc for c in ctls]
         d = np.zeros((n, 2))
         for g in groups:
             d[g.members] = g.desired(pose)

@@ -58,6 +58,7 @@ neighbour's odometry of the current step has arrived.
 from __future__ import annotations
 
 import math
+import zlib
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
@@ -74,8 +75,8 @@ from formation_control.safety import SafetyFilter, SafetyReport, SafetySettings,
 from formation_control.shape import SIGMA_ORDERED, FormationShape, ShapeSettings
 from formation_control.unicycle import UnicycleGains, limit_command, unicycle_command
 
-__all__ = ["FRAMES", "ROLES", "Answer", "ControllerError", "ControllerSettings", "FormationController",
-           "LeaderExtras", "SafetySettings"]
+__all__ = ["FRAMES", "ROLES", "Answer", "ArcEstimate", "ControllerError", "ControllerSettings", "FormationController",
+           "LeaderExtras", "SafetySettings", "path_key"]
 
 ROLES = ("leader", "follower")
 
@@ -123,6 +124,35 @@ SETTLE_ALONG = 0.2
 #: A follower that does not hear the leader counts the turn round the start
 #: as over once its references are this much farther from the start than their slots.
 TURN_LEFT_M = 1.0
+
+
+@dataclass(frozen=True)
+class ArcEstimate:
+    """An AGV's estimate of the leader's progress on the current path, which
+    it passes to the AGVs that hear it (the leader's own: exact).
+
+    Attributes
+    ----------
+    s_m : float
+        The leader's arc length on the path (m).
+    rate_mps : float
+        Its rate along the path (m/s).
+    t : float
+        Sim time (s) the estimate is for.
+    path_key : int
+        :func:`path_key` of the path it is on (estimates on another path are ignored).
+    """
+
+    s_m: float
+    rate_mps: float
+    t: float
+    path_key: int
+
+
+def path_key(points: np.ndarray) -> int:
+    """A 32-bit checksum of a path's points (P, 2): AGVs that hold the same
+    path compute the same key, so an estimate tells which path it is on."""
+    return zlib.crc32(np.ascontiguousarray(points, dtype=np.float64).tobytes())
 
 
 class _Progress:
@@ -387,6 +417,10 @@ class FormationController:
         self.nb_odom = np.full((m, 5), np.nan)  # [x, y, yaw, v, omega] per neighbour
         self.nb_t = np.full(m, -math.inf)
         self.nb_bad = np.zeros(m, dtype=bool)
+        self.nb_arc: list[ArcEstimate | None] = [None] * m  # each neighbour's latest ArcEstimate
+        self._relayed = False
+        self.arc: ArcEstimate | None = None  # own estimate of the leader's progress, at the last answer
+        self.path_key = 0
         self.path: np.ndarray | None = None
         self.end_yaw: float | None = None
         self.frame: PathFrame | None = None
@@ -421,6 +455,8 @@ class FormationController:
         self.path = np.asarray(points, dtype=float)
         self.end_yaw = None if end_yaw is None else float(end_yaw)
         self.frame = PathFrame(self.path, self.shape, self.settings.clearance, start_heading=start_yaw)
+        self.path_key = path_key(self.path)
+        self.arc = None
         self.progress = 0
         self.arrived = False
         self.rotating = False
@@ -437,6 +473,10 @@ class FormationController:
         self.nb_odom[j, :3] = pose
         self.nb_odom[j, 3:] = vel
         self.nb_t[j] = t
+
+    def neighbour_arc(self, j: int, estimate: ArcEstimate) -> None:
+        """Neighbour ``j``'s latest estimate of the leader's progress (its :attr:`arc`)."""
+        self.nb_arc[j] = estimate
 
     def neighbour_invalid(self, j: int) -> None:
         """Neighbour ``j``'s latest odometry was invalid: hold until a valid one arrives."""
@@ -512,6 +552,7 @@ class FormationController:
         fr = self.frame
         s_l = fr.project(pose[:2], *self._window())
         self._s_leader = s_l
+        self.arc = ArcEstimate(s_l, float(vel[0]) * math.cos(pose[2] - fr.heading(s_l)), t, self.path_key)
         self.sigma = fr.sigma(s_l)
         if not self._rotation_checked:  # a new path: turn in place first if it points elsewhere
             self._rotation_checked = True
@@ -597,7 +638,7 @@ class FormationController:
         rigid = s.frame == "leader" or self.frame is None  # no path (yet): the slots turn with the leader
         turning = False
         if not rigid:
-            s_l = self._leader_arc()
+            s_l = self._leader_arc(t)
             self.sigma = self.frame.sigma(s_l)
             if not self._turned:  # the leader turns round at the start (once per path)
                 heading = self._start_heading()
@@ -639,12 +680,20 @@ class FormationController:
         self.desired_xy = pose[:2] + error
         return Answer(unicycle_command(desired, pose[2], vel, s.dt_s, s.limits, s.unicycle))
 
-    def _leader_arc(self) -> float:
-        """The leader's arc length on the path, from what this follower hears."""
+    def _leader_arc(self, t: float) -> float:
+        """The leader's arc length on the path, from what this follower hears;
+        sets :attr:`arc`."""
         fr = self.frame
         lo, hi = self._window()
+        relayed = None if self._hears_leader else self._relayed_arc(t)
+        self._relayed = relayed is not None
         if self._hears_leader:
             s_l = fr.project(self.nb_odom[self._leader_j, :2], lo, hi)
+            odo = self.nb_odom[self._leader_j]
+            self.arc = ArcEstimate(s_l, float(odo[3]) * math.cos(odo[2] - fr.heading(s_l)), t, self.path_key)
+        elif relayed is not None:
+            s_l = min(max(relayed.s_m, lo), hi)
+            self.arc = ArcEstimate(s_l, relayed.rate_mps, t, self.path_key)
         elif self._s_leader is None:  # the first call: from the shape of now
             slots = self.shape.slots_at(self.sigma)
             est = [fr.project(self.nb_odom[j, :2], lo + slots[k, 0], hi + slots[k, 0]) - slots[k, 0]
@@ -665,8 +714,32 @@ class FormationController:
                 p_k = fr.project(self.nb_odom[j, :2], lo + float(xk.min()), hi + float(xk.max()))
                 est.append(_root_nearest(grid, grid + xk - p_k, self._s_leader))
             s_l = float(np.mean(est))
+        if not self._hears_leader and relayed is None:
+            self.arc = None  # nothing to pass on: its neighbours read their references' places too
         self._s_leader = s_l
         return s_l
+
+    def _relayed_arc(self, t: float) -> ArcEstimate | None:
+        """Beyond the paper: the leader's progress as the reference neighbours
+        (one hop nearer the leader) estimate it, carried forward to ``t`` at
+        their rate; their mean. None when none of them has a fresh estimate
+        (within ``odom_timeout_s``) on this path.
+
+        A follower that reads the leader's progress from its references'
+        places inherits their lag, hop by hop, and one in front of them in the
+        column waits for AGVs that it blocks itself (suite scenarios 125 and
+        194: a chain of 9 whose column knotted at the start for minutes). The
+        relayed estimate is the leader's own, one step old per hop."""
+        fresh = []
+        for j in np.flatnonzero(self._reference).tolist():
+            e = self.nb_arc[j]
+            if e is not None and e.path_key == self.path_key and 0.0 <= t - e.t <= self.settings.odom_timeout_s:
+                fresh.append(e)
+        if not fresh:
+            return None
+        s = float(np.mean([e.s_m + e.rate_mps * (t - e.t) for e in fresh]))
+        rate = float(np.mean([e.rate_mps for e in fresh]))
+        return ArcEstimate(s, rate, t, self.path_key)
 
     def _reference_pairs(self) -> list[tuple[int, int]]:
         """``(j, k)``: neighbour ``j`` (its row in ``nb_odom``) and its agent index ``k``, for the
@@ -709,31 +782,44 @@ class FormationController:
         return consensus.formation_heading(np.array(ang), np.array(w))
 
     def _consensus(self, pose: np.ndarray, desired: np.ndarray, feedforward: np.ndarray,
-                   frame: PathFrame | None = None, arcs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                   frame: PathFrame | None = None, arcs: np.ndarray | None = None,
+                   alone: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Eqs. 26-27 on the slot errors ``x_k - D_k`` of itself and its
         neighbours (``desired`` (N, 2) every agent's slot position); returns
         (velocity, mean disagreement). With ``frame`` (and ``arcs`` (N,), every
         slot's arc length on it), the neighbours' errors are carried to the own
         slot in the path's axes (:meth:`~formation_control.pathframe.PathFrame.carry`)
         and their mean moves the own slot only as far as keeps clear of the
-        shelves (:meth:`~formation_control.pathframe.PathFrame.shifted`)."""
+        shelves (:meth:`~formation_control.pathframe.PathFrame.shifted`).
+        ``alone``: the leader's error (zero) in place of the neighbours' (see
+        :meth:`_path_law`)."""
         s = self.settings
         e_i = pose[:2] - desired[self.me]
         e_j = self.nb_odom[:, :2] - desired[self.nb_index]
-        if frame is not None:
+        if alone:
+            e_j = np.zeros((1, 2))
+        elif frame is not None:
             mine = desired[self.me][None, :]
             mean = np.mean(frame.carry(e_j, arcs[self.nb_index], arcs[self.me]), axis=0)
             e_j = np.broadcast_to(frame.shifted(mine, mean)[0] - mine[0], e_j.shape)
         disagreement = np.sum(e_j - e_i, axis=0)  # Eq. 27 sum with a_ij = 1: x_j - x_i - (D_j - D_i)
-        gain = s.follower.epsilon / len(self.neighbours) if s.follower.normalized else s.follower.epsilon
+        gain = s.follower.epsilon / len(e_j) if s.follower.normalized else s.follower.epsilon
         vel = gain * disagreement / s.dt_s + feedforward  # Eq. 26 as a velocity (Eq. 27 sum / d_i when normalized)
         speed = float(np.hypot(*vel))
         if speed > s.follower.max_speed_mps:
             vel = vel * (s.follower.max_speed_mps / speed)
-        return vel, disagreement / len(self.neighbours)
+        return vel, disagreement / len(e_j)
 
     def _path_law(self, pose: np.ndarray, s_l: float) -> tuple[np.ndarray, np.ndarray]:
-        """Eqs. 26-27 on the path-frame slot errors; returns (velocity, mean disagreement)."""
+        """Eqs. 26-27 on the path-frame slot errors; returns (velocity, mean disagreement).
+
+        Beyond the paper: a follower in front of all its references in the
+        column (``sigma <= 1``) with a relayed estimate of the leader's
+        progress (:meth:`_relayed_arc`) drives to its slot at that progress,
+        as a follower that hears the leader does (the leader's slot error is
+        zero), instead of matching its references' errors. Matching them, it
+        waits for AGVs that wait behind it (suite scenarios 74, 125, 194:
+        columns that knotted for minutes)."""
         s = self.settings
         fr = self.frame
         ff = np.zeros(2)
@@ -741,7 +827,13 @@ class FormationController:
             odo = self.nb_odom[self._reference]
             along = odo[:, 3] * np.cos(odo[:, 2] - fr.heading(s_l))  # reference speed along the path
             ff = fr.desired_rate(s_l, rows=[self.me])[0] * float(np.mean(along))
-        vel, error = self._consensus(pose, fr.desired(s_l, self.sigma), ff, fr, fr.slot_arcs(s_l, self.sigma))
+        # in front of all its references in the column: its slot at the relayed
+        # progress alone, not their errors (it would wait for AGVs it blocks itself)
+        alone = self._relayed and self._ahead_of_refs and self.sigma <= SIGMA_ORDERED
+        if alone and s.follower.feedforward:
+            ff = fr.desired_rate(s_l, rows=[self.me])[0] * self.arc.rate_mps
+        vel, error = self._consensus(pose, fr.desired(s_l, self.sigma), ff, fr, fr.slot_arcs(s_l, self.sigma),
+                                     alone=alone)
         return self._line_of_sight(pose, vel, error, s_l), error
 
     def _make_room(self, pose: np.ndarray, vel: np.ndarray, s_l: float) -> np.ndarray:

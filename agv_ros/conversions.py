@@ -16,13 +16,14 @@ from collections.abc import Sequence
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion, Twist
+from geometry_msgs.msg import Point, PointStamped, Pose, PoseArray, PoseStamped, Quaternion, Twist
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
+from formation_control.controller import ArcEstimate
 from formation_control.safety import Scan
 
 __all__ = [
@@ -52,7 +53,13 @@ __all__ = [
     "safety_markers",
     "points_to_pose_array",
     "pose_array_to_points",
+    "ARC_FRAME",
+    "arc_estimate_msg",
+    "point_to_arc_estimate",
 ]
+
+#: frame_id of ``/<agv>/leader_arc``: the coordinates are along the leader's path, not in ``map``.
+ARC_FRAME = "leader_path"
 
 #: How far a quaternion's norm may stray from 1 before it is refused.
 QUATERNION_NORM_TOLERANCE = 1e-3
@@ -425,3 +432,29 @@ def pose_array_to_points(msg: PoseArray, frame_id: str | None = "map") -> np.nda
     if not np.isfinite(pts).all():
         raise MessageError("blocked points are not all finite")
     return pts
+
+
+def arc_estimate_msg(est: ArcEstimate) -> PointStamped:
+    """geometry_msgs/PointStamped of an AGV's estimate of the leader's
+    progress (``/<agv>/leader_arc``): frame ``leader_path``, stamp the sim
+    time of the estimate, ``point.x`` the leader's arc length on its path
+    (m), ``point.y`` its rate along it (m/s), ``point.z`` the path's key
+    (:func:`formation_control.controller.path_key`, an integer below 2^32)."""
+    return PointStamped(header=Header(stamp=sec_to_time(est.t), frame_id=ARC_FRAME),
+                        point=Point(x=float(est.s_m), y=float(est.rate_mps), z=float(est.path_key)))
+
+
+def point_to_arc_estimate(msg: PointStamped) -> ArcEstimate:
+    """The :class:`~formation_control.controller.ArcEstimate` of a ``/<agv>/leader_arc`` message.
+
+    Raises
+    ------
+    MessageError
+        Wrong frame, a non-finite value, or a path key that is not an integer in [0, 2^32).
+    """
+    _check_frame(msg.header, ARC_FRAME, "leader arc estimate")
+    p = msg.point
+    _finite("leader arc estimate", p.x, p.y, p.z)
+    if p.z != math.floor(p.z) or not 0.0 <= p.z < 2.0 ** 32:
+        raise MessageError(f"leader arc estimate: path key {p.z!r} is not an integer in [0, 2^32)")
+    return ArcEstimate(float(p.x), float(p.y), time_to_sec(msg.header.stamp), int(p.z))

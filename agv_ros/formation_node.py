@@ -24,6 +24,16 @@ values), a stall is logged (WARN) and reported, and ``safety_markers``
 publishes the scan returns it does not know on ``/<agv>/blocked``
 (geometry_msgs/PoseArray, frame ``map``): the planner re-plans round them.
 
+The leader's progress, relayed (beyond the paper): every AGV that a
+follower two or more hops from the leader reads publishes its estimate of
+the leader's arc length on the path on ``/<agv>/leader_arc``
+(geometry_msgs/PointStamped, frame ``leader_path``) just before its
+command; such a follower subscribes to its reference neighbours' and uses
+their estimate, carried forward to its own step
+(:meth:`FormationController.neighbour_arc`). Without one (none yet, or
+stale, or on another path) it reads the progress from their places as
+before.
+
 Lock-step: the node answers exactly one ``cmd_vel`` per simulator step, when
 it holds its own odometry for ``t_k``, every neighbour's odometry for
 ``t_k`` and (once a scan has arrived) its scan for ``t_k``, or after
@@ -67,7 +77,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PoseArray, Twist
+from geometry_msgs.msg import PointStamped, PoseArray, Twist
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
@@ -80,6 +90,7 @@ from visualization_msgs.msg import MarkerArray
 from agv_common.errors import ParameterError
 from agv_ros.conversions import (
     MessageError,
+    arc_estimate_msg,
     diagnostic_array,
     formation_markers,
     laser_scan_to_arrays,
@@ -87,6 +98,7 @@ from agv_ros.conversions import (
     path_end_yaw,
     path_start_yaw,
     path_to_array,
+    point_to_arc_estimate,
     points_to_pose_array,
     safety_markers,
     sec_to_time,
@@ -249,6 +261,12 @@ class FormationNode(Node):
         self._safety_pub = self.create_publisher(MarkerArray, "safety_markers", 1)
         self._blocked_pub = self.create_publisher(PoseArray, "blocked", 10) if self.role == "leader" else None
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STATUS)
+        # the leader's progress, relayed hop by hop (FormationController.arc): read from the
+        # references by a follower that does not hear the leader, published by the AGVs read
+        for j in self.ctl.arc_sources:
+            self.create_subscription(PointStamped, f"/{self.nbrs[j]}/leader_arc", self._arc_callback(j), STATE)
+        self._arc_pub = self.create_publisher(PointStamped, "leader_arc", STATE) if self.ctl.arc_wanted else None
+        self.n_bad_arc = 0
         self._cmd_pub = self.create_publisher(Twist, "cmd_vel", STATE)
         self.get_logger().info(
             f"{self.role} {self.agent}: listens to {list(self.nbrs) or '(nobody)'}, slot {self.ctl.own_slot.tolist()}, "
@@ -324,6 +342,19 @@ class FormationNode(Node):
 
         return cb
 
+    def _arc_callback(self, j: int):
+        def cb(msg: PointStamped) -> None:
+            try:
+                est = point_to_arc_estimate(msg)
+            except MessageError as exc:
+                self.n_bad_arc += 1
+                self._warn_once(f"arc{j}", f"dropped leader_arc of {self.nbrs[j]}: {exc} "
+                                f"[{self.n_bad_arc} bad so far]; reading the leader's progress from its place")
+                return
+            self.ctl.neighbour_arc(j, est)
+
+        return cb
+
     def neighbour_odometry(self, j: int, pose, vel, t: float, exc: MessageError | None = None) -> None:
         """Handle neighbour ``j``'s odometry already converted by
         :func:`read_odometry` (``exc`` set: it was invalid)."""
@@ -386,6 +417,8 @@ class FormationNode(Node):
                                           f"(/{self.agent}/blocked)")
             elif was_stalled and not rep.stalled:
                 self.get_logger().info(f"stall resolved at t={t:.2f} s")
+        if self._arc_pub is not None and self.ctl.arc is not None:  # before the command: read at the next step
+            self._arc_pub.publish(arc_estimate_msg(self.ctl.arc))
         self._publish_cmd(ans.cmd, ans.hold_reason)
         self._periodic(t, pose)
 
@@ -440,6 +473,10 @@ class FormationNode(Node):
                            "bad_paths": self.n_bad_path})
         else:
             values["slot_error_m"] = f"{self.ctl.error_m:.3f}"
+            arc = self.ctl.arc
+            values["leader_arc_m"] = "none" if arc is None else f"{arc.s_m:.3f}"
+            if self.ctl.arc_sources:
+                values["bad_leader_arc"] = self.n_bad_arc
         rep = self.safety_report
         if rep is not None:
             values.update({"safety_active": rep.active, "safety_slowdown": f"{rep.slowdown:.3f}",

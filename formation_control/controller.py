@@ -386,6 +386,16 @@ class FormationController:
         The leader's formation-feedback factor at the last answer (1: none).
     rotating : bool
         The leader turns in place toward the path's heading.
+    arc : ArcEstimate or None
+        Its estimate of the leader's progress at the last answer, for the AGVs
+        that read it (the leader's own; None before a path, and for a
+        follower that has no relayed estimate to pass on).
+    arc_sources : tuple of int
+        The neighbours (rows of the ``j`` arguments) whose :attr:`arc` it
+        reads through :meth:`neighbour_arc`: its references, for a follower
+        that does not hear the leader (else none).
+    arc_wanted : bool
+        Some AGV reads this one's :attr:`arc`.
     """
 
     def __init__(self, settings: ControllerSettings) -> None:
@@ -419,6 +429,12 @@ class FormationController:
         self.nb_bad = np.zeros(m, dtype=bool)
         self.nb_arc: list[ArcEstimate | None] = [None] * m  # each neighbour's latest ArcEstimate
         self._relayed = False
+        # the relay of the leader's progress (_relayed_arc): the neighbours whose
+        # estimates it reads (its references, unless it hears the leader), and
+        # whether an AGV reads its own (one of whose references it is, two or more hops out)
+        self.arc_sources: tuple[int, ...] = tuple(np.flatnonzero(self._reference).tolist()) \
+            if s.role == "follower" and not self._hears_leader else ()
+        self.arc_wanted = any(int(g.hops[i]) >= 2 and self.me in r.tolist() for i, r in enumerate(g.references()))
         self.arc: ArcEstimate | None = None  # own estimate of the leader's progress, at the last answer
         self.path_key = 0
         self.path: np.ndarray | None = None
@@ -731,7 +747,7 @@ class FormationController:
         194: a chain of 9 whose column knotted at the start for minutes). The
         relayed estimate is the leader's own, one step old per hop."""
         fresh = []
-        for j in np.flatnonzero(self._reference).tolist():
+        for j in self.arc_sources:
             e = self.nb_arc[j]
             if e is not None and e.path_key == self.path_key and 0.0 <= t - e.t <= self.settings.odom_timeout_s:
                 fresh.append(e)

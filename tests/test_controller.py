@@ -485,3 +485,91 @@ def test_the_leaders_arc_length_never_passes_the_paths_end():
         lead.answer(np.array([x, 0.0, 0.0]), np.array([0.5, 0.0]), 1.0)
         assert lead._s_leader <= lead.frame.length_m + 1e-9, (x, lead._s_leader)
     np.testing.assert_allclose(lead._s_leader, lead.frame.length_m)
+
+
+def test_a_follower_that_does_not_hear_the_leader_takes_its_progress_relayed():
+    """agv3 hears agv2 only. agv2 stands in its slot for a leader at 8 m, but
+    its relayed estimate (0.05 s old) says 10 m at 0.5 m/s: agv3 takes
+    10.025 m, passes that on, and, behind agv2 in the column, still matches
+    agv2's error (the paper's law: it does not run ahead of a lagging
+    neighbour). An estimate on another path, or older than
+    ``odom_timeout_s``, is not used: it reads the progress from agv2's place."""
+    from formation_control.controller import ArcEstimate, path_key
+
+    f, slot, lead = _chain_on_a_straight_path(8.0)
+    key = path_key(lead.path)
+    assert f.arc_sources == (0,) and not f.arc_wanted and not lead.arc_wanted  # agv2 reads the leader itself
+    f.neighbour_arc(0, ArcEstimate(10.0, 0.5, 0.95, key))
+    ans = f.answer(np.array([*slot, 0.0]), np.zeros(2), 1.0)
+    np.testing.assert_allclose(f._s_leader, 10.025, rtol=0, atol=1e-12)
+    assert f.arc == ArcEstimate(f._s_leader, 0.5, 1.0, key)
+    assert f.error_m < 0.02 and abs(ans.cmd[0]) < 0.02, (f.error_m, ans.cmd)
+    for bad in (ArcEstimate(10.0, 0.5, 0.95, key ^ 1), ArcEstimate(10.0, 0.5, 0.45, key)):
+        g, slot, _ = _chain_on_a_straight_path(8.0)
+        g.neighbour_arc(0, bad)
+        g.answer(np.array([*slot, 0.0]), np.zeros(2), 1.0)
+        np.testing.assert_allclose(g._s_leader, 8.0, atol=0.03)
+        assert g.arc is None
+
+
+def test_the_leader_and_its_listeners_give_their_estimate_of_its_progress():
+    """The leader's estimate is its own arc length and speed along the path;
+    a follower that hears it passes on the arc length of the leader's place
+    and its speed along the path (here 0.4 m/s at 60 degrees: 0.2 m/s)."""
+    from formation_control.controller import path_key
+
+    _, _, lead = _chain_on_a_straight_path(10.0)
+    lead.answer(np.array([6.0, 0.1, 0.0]), np.array([0.5, 0.0]), 2.0)
+    assert lead.arc.path_key == path_key(np.array([[0.0, 0.0], [20.0, 0.0]]))
+    np.testing.assert_allclose([lead.arc.s_m, lead.arc.rate_mps, lead.arc.t], [6.0, 0.5, 2.0], atol=1e-9)
+    kw = dict(slots=np.array([[0.0, 0.0], [-1.5, 0.0], [-3.0, 0.0]]), frame="path",
+              extras=LeaderExtras(feedback_gain_per_m=0.0))
+    from formation_control.shape import ShapeSettings
+
+    f = FormationController(_settings("agv2", shape=ShapeSettings(), **kw))
+    f.set_path(np.array([[0.0, 0.0], [20.0, 0.0]]), 0.0)
+    assert f.arc_sources == () and f.arc_wanted
+    f.neighbour_odometry(0, np.array([6.0, 0.0, math.pi / 3]), np.array([0.4, 0.0]), 2.0)
+    f.answer(np.array([4.5, 0.0, 0.0]), np.zeros(2), 2.0)
+    np.testing.assert_allclose([f.arc.s_m, f.arc.rate_mps], [6.0, 0.2], atol=1e-9)
+
+
+def test_a_follower_in_front_of_its_references_in_a_column_drives_to_its_slot_at_the_relayed_progress():
+    """The column of the make-room test: agv3 in front of agv2, its only
+    reference, in a 1 m aisle, agv2 where agv3's estimate from its place
+    puts it (agv3 settled). With agv2's relayed estimate 2 m further on,
+    agv3 drives to its slot at that progress (matching agv2's error, it
+    would wait for an AGV that waits behind it: suite scenarios 74, 125,
+    194); with the estimate where agv2's place says, it stands."""
+    from formation_control.controller import ArcEstimate, path_key
+    from formation_control.shape import ShapeSettings
+
+    graph = CommGraph(("agv1", "agv2", "agv3"), (("agv2", "agv1"), ("agv3", "agv2")), "agv1")
+    slots = np.array([[0.0, 0.0], [-2.0, -0.25], [-1.0, 0.25]])
+
+    def aisle(p):
+        p = np.atleast_2d(np.asarray(p, dtype=float))
+        return 0.5 - np.abs(p[:, 1])
+
+    kw = dict(graph=graph, slots=slots, frame="path", clearance=aisle, shape=ShapeSettings(),
+              extras=LeaderExtras(feedback_gain_per_m=0.0))
+    path = np.array([[0.0, 0.0], [40.0, 0.0]])
+
+    def nominal_speed(ahead_m: float) -> tuple[float, FormationController]:
+        c = FormationController(_settings("agv3", **kw))
+        c.set_path(path, 0.0)
+        me = np.array([20.0, 0.0, 0.0])
+        agv2 = np.array([20.0 - c.shape.settings.column_spacing_m, 0.0, 0.0])
+        s_from_place = 20.0 - float(c.shape.column_x[2])  # agv3 in its column slot
+        for t in (1.0, 1.05):
+            c.neighbour_odometry(0, agv2, np.zeros(2), t)
+            c.neighbour_arc(0, ArcEstimate(s_from_place + ahead_m, 0.0, t - 0.05, path_key(path)))
+            ans = c.answer(me, np.zeros(2), t)
+        return float(ans.cmd[0]), c
+
+    v_ahead, c = nominal_speed(2.0)
+    assert c._ahead_of_refs and c.sigma <= 1.0
+    np.testing.assert_allclose(c.error_m, 2.0, atol=0.02)  # its slot at the relayed progress, alone
+    assert v_ahead > 0.04, v_ahead  # from rest: the acceleration limit allows 0.05 m/s in a step
+    v_same, c = nominal_speed(0.0)
+    assert abs(v_same) < 0.02 and c.error_m < 0.02, (v_same, c.error_m)

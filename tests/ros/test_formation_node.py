@@ -170,3 +170,54 @@ def test_scan_obstacle_ahead_cuts_the_command(ros_context, ros_node):
         np.testing.assert_allclose(rep.active_points[0], [2.5, 5.0], atol=1e-6)
     finally:
         node.destroy_publisher(scan_pub)
+
+
+def test_the_leaders_progress_is_relayed_on_leader_arc(ros_context, ros_node):
+    """A chain agv1 <- agv2 <- agv3 on the path frame: agv2 (which hears the
+    leader) publishes its estimate of the leader's progress on
+    /agv2/leader_arc before its command; agv3 reads it, carried forward to its
+    own step; a message in another frame is dropped and counted."""
+    from geometry_msgs.msg import PointStamped
+
+    from agv_ros.conversions import arc_estimate_msg, point_to_arc_estimate
+    from formation_control.controller import ArcEstimate, path_key
+
+    node, ex = ros_node
+    chain = {"agents": ["agv1", "agv2", "agv3"], "edges": ["agv2<-agv1", "agv3<-agv2"],
+             "slots": [0.0, 0.0, -1.5, 0.0, -3.0, 0.0], "frame": "path", "safety": False}
+    pts = [[0.0, 0.0], [10.0, 0.0], [20.0, 0.0]]
+    path_pub = node.create_publisher(Path, "/leader_path", LATCHED)
+    path_pub.publish(array_to_path(pts, sec_to_time(0.0)))
+    f2 = _node(ros_context, "/agv2", "follower", **chain, neighbour_wait_s=30.0)  # answers only with the leader's step
+    f3 = _node(ros_context, "/agv3", "follower", **chain)
+    for f in (f2, f3):
+        ex.add_node(f)
+    arcs: list = []
+    node.create_subscription(PointStamped, "/agv2/leader_arc", lambda m: arcs.append(point_to_arc_estimate(m)), STATE)
+    pubs = {a: node.create_publisher(Odometry, f"/{a}/odom", STATE) for a in ("agv1", "agv2", "agv3")}
+    fake = node.create_publisher(PointStamped, "/agv2/leader_arc", STATE)
+    try:
+        assert f2.ctl.arc_wanted and f3.ctl.arc_sources == (0,) and not f3.ctl.arc_wanted
+        assert spin_until(ex, lambda: f2.path is not None and f3.path is not None
+                          and all(p.get_subscription_count() > 0 for p in pubs.values())
+                          and f2._arc_pub.get_subscription_count() >= 2, 10.0)
+        pubs["agv1"].publish(_odom(6.0, 0.0, 0.0, 0.05, v=0.5, agv="agv1"))
+        pubs["agv2"].publish(_odom(4.5, 0.0, 0.0, 0.05))
+        assert spin_until(ex, lambda: len(arcs) >= 1, 5.0)
+        key = path_key(np.array(pts))
+        np.testing.assert_allclose([arcs[0].s_m, arcs[0].rate_mps, arcs[0].t], [6.0, 0.5, 0.05], atol=1e-9)
+        assert arcs[0].path_key == key
+        assert spin_until(ex, lambda: f3.ctl.nb_arc[0] is not None, 5.0)
+        pubs["agv2"].publish(_odom(4.5, 0.0, 0.0, 0.10))  # agv3's step 0.10 (agv2 waits for the leader's):
+        # agv3 uses agv2's estimate of 0.05, carried on by 0.05 s
+        pubs["agv3"].publish(_odom(1.0, 0.0, 0.0, 0.10, agv="agv3"))
+        assert spin_until(ex, lambda: f3.n_answers >= 1, 5.0)
+        np.testing.assert_allclose(f3.ctl.arc.s_m, 6.0 + 0.5 * 0.05, atol=1e-9)
+        bad = arc_estimate_msg(ArcEstimate(7.0, 0.5, 0.1, key))
+        bad.header.frame_id = "map"
+        fake.publish(bad)
+        assert spin_until(ex, lambda: f3.n_bad_arc == 1, 5.0)
+    finally:
+        for f in (f2, f3):
+            ex.remove_node(f)
+            f.destroy_node()

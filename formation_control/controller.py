@@ -807,16 +807,19 @@ class FormationController:
         slot in the path's axes (:meth:`~formation_control.pathframe.PathFrame.carry`)
         and their mean moves the own slot only as far as keeps clear of the
         shelves (:meth:`~formation_control.pathframe.PathFrame.shifted`).
-        ``alone``: the leader's error (zero) in place of the neighbours' (see
-        :meth:`_path_law`)."""
+        ``alone`` (with ``frame``): only the part of their mean across the
+        path at the own slot (see :meth:`_path_law`)."""
         s = self.settings
         e_i = pose[:2] - desired[self.me]
         e_j = self.nb_odom[:, :2] - desired[self.nb_index]
-        if alone:
-            e_j = np.zeros((1, 2))
-        elif frame is not None:
+        if frame is not None:
             mine = desired[self.me][None, :]
             mean = np.mean(frame.carry(e_j, arcs[self.nb_index], arcs[self.me]), axis=0)
+            if alone:  # across the path only: along it they wait behind it
+                th = float(frame.heading(arcs[self.me]))
+                tangent = np.array([math.cos(th), math.sin(th)])
+                mean = mean - float(mean @ tangent) * tangent
+                e_j = e_j[:1]
             e_j = np.broadcast_to(frame.shifted(mine, mean)[0] - mine[0], e_j.shape)
         disagreement = np.sum(e_j - e_i, axis=0)  # Eq. 27 sum with a_ij = 1: x_j - x_i - (D_j - D_i)
         gain = s.follower.epsilon / len(e_j) if s.follower.normalized else s.follower.epsilon
@@ -832,10 +835,13 @@ class FormationController:
         Beyond the paper: a follower in front of all its references in the
         column (``sigma <= 1``) with a relayed estimate of the leader's
         progress (:meth:`_relayed_arc`) drives to its slot at that progress,
-        as a follower that hears the leader does (the leader's slot error is
-        zero), instead of matching its references' errors. Matching them, it
-        waits for AGVs that wait behind it (suite scenarios 74, 125, 194:
-        columns that knotted for minutes)."""
+        matching its references' errors across the path only, not along it.
+        Matching them along it, it waits for AGVs that wait behind it (suite
+        scenarios 74, 125, 194: columns that knotted for minutes). Across it
+        they carry the leader's own offset from the path, which the slots
+        share (suite scenario 33: the leader stopped 0.35 m beside the path at
+        its goal, and a follower that ignored that stood 0.42 m from its slot
+        in the leader's view)."""
         s = self.settings
         fr = self.frame
         ff = np.zeros(2)

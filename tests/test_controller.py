@@ -538,28 +538,30 @@ def test_a_follower_in_front_of_its_references_in_a_column_drives_to_its_slot_at
     """The column of the make-room test: agv3 in front of agv2, its only
     reference, in a 1 m aisle, agv2 where agv3's estimate from its place
     puts it (agv3 settled). With agv2's relayed estimate 2 m further on,
-    agv3 drives to its slot at that progress (matching agv2's error, it
-    would wait for an AGV that waits behind it: suite scenarios 74, 125,
-    194); with the estimate where agv2's place says, it stands."""
+    agv3 drives to its slot at that progress (matching agv2's error along
+    the path, it would wait for an AGV that waits behind it: suite scenarios
+    74, 125, 194); with the estimate where agv2's place says, it stands.
+    agv2's error across the path (the leader's offset from it, which every
+    slot shares) it still matches (suite scenario 33)."""
     from formation_control.controller import ArcEstimate, path_key
     from formation_control.shape import ShapeSettings
 
     graph = CommGraph(("agv1", "agv2", "agv3"), (("agv2", "agv1"), ("agv3", "agv2")), "agv1")
     slots = np.array([[0.0, 0.0], [-2.0, -0.25], [-1.0, 0.25]])
 
-    def aisle(p):
+    def aisle(p):  # 1.24 m: a column only, and 0.12 m of room beside it before the sight clearance
         p = np.atleast_2d(np.asarray(p, dtype=float))
-        return 0.5 - np.abs(p[:, 1])
+        return 0.62 - np.abs(p[:, 1])
 
     kw = dict(graph=graph, slots=slots, frame="path", clearance=aisle, shape=ShapeSettings(),
               extras=LeaderExtras(feedback_gain_per_m=0.0))
     path = np.array([[0.0, 0.0], [40.0, 0.0]])
 
-    def nominal_speed(ahead_m: float) -> tuple[float, FormationController]:
+    def nominal_speed(ahead_m: float, agv2_left_m: float = 0.0) -> tuple[float, FormationController]:
         c = FormationController(_settings("agv3", **kw))
         c.set_path(path, 0.0)
         me = np.array([20.0, 0.0, 0.0])
-        agv2 = np.array([20.0 - c.shape.settings.column_spacing_m, 0.0, 0.0])
+        agv2 = np.array([20.0 - c.shape.settings.column_spacing_m, agv2_left_m, 0.0])
         s_from_place = 20.0 - float(c.shape.column_x[2])  # agv3 in its column slot
         for t in (1.0, 1.05):
             c.neighbour_odometry(0, agv2, np.zeros(2), t)
@@ -573,3 +575,6 @@ def test_a_follower_in_front_of_its_references_in_a_column_drives_to_its_slot_at
     assert v_ahead > 0.04, v_ahead  # from rest: the acceleration limit allows 0.05 m/s in a step
     v_same, c = nominal_speed(0.0)
     assert abs(v_same) < 0.02 and c.error_m < 0.02, (v_same, c.error_m)
+    slot = c.frame.desired(c._s_leader, c.sigma)[2]
+    _, c = nominal_speed(0.0, agv2_left_m=0.08)  # agv2 8 cm left of its slot: agv3's slot too
+    np.testing.assert_allclose(c.desired_xy - slot, [0.0, 0.08], atol=0.005)

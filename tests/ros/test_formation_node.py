@@ -193,7 +193,7 @@ def test_the_leaders_progress_is_relayed_on_leader_arc(ros_context, ros_node):
     for f in (f2, f3):
         ex.add_node(f)
     arcs: list = []
-    node.create_subscription(PointStamped, "/agv2/leader_arc", lambda m: arcs.append(point_to_arc_estimate(m)), STATE)
+    node.create_subscription(PointStamped, "/agv2/leader_arc", arcs.append, STATE)  # the bad one below too
     pubs = {a: node.create_publisher(Odometry, f"/{a}/odom", STATE) for a in ("agv1", "agv2", "agv3")}
     fake = node.create_publisher(PointStamped, "/agv2/leader_arc", STATE)
     try:
@@ -205,8 +205,9 @@ def test_the_leaders_progress_is_relayed_on_leader_arc(ros_context, ros_node):
         pubs["agv2"].publish(_odom(4.5, 0.0, 0.0, 0.05))
         assert spin_until(ex, lambda: len(arcs) >= 1, 5.0)
         key = path_key(np.array(pts))
-        np.testing.assert_allclose([arcs[0].s_m, arcs[0].rate_mps, arcs[0].t], [6.0, 0.5, 0.05], atol=1e-9)
-        assert arcs[0].path_key == key
+        first = point_to_arc_estimate(arcs[0])
+        np.testing.assert_allclose([first.s_m, first.rate_mps, first.t], [6.0, 0.5, 0.05], atol=1e-9)
+        assert first.path_key == key
         assert spin_until(ex, lambda: f3.ctl.nb_arc[0] is not None, 5.0)
         pubs["agv2"].publish(_odom(4.5, 0.0, 0.0, 0.10))  # agv3's step 0.10 (agv2 waits for the leader's):
         # agv3 uses agv2's estimate of 0.05, carried on by 0.05 s

@@ -849,8 +849,8 @@ class FormationController:
             odo = self.nb_odom[self._reference]
             along = odo[:, 3] * np.cos(odo[:, 2] - fr.heading(s_l))  # reference speed along the path
             ff = fr.desired_rate(s_l, rows=[self.me])[0] * float(np.mean(along))
-        # in front of all its references in the column: its slot at the relayed
-        # progress alone, not their errors (it would wait for AGVs it blocks itself)
+        # in front of all its references in the column: its slot at the relayed progress,
+        # their errors across the path only (along it, it would wait for AGVs it blocks itself)
         alone = self._relayed and self._ahead_of_refs and self.sigma <= SIGMA_ORDERED
         if alone and s.follower.feedforward:
             ff = fr.desired_rate(s_l, rows=[self.me])[0] * self.arc.rate_mps

@@ -405,7 +405,8 @@ class FormationController:
         idx = g.index
         self.me = idx[s.agent]
         self.leader_i = g.leader_index
-        self.shape = FormationShape(s.slots, self.leader_i, s.shape, g.hops, g.references())
+        refs_all = g.references()
+        self.shape = FormationShape(s.slots, self.leader_i, s.shape, g.hops, refs_all)
         if s.role == "leader":
             fb = s.extras.feedback_gain_per_m > 0.0
             self.neighbours: tuple[str, ...] = tuple(n for n in g.names if n != s.agent) if fb else ()
@@ -428,13 +429,12 @@ class FormationController:
         self.nb_t = np.full(m, -math.inf)
         self.nb_bad = np.zeros(m, dtype=bool)
         self.nb_arc: list[ArcEstimate | None] = [None] * m  # each neighbour's latest ArcEstimate
-        self._relayed = False
         # the relay of the leader's progress (_relayed_arc): the neighbours whose
         # estimates it reads (its references, unless it hears the leader), and
         # whether an AGV reads its own (one of whose references it is, two or more hops out)
         self.arc_sources: tuple[int, ...] = tuple(np.flatnonzero(self._reference).tolist()) \
             if s.role == "follower" and not self._hears_leader else ()
-        self.arc_wanted = any(int(g.hops[i]) >= 2 and self.me in r.tolist() for i, r in enumerate(g.references()))
+        self.arc_wanted = any(int(g.hops[i]) >= 2 and self.me in r.tolist() for i, r in enumerate(refs_all))
         self.arc: ArcEstimate | None = None  # own estimate of the leader's progress, at the last answer
         self.path_key = 0
         self.path: np.ndarray | None = None
@@ -702,7 +702,6 @@ class FormationController:
         fr = self.frame
         lo, hi = self._window()
         relayed = None if self._hears_leader else self._relayed_arc(t)
-        self._relayed = relayed is not None
         if self._hears_leader:
             s_l = fr.project(self.nb_odom[self._leader_j, :2], lo, hi)
             odo = self.nb_odom[self._leader_j]
@@ -851,7 +850,9 @@ class FormationController:
             ff = fr.desired_rate(s_l, rows=[self.me])[0] * float(np.mean(along))
         # in front of all its references in the column: its slot at the relayed progress,
         # their errors across the path only (along it, it would wait for AGVs it blocks itself)
-        alone = self._relayed and self._ahead_of_refs and self.sigma <= SIGMA_ORDERED
+        # (for a follower that does not hear the leader, self.arc is this step's relayed estimate or None)
+        alone = not self._hears_leader and self.arc is not None and self._ahead_of_refs \
+            and self.sigma <= SIGMA_ORDERED
         if alone and s.follower.feedforward:
             ff = fr.desired_rate(s_l, rows=[self.me])[0] * self.arc.rate_mps
         vel, error = self._consensus(pose, fr.desired(s_l, self.sigma), ff, fr, fr.slot_arcs(s_l, self.sigma),

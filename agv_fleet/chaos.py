@@ -9,7 +9,9 @@ the planners and the simulator, with SIGKILL or SIGTERM (one of two). A
 node that is down (waiting for its restart) when its moment comes is
 killed at the next moment it runs. The supervisor restarts the killed
 nodes by the fleet's policy (a restarted simulator goes on from its state
-file, :mod:`agv_sim.checkpoint`).
+file, :mod:`agv_sim.checkpoint`, a restarted planner publishes its saved
+path again, :mod:`formation_planner.plan_state`). ``--kill-at
+NODE=T[:SIGNAL]`` (repeated) names the kills instead, to replay one.
 
 Printed, and written to ``OUT/chaos.json``: goal reached, collisions, the
 kills done, restarts, the sim time to the goal against the baseline's
@@ -31,7 +33,7 @@ import sys
 
 import numpy as np
 
-__all__ = ["main", "plan_kills"]
+__all__ = ["main", "parse_kill_at", "plan_kills"]
 
 
 def plan_kills(rng: np.random.Generator, kills: int, t_end_s: float, labels: list[str]) -> list[tuple[float, str, str]]:
@@ -74,7 +76,42 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--horizon", type=float, default=120.0, metavar="SIM_SECONDS",
                    help="with --no-baseline: the kills fall before 80 %% of this (default 120)")
     p.add_argument("--domain-id", type=int, default=None, help="ROS_DOMAIN_ID (default: as the demo)")
+    p.add_argument("--kill-at", action="append", default=[], metavar="NODE=T[:SIGNAL]",
+                   help="kill NODE (a label: agv_sim, planner, agv2/formation, ...) at sim time T with SIGNAL "
+                        "(SIGKILL, the default, or SIGTERM); repeat for more; replaces the random plan "
+                        "(--kills, --seed)")
     return p
+
+
+def parse_kill_at(specs: list[str], labels: list[str]) -> list[tuple[float, str, str]]:
+    """``["planner=112", "agv2/formation=30:SIGTERM"]`` -> the kill plan,
+    sorted by time.
+
+    Raises
+    ------
+    ValueError
+        For a spec not of the form ``NODE=T[:SIGNAL]``, a node not among
+        ``labels``, a negative or non-finite time, or another signal.
+    """
+    plan = []
+    for spec in specs:
+        label, eq, rest = spec.partition("=")
+        when, _, sig = rest.partition(":")
+        sig = sig or "SIGKILL"
+        if not eq or not label:
+            raise ValueError(f"--kill-at {spec!r}: expected NODE=T[:SIGNAL]")
+        if label not in labels:
+            raise ValueError(f"--kill-at {spec!r}: no node {label!r} in this fleet (its nodes: {', '.join(labels)})")
+        try:
+            t = float(when)
+        except ValueError:
+            raise ValueError(f"--kill-at {spec!r}: the time {when!r} is not a number of seconds") from None
+        if not (t >= 0.0 and t < float("inf")):
+            raise ValueError(f"--kill-at {spec!r}: the time must be >= 0 s and finite")
+        if sig not in ("SIGKILL", "SIGTERM"):
+            raise ValueError(f"--kill-at {spec!r}: the signal must be SIGKILL or SIGTERM")
+        plan.append((t, label, sig))
+    return sorted(plan)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -93,6 +130,11 @@ def main(argv: list[str] | None = None) -> int:
     except FleetError as exc:
         print(f"agv-fleet chaos: {exc}", file=sys.stderr)  # noqa: T201
         return 2
+    try:
+        parse_kill_at(args.kill_at, fleet.node_labels)
+    except ValueError as exc:
+        print(f"agv-fleet chaos: {exc}", file=sys.stderr)  # noqa: T201
+        return 2
     out = pathlib.Path(args.out)
     domain = args.domain_id if args.domain_id is not None else int(os.environ.get("ROS_DOMAIN_ID") or
                                                                       claim_domain_id())
@@ -104,7 +146,10 @@ def main(argv: list[str] | None = None) -> int:
         say("[chaos] baseline run without faults")
         base = run_demo(args.fleet, out / "baseline", domain_id=domain, progress_s=1e9, gif=False, stream=None)
     t_end = 0.8 * (base["sim_time_s"] if base and base.get("sim_time_s") else args.horizon)
-    plan = plan_kills(np.random.default_rng(args.seed), args.kills, t_end, fleet.node_labels)
+    if args.kill_at:
+        plan = parse_kill_at(args.kill_at, fleet.node_labels)  # checked before any run: see below
+    else:
+        plan = plan_kills(np.random.default_rng(args.seed), args.kills, t_end, fleet.node_labels)
     say("[chaos] kill plan: " + ", ".join(f"{lab} {sig} at t={t:.1f} s" for t, lab, sig in plan))
     todo = list(plan)
     done: list[dict] = []

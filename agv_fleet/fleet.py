@@ -303,7 +303,8 @@ class NodeSpec:
         The parameters YAML written for it.
     restart_argv : list of str
         Command line of a restart by the supervisor (empty: ``argv``); the
-        simulator's adds ``resume:=true`` (it goes on from its state file).
+        simulator's and the planners' add ``resume:=true`` (they go on from
+        their state files).
     """
 
     name: str
@@ -787,6 +788,10 @@ def formation_parameters(fleet: Fleet, name: str) -> dict[str, object]:
 
 #: The simulator's state file in a run's work folder (:func:`node_commands`).
 SIM_STATE_FILE = "agv_sim.state"
+#: A planner's state file is ``<label>`` + this in the run's directory (formation_planner.plan_state).
+PLANNER_STATE_SUFFIX = ".plan.json"
+#: The nodes restarted with ``resume:=true``: they go on from their state file.
+RESUMING_MODULES = ("agv_ros.sim_node", "agv_ros.planner_node")
 
 
 def sim_parameters(fleet: Fleet, odom_watchers: int = 0) -> dict[str, object]:
@@ -824,9 +829,10 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
     the node's full name, e.g. ``/agv2/formation``) and passes it with
     ``--ros-args --params-file``; the node name and namespace are set by
     remapping (``-r __node:=... -r __ns:=...``) and ``use_sim_time`` by ``-p``.
-    The simulator keeps its state in ``workdir/agv_sim.state`` (one
-    left by an earlier run is removed) and is restarted with
-    ``resume:=true`` (:attr:`NodeSpec.restart_argv`).
+    The simulator keeps its state in ``workdir/agv_sim.state`` and each
+    planner its last path in ``workdir/<label>.plan.json`` (files left by
+    an earlier run are removed); both are restarted with ``resume:=true``
+    (:attr:`NodeSpec.restart_argv`).
 
     Parameters
     ----------
@@ -870,7 +876,10 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
     planner_labels = [label for label in fleet.node_labels if label.endswith("planner")]
     for label, f in zip(planner_labels, fleet.formations, strict=True):  # a namespaced planner still publishes /map
         ns = f"/{f.namespace}" if f.namespace else "/"
-        jobs.append((label, "agv_ros.planner_node", "planner", ns, planner_parameters(f),
+        plan_file = wd / f"{label.replace('/', '_')}{PLANNER_STATE_SUFFIX}"
+        plan_file.unlink(missing_ok=True)  # a new run plans its own first path
+        jobs.append((label, "agv_ros.planner_node", "planner", ns,
+                     {**planner_parameters(f), "state_file": str(plan_file)},
                      ["-r", "map:=/map"] if f.namespace else []))
     if not fleet.hosts:
         jobs += [(f"{a.name}/formation", "agv_ros.formation_node", "formation", f"/{a.name}",
@@ -882,7 +891,7 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
         _write_params(pf, full, params)
         argv = [py, "-m", module, "--ros-args", "-r", f"__node:={node}", "-r", f"__ns:={ns}", *remaps,
                 "--params-file", str(pf), "-p", f"use_sim_time:={sim_time}"]
-        restart = [*argv, "-p", "resume:=true"] if label == "agv_sim" else []
+        restart = [*argv, "-p", "resume:=true"] if module in RESUMING_MODULES else []
         specs.append(NodeSpec(name=label, argv=argv, env=dict(base), params_file=str(pf), restart_argv=restart))
     for label, names in zip(fleet.formation_labels, fleet.hosts, strict=True) if fleet.hosts else ():
         # several formation nodes on one executor (agv_ros.formation_node.run_many)

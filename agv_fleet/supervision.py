@@ -16,9 +16,10 @@ Policies:
   next exit stops the fleet. While a formation node is down its AGV brakes
   (the simulator's ``cmd_timeout``) and lock-step goes on without it;
   restarted, it reads the latched path and the odometry it listens to and
-  takes up its slot. A restarted planner plans again from the leader's pose
-  to its ``goal`` parameter (a goal sent later on ``goal_pose`` is not
-  remembered). While the simulator is down time stands still (no
+  takes up its slot. A restarted planner publishes the last path it
+  published again (its state file, ``resume:=true``; the formation nodes
+  keep tracking it: nothing changes for them); with no saved path it plans
+  from the leader's pose to its ``goal`` parameter. While the simulator is down time stands still (no
   ``/clock``, no odometry: every node holds); a restarted simulator goes on
   from the last state it published (its state file, ``resume:=true``; see
   :mod:`agv_sim.checkpoint` for what is lost).

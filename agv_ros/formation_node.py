@@ -8,8 +8,10 @@ are the rows of :data:`agv_ros.schemas.FORMATION`.
 Role ``leader``: tracks the latched ``/leader_path`` (parameter
 ``path_topic``) with :func:`consensus.leader_command` (Eq. 28) and stops for
 good within ``xy_goal_tolerance`` of its last point (until a new path
-arrives). Role ``follower``: :func:`consensus.follower_command` (Eqs. 26-27)
-over its graph neighbours' odometry only, slots in the leader's body frame,
+arrives; a path equal to the one tracked, points and yaws, as a restarted
+planner publishes it again, is kept: tracking goes on). Role
+``follower``: :func:`consensus.follower_command` (Eqs. 26-27) over its
+graph neighbours' odometry only, slots in the leader's body frame,
 formation heading from the reference neighbours
 (:meth:`CommGraph.heading_weights`, documented in consensus.py). Both
 convert the planar request with :func:`unicycle.unicycle_command` inside the
@@ -233,6 +235,7 @@ class FormationNode(Node):
         self.n_answers = 0
         self.n_bad_odom = 0
         self.n_bad_path = 0
+        self._path_msg_key: tuple | None = None  # (points bytes, start yaw, end yaw) of the path tracked
         self.n_holds = 0
         self.n_bad_scan = 0
         self.scan = None  # the latest valid scan (formation_control.safety.Scan)
@@ -377,6 +380,11 @@ class FormationNode(Node):
             self._warn_once("path", f"dropped path on {self.path_topic}: {exc} [{self.n_bad_path} bad]; "
                             + ("keeping the last good path" if self.ctl.path is not None else "holding"), 0.0)
             return
+        key = (pts.tobytes(), start_yaw, end_yaw)
+        if key == self._path_msg_key:  # a restarted planner publishing its saved path again
+            self.get_logger().info(f"the same path again on {self.path_topic}: kept, tracking goes on")
+            return
+        self._path_msg_key = key
         self.ctl.set_path(pts, start_yaw, end_yaw)
         fr = self.ctl.frame
         self.get_logger().info(f"new path: {len(pts)} points to ({pts[-1, 0]:.2f}, {pts[-1, 1]:.2f}); "

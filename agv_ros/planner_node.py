@@ -34,6 +34,17 @@ clearance from those points as well (``obstacles`` of
 the next goal plans on the map alone). The diagnostics say ``source:
 blocked`` and how many points.
 
+With ``state_file`` set, every path is saved there before it is published
+(:mod:`formation_planner.plan_state`); started with ``resume:=true`` (a
+restarted planner: ``agv-fleet up`` and the demo restart it so), the node
+publishes the saved path again, the same points, yaws and stamp, instead of
+planning for ``goal`` from wherever the leader stands (a path from the
+leader's pose in mid-run can start inside the inflation and detour to leave
+it; the formation nodes would start a new path for nothing). Its goal is
+the current goal again (a later ``goal_pose`` is remembered so), and the
+diagnostics say ``source: resume``. No file, an unreadable one (logged) or
+one written for another map or leader: it plans for ``goal``.
+
 Planning runs in a worker thread (an ACO run may take seconds), so the node
 keeps taking odometry, goals and parameter requests meanwhile; a goal that
 arrives while a plan runs replaces any goal still waiting (latest wins).
@@ -72,12 +83,15 @@ from agv_ros.conversions import (
     odometry_to_arrays,
     pose_array_to_points,
     pose_stamped_to_xy_yaw,
+    sec_to_time,
+    time_to_sec,
 )
 from agv_ros.params import declare, on_set, values
 from agv_ros.qos import LATCHED, STATE, STATUS
 from agv_ros.runtime import run_node
 from agv_ros.schemas import PLANNER, PlannerConfig
 from formation_planner.maps import load_map
+from formation_planner.plan_state import PlanStateError, SavedPlan, load_plan, save_plan
 from formation_planner.planning import FallbackPlan, PlanResult, fallback_radii, plan_with_fallback
 
 __all__ = ["PlannerNode", "main"]
@@ -130,8 +144,41 @@ class PlannerNode(Node):
             f"of {self._grid.resolution:g} m, "
             f"inflated by {radius:g} m{self._fallback_note()}); planner {self._cfg.planner}; "
             f"leader odometry /{self._leader}/odom")
-        if self._cfg.goal is not None:
+        if self._cfg.resume and self._resume():
+            pass  # the saved path is out again; the goal parameter is that path's goal or an older one
+        elif self._cfg.goal is not None:
             self._request(self._cfg.goal, "goal parameter")
+
+    def _resume(self) -> bool:
+        """Publish ``state_file``'s path again (a restarted planner); False
+        when there is none to publish (then the goal parameter is planned)."""
+        cfg, log = self._cfg, self.get_logger()
+        try:
+            saved = load_plan(cfg.state_file)
+        except PlanStateError as exc:
+            log.warn(f"resume: {exc}; planning for the goal parameter instead")
+            return False
+        if saved is None:
+            log.info(f"resume: {cfg.state_file} holds no path yet; planning for the goal parameter")
+            return False
+        if (saved.map_yaml, saved.leader) != (cfg.map_yaml, cfg.leader):
+            log.warn(f"resume: {cfg.state_file} was written for map {saved.map_yaml!r} and leader "
+                     f"{saved.leader!r}, not {cfg.map_yaml!r} and {cfg.leader!r}; planning for the goal parameter")
+            return False
+        stamp = sec_to_time(saved.stamp_s)
+        self._path_pub.publish(array_to_path(saved.points, stamp, "map", end_yaw=saved.end_yaw,
+                                             start_yaw=saved.start_yaw))
+        self.plans_published += 1
+        with self._lock:
+            self._goal = saved.goal
+        message = (f"path of {saved.length_m:.6g} m ({len(saved.points)} poses) to {_fmt(saved.goal)} "
+                   f"published again from {cfg.state_file} (planned at t={saved.stamp_s:.3f} s, {saved.source})")
+        log.info(f"resume: {message}")
+        values = {"planner": cfg.planner, "length_m": f"{saved.length_m:.6f}", "poses": len(saved.points),
+                  "start": _fmt(saved.points[0]), "goal": _fmt(saved.goal), "source": "resume",
+                  "planned_source": saved.source, "planned_stamp_s": f"{saved.stamp_s:.6f}"}
+        self._diag_pub.publish(diagnostic_array(self._diag_name(), "OK", message, values, stamp))
+        return True
 
     def _inflate(self, radius: float) -> GridMap:
         """The map inflated by ``radius`` m, computed once per radius."""
@@ -246,8 +293,17 @@ class PlannerNode(Node):
                                  {"inflation_m": f"{fb.inflation_m:g}", "time_s": f"{time_s:.6f}"})
             return
         stamp = self.get_clock().now().to_msg()
-        msg = array_to_path(res.path, stamp, "map", end_yaw=goal[2] if len(goal) == 3 else None,
-                            start_yaw=start[2] if len(start) > 2 else None)
+        end_yaw, start_yaw = goal[2] if len(goal) == 3 else None, start[2] if len(start) > 2 else None
+        msg = array_to_path(res.path, stamp, "map", end_yaw=end_yaw, start_yaw=start_yaw)
+        if cfg.state_file:  # saved before it is published: a restart never re-publishes an older path
+            try:
+                save_plan(cfg.state_file, SavedPlan(cfg.map_yaml, cfg.leader, tuple(goal), origin,
+                                                    np.asarray(res.path, dtype=float), start_yaw, end_yaw,
+                                                    time_to_sec(stamp), res.length_m))
+            except OSError as exc:
+                self.get_logger().error(f"cannot save the path to state_file {cfg.state_file} ({exc}): "
+                                        "a restart will plan again instead of publishing it",
+                                        throttle_duration_sec=60.0)
         self._path_pub.publish(msg)
         self.plans_published += 1
         values = {"planner": res.planner, "length_m": f"{res.length_m:.6f}", "timed_out": res.timed_out,

@@ -138,6 +138,8 @@ class PlannerConfig:
     goal: tuple[float, ...] | None
     min_inflation_radius: float = 0.0
     max_planning_time: float = 0.0
+    state_file: str = ""
+    resume: bool = False
 
 
 def _planner_config(v: dict[str, Any]) -> PlannerConfig:
@@ -151,11 +153,14 @@ def _planner_config(v: dict[str, Any]) -> PlannerConfig:
     if v["min_inflation_radius"] > v["inflation_radius"]:
         raise ParamError("min_inflation_radius", f"must be <= inflation_radius ({v['inflation_radius']:g} m), "
                          f"got {v['min_inflation_radius']:g}")
+    if v["resume"] and not v["state_file"].strip():
+        raise ParamError("resume", "needs a state_file to resume from")
     return PlannerConfig(map_yaml=v["map_yaml"], leader=v["leader"], planner=v["planner"], seed=v["seed"],
                          smooth=v["smooth"], inflation_radius=v["inflation_radius"],
                          allow_unknown=v["allow_unknown"], aco=aco if v["planner"] in ACO_PLANNERS else None,
                          goal=goal, min_inflation_radius=v["min_inflation_radius"],
-                         max_planning_time=v["max_planning_time"])
+                         max_planning_time=v["max_planning_time"], state_file=v["state_file"].strip(),
+                         resume=v["resume"])
 
 
 _A = AcoParams
@@ -193,6 +198,13 @@ PLANNER = Schema("planner", [
           fleet="planner"),
     Param("goal", "double[]", None, "goal [x, y] or [x, y, yaw] in the map frame; empty: wait for goal_pose",
           "m, m, rad", settable=True),
+    Param("state_file", "string", "", "file every published path is saved to, for a restart "
+          "(formation_planner.plan_state: JSON, replaced atomically; agv-fleet up and the demo set one per "
+          "planner and run); '' = none"),
+    Param("resume", "bool", False, "start by publishing state_file's path again (the same points, yaws and "
+          "stamp) instead of planning for goal, when the file was written for this map_yaml and leader: a "
+          "restarted planner (agv-fleet up and the demo restart it so). No file, or one for another map or "
+          "leader, plans for goal as at a first start"),
 ], _planner_config)
 
 

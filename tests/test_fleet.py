@@ -47,7 +47,21 @@ def test_node_commands_write_params_files(tmp_path):
     assert all(isinstance(v, float) for v in sim["start_poses"])
     pl = yaml.safe_load(pathlib.Path(by["planner"].params_file).read_text())["/planner"]["ros__parameters"]
     assert pl["goal"] == [49.5, 0.5] and pl["leader"] == "agv1" and pl["inflation_radius"] == 1.6
+    assert pl["state_file"] == str(tmp_path / "planner.plan.json")
     assert str(pathlib.Path(__file__).resolve().parents[1]) in f2.env["PYTHONPATH"].split(":")
+    # the simulator and the planner go on from their state files when restarted; a formation node starts anew
+    assert by["agv_sim"].restart_argv == [*by["agv_sim"].argv, "-p", "resume:=true"]
+    assert by["planner"].restart_argv == [*by["planner"].argv, "-p", "resume:=true"]
+    assert f2.restart_argv == []
+
+
+def test_node_commands_remove_the_state_files_of_an_earlier_run(tmp_path):
+    fleet = load_fleet(EXAMPLE)
+    old = [tmp_path / "planner.plan.json", tmp_path / "agv_sim.state"]
+    for f in old:
+        f.write_text("left by an earlier run")
+    node_commands(fleet, tmp_path)
+    assert not any(f.exists() for f in old)
 
 
 def test_default_graph_is_a_star_and_ints_become_doubles(example_doc):

@@ -31,3 +31,20 @@ def test_a_short_chaos_run(tmp_path, capsys):
     assert rc == 0, (report, capsys.readouterr().out[-3000:])
     assert report["goal_reached"] is True and report["collisions"] == 0 and report["orphans"] == []
     assert len(report["kills"]) == 3 and sum(report["restarts"].values()) == 3
+
+
+def test_a_named_kill_plan_is_parsed_and_checked():
+    labels = ["agv_sim", "planner", "agv1/formation"]
+    assert chaos.parse_kill_at(["planner=112", "agv_sim=30.5:SIGTERM"], labels) == \
+        [(30.5, "agv_sim", "SIGTERM"), (112.0, "planner", "SIGKILL")]
+    for spec, text in [("planner", "expected NODE=T"), ("agv9/formation=3", "no node 'agv9/formation'"),
+                       ("planner=soon", "not a number"), ("planner=-1", ">= 0 s"), ("planner=inf", ">= 0 s"),
+                       ("planner=3:SIGHUP", "SIGKILL or SIGTERM")]:
+        with pytest.raises(ValueError, match=text):
+            chaos.parse_kill_at([spec], labels)
+
+
+def test_a_bad_kill_plan_exits_2_before_any_run(capsys):
+    fleet = pathlib.Path(chaos.__file__).resolve().parent / "fleets" / "warehouse.yaml"
+    assert chaos.main([str(fleet), "--kill-at", "agv9/formation=3"]) == 2
+    assert "no node 'agv9/formation' in this fleet" in capsys.readouterr().err

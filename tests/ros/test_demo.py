@@ -153,9 +153,10 @@ def test_killed_nodes_and_simulator_are_respawned_and_the_formation_still_arrive
     restarts all three (the default policy). agv2 stood braked meanwhile and
     its restarted node takes up its slot from the latched path and the
     odometry; the restarted simulator goes on from its state file (no jump:
-    the clock never goes backwards); the restarted planner plans again from
-    the leader's pose to the goal; the demo ends arrived with 0 collisions
-    and the three restarts in its summary."""
+    the clock never goes backwards); the restarted planner publishes its
+    saved path again (it does not plan from wherever the leader stands);
+    the demo ends arrived with 0 collisions and the three restarts in its
+    summary."""
     import signal
 
     out = tmp_path / "demo"
@@ -189,4 +190,6 @@ def test_killed_nodes_and_simulator_are_respawned_and_the_formation_still_arrive
     m = re.search(r"resumed from \S+ at t=([0-9.]+) s", sim_log)
     assert m and 30.0 <= float(m.group(1)) < 40.0, sim_log[-3000:]
     assert summary["sim_time_s"] > 40.0  # the run went on after the simulator's restart
-    assert (out / "logs" / "planner.log").read_text().count(": path of ") == 2  # planned again (the log is appended)
+    planner_log = (out / "logs" / "planner.log").read_text()  # both processes' output: the log is appended
+    assert planner_log.count("apf-aco: path of ") == 1, planner_log  # planned once, by the first process
+    assert "published again from" in planner_log, planner_log  # the restart published the saved path

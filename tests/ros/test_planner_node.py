@@ -311,3 +311,40 @@ def test_a_plan_over_its_time_budget_gives_timeout_and_no_path(ros_node, node_pr
     ok = _values(statuses(DiagnosticStatus.OK)[0])
     assert ok["timed_out"] == "False" and ok["coarse_factor"] == "1", ok
     assert "Traceback" not in proc.output()
+
+
+def test_a_restarted_planner_publishes_its_saved_path_again(ros_node, node_processes, test_map, tmp_path):
+    """Issue 14 item 2: with ``state_file``, a planner SIGKILLed and started
+    again with ``resume`` publishes the last path it published (here one for
+    a later ``goal_pose`` with a yaw, not its goal parameter) again: the same
+    points, orientations and stamp, without planning (the leader's odometry
+    has stopped, so a new plan could not start)."""
+    node, ex = ros_node
+    paths = Recorder(node, Path, "/leader_path", LATCHED)
+    odom_pub = node.create_publisher(Odometry, "/agv1/odom", STATE)
+    goal_pub = node.create_publisher(PoseStamped, "/goal_pose", 10)
+    timer = node.create_timer(0.1, lambda: odom_pub.publish(
+        odometry_msg(START[0], START[1], 0.0, 0.0, 0.0, sec_to_time(0.0), "agv1/base_link")))
+    state = tmp_path / "planner.plan.json"
+    args = [*_planner_args(test_map), "-p", f"state_file:={state}"]
+    first = node_processes(MODULE, *args)
+    assert spin_until(ex, lambda: len(paths.msgs) == 1, 20.0), first.describe()
+    goal_pub.publish(_goal(18.5, 2.5, q=yaw_to_quaternion(0.5)))
+    assert spin_until(ex, lambda: len(paths.msgs) == 2, 20.0), first.describe()
+    node.destroy_timer(timer)
+    first.kill()
+    assert first.wait(5.0) == -9
+
+    again = node_processes(MODULE, *args, "-p", "resume:=true")
+    assert spin_until(ex, lambda: len(paths.msgs) == 3, 20.0), again.describe()
+    old, new = paths.msgs[1], paths.msgs[2]
+    np.testing.assert_array_equal(path_to_array(new), path_to_array(old))
+    assert [p.pose.orientation for p in new.poses] == [p.pose.orientation for p in old.poses]
+    assert new.header.stamp == old.header.stamp
+    assert quaternion_to_yaw(new.poses[-1].pose.orientation) == pytest.approx(0.5, abs=1e-9)
+
+    # (its /diagnostics report is published at once, before the test's subscription may be matched: the log)
+    assert spin_until(ex, lambda: "published again from" in again.output(), 10.0), again.describe()
+    log = again.output()
+    assert f"to [18.5, 2.5, 0.5] published again from {state}" in log and "goal_pose)" in log, log
+    assert "Traceback" not in log

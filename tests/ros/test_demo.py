@@ -193,3 +193,6 @@ def test_killed_nodes_and_simulator_are_respawned_and_the_formation_still_arrive
     planner_log = (out / "logs" / "planner.log").read_text()  # both processes' output: the log is appended
     assert planner_log.count("apf-aco: path of ") == 1, planner_log  # planned once, by the first process
     assert "published again from" in planner_log, planner_log  # the restart published the saved path
+    for agv in ("agv1", "agv3"):  # and the formation nodes kept tracking it (no new start on the same path)
+        log = (out / "logs" / f"{agv}_formation.log").read_text()
+        assert "the same path again on /leader_path: kept" in log, log[-3000:]

@@ -28,7 +28,12 @@ def test_a_short_chaos_run(tmp_path, capsys):
     rc = chaos.main([str(fleet), "--kills", "3", "--seed", "1", "--no-baseline", "--horizon", "100",
                      "--out", str(tmp_path), "--domain-id", os.environ["ROS_DOMAIN_ID"]])
     report = json.loads((tmp_path / "chaos.json").read_text())
-    assert rc == 0, (report, capsys.readouterr().out[-3000:])
+    if rc != 0:  # say where each AGV ended and what the nodes logged last, for a failure seen once
+        summary = json.loads((tmp_path / "chaos" / "summary.json").read_text())
+        logs = "\n".join(f"---- {f.name} ----\n{f.read_text(errors='replace')[-1500:]}"
+                         for f in sorted((tmp_path / "chaos" / "logs").glob("*.log")))
+        pytest.fail(f"{report}\nfinal errors {summary.get('formation_final_error_m')}, poses "
+                    f"{summary.get('final_poses')}\n{capsys.readouterr().out[-3000:]}\n{logs}")
     assert report["goal_reached"] is True and report["collisions"] == 0 and report["orphans"] == []
     assert len(report["kills"]) == 3 and sum(report["restarts"].values()) == 3
 

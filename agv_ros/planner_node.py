@@ -62,7 +62,9 @@ if __name__ == "__main__":  # run as a program: stop signals are caught from her
 
     install_early()
 
+import contextlib
 import math
+import os
 import sys
 import threading
 
@@ -301,6 +303,8 @@ class PlannerNode(Node):
                                                     np.asarray(res.path, dtype=float), start_yaw, end_yaw,
                                                     time_to_sec(stamp), res.length_m))
             except OSError as exc:
+                with contextlib.suppress(OSError):  # an older path left there must not be published again
+                    os.unlink(cfg.state_file)
                 self.get_logger().error(f"cannot save the path to state_file {cfg.state_file} ({exc}): "
                                         "a restart will plan again instead of publishing it",
                                         throttle_duration_sec=60.0)

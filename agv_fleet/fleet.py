@@ -790,6 +790,11 @@ def formation_parameters(fleet: Fleet, name: str) -> dict[str, object]:
 SIM_STATE_FILE = "agv_sim.state"
 #: A planner's state file is ``<label>`` + this in the run's directory (formation_planner.plan_state).
 PLANNER_STATE_SUFFIX = ".plan.json"
+#: A formation node of a fleet run that has heard no own odometry this many wall seconds after its start
+#: exits to be started again (its ``startup_timeout_s``): longer than a cold start's wait (the simulator
+#: waits up to ``wait_for_agents``, 20 s by default, and then for the first path, planned within
+#: ``max_planning_time``, 20 s by default).
+FORMATION_STARTUP_TIMEOUT_S = 60.0
 #: The nodes restarted with ``resume:=true``: they go on from their state file.
 RESUMING_MODULES = ("agv_ros.sim_node", "agv_ros.planner_node")
 
@@ -883,7 +888,8 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
                      ["-r", "map:=/map"] if f.namespace else []))
     if not fleet.hosts:
         jobs += [(f"{a.name}/formation", "agv_ros.formation_node", "formation", f"/{a.name}",
-                  formation_parameters(fleet, a.name), []) for a in fleet.agvs]
+                  {**formation_parameters(fleet, a.name), "startup_timeout_s": FORMATION_STARTUP_TIMEOUT_S}, [])
+                 for a in fleet.agvs]
     specs = []
     for label, module, node, ns, params, remaps in jobs:
         full = f"{ns.rstrip('/')}/{node}"
@@ -896,7 +902,8 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
     for label, names in zip(fleet.formation_labels, fleet.hosts, strict=True) if fleet.hosts else ():
         # several formation nodes on one executor (agv_ros.formation_node.run_many)
         sf = wd / f"{label}.specs.yaml"
-        doc = [{"namespace": f"/{n}", "parameters": {**formation_parameters(fleet, n), "use_sim_time": use_sim_time}}
+        doc = [{"namespace": f"/{n}", "parameters": {**formation_parameters(fleet, n), "use_sim_time": use_sim_time,
+                                                     "startup_timeout_s": FORMATION_STARTUP_TIMEOUT_S}}
                for n in names]
         sf.write_text(yaml.safe_dump(doc, sort_keys=False, default_flow_style=None), encoding="utf-8")
         argv = [py, "-m", "agv_ros.formation_node", "--spec-file", str(sf), "--host-name", label]

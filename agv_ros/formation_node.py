@@ -56,6 +56,12 @@ once per episode):
   first one (the simulator died or stalls): one zero command is sent and the
   hold is reported; the node answers normally again with the next odometry.
 
+No own odometry at all within ``startup_timeout_s`` wall seconds of the
+start (when > 0; ``agv-fleet up`` and the demo set it): the node logs an
+ERROR and its process exits with :data:`agv_ros.runtime.EXIT_RETRY` (75),
+so that the supervisor starts it again (a hosting process of
+:func:`run_many` exits when any of its nodes gives up).
+
 Hosting many nodes in one process: :func:`run_many` (also ``main
 --spec-file FILE``) adds several nodes to one executor, with one shared
 steady-clock timer for the neighbour deadlines and, optionally, one shared
@@ -108,7 +114,7 @@ from agv_ros.conversions import (
 )
 from agv_ros.params import declare, on_set, overrides, values
 from agv_ros.qos import LATCHED, STATE, STATUS
-from agv_ros.runtime import EXECUTORS, make_executor, run_node, shutdown_executor, spin
+from agv_ros.runtime import EXECUTORS, EXIT_RETRY, make_executor, run_node, shutdown_executor, spin
 from agv_ros.schemas import FORMATION, FormationConfig, parse_edges
 from agv_ros.signals import STOP_LIMIT_S, StopSignals, early
 from formation_control.controller import FormationController
@@ -221,6 +227,10 @@ class FormationNode(Node):
         self.path_topic = cfg.path_topic
         self.neighbour_wait_s = cfg.neighbour_wait_s
         self.own_wall_timeout = cfg.own_odom_wall_timeout_s
+        self.startup_timeout = cfg.startup_timeout_s
+        self._start_wall = time.monotonic()
+        #: Set when the node gives up (no own odometry within startup_timeout_s): the process exits with it.
+        self.exit_code: int | None = None
         self.marker_period = cfg.marker_period
         self.diag_period = cfg.diagnostics_period
         # wiring state (the control state lives in self.ctl)
@@ -396,6 +406,14 @@ class FormationNode(Node):
         ``neighbour_wait_s`` wall seconds (called by a steady timer)."""
         if self.pending and now_wall - self._pending_wall > self.neighbour_wait_s:
             self._answer()
+        elif (self.own is None and self.startup_timeout > 0 and self.exit_code is None
+              and now_wall - self._start_wall > self.startup_timeout):
+            # never heard its own odometry: a process that hears nothing is started again by its supervisor
+            self.get_logger().error(
+                f"no own odometry in the {self.startup_timeout:g} s (wall) since this node started (path "
+                f"{'heard' if self.ctl.path is not None else 'not heard either'}): exiting with code "
+                f"{EXIT_RETRY} to be started again")
+            self.exit_code = EXIT_RETRY
         elif (self.own is not None and not self.sim_stale and self.own_wall_timeout > 0
               and now_wall - self._own_wall > self.own_wall_timeout):
             # no own odometry for a while: the simulator died or stalls; stop commanding motion
@@ -530,7 +548,8 @@ def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events"
     Returns
     -------
     int
-        0, or 1 if a node refused to start.
+        0, 1 if a node refused to start, or the exit code of the first node
+        that gave up (:data:`agv_ros.runtime.EXIT_RETRY`).
     """
 
     host = rclpy.create_node(host_name, context=context,
@@ -562,19 +581,22 @@ def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events"
             for n in nodes:
                 n.check_deadline(now)
 
+        def done() -> bool:
+            return (stop is not None and stop()) or any(n.exit_code is not None for n in nodes)
+
         wait = min((n.neighbour_wait_s for n in nodes), default=0.05)
         host.create_timer(max(wait / 2.0, 0.005), deadlines, clock=Clock(clock_type=ClockType.STEADY_TIME))
         ex = make_executor(executor, context=context)
         ex.add_node(host)
         for n in nodes:
             ex.add_node(n)
-        spin(ex, context, stop=stop)
+        spin(ex, context, stop=done)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         gc.unfreeze()
         shutdown_executor(ex, [*nodes, host])
-    return 0
+    return next((n.exit_code for n in nodes if n.exit_code is not None), 0)
 
 
 def main(args: list[str] | None = None) -> int:

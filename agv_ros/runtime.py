@@ -3,8 +3,9 @@
 One implementation of the Jazzy ``main`` idiom for the three node modules
 (:func:`run_node`): ``rclpy.init``, build the node, spin, return 0 on Ctrl-C /
 SIGTERM, 1 when the node refuses to start (a bad map or parameter: one
-logged line, no traceback), and always destroy the node and
-``rclpy.try_shutdown()``.
+logged line, no traceback), the node's ``exit_code`` when it sets one
+(:data:`EXIT_RETRY`: it gave up waiting for its inputs), and always
+destroy the node and ``rclpy.try_shutdown()``.
 
 Signals: :func:`run_node` uses the handlers of :mod:`agv_ros.signals`
 instead of rclpy's, so a stop never interrupts a callback (no FATAL, no
@@ -159,10 +160,15 @@ def shutdown_executor(executor, nodes: Iterable[object] = (), timeout_sec: float
             node.destroy_node()
 
 
+#: Exit code of a node that gave up waiting for its inputs (sysexits' EX_TEMPFAIL: start it again).
+EXIT_RETRY = 75
+
+
 def run_node(argv: list[str], factory: Callable[[], object], *, logger_name: str,
              refuse: tuple[type[BaseException], ...] = (), logged: tuple[type[BaseException], ...] = (),
              executor: str = "events", describe: Callable[[BaseException], str] | None = None) -> int:
-    """Run one node until Ctrl-C or SIGTERM; returns the process exit code.
+    """Run one node until Ctrl-C or SIGTERM, or until the node sets an
+    ``exit_code`` attribute other than None; returns the process exit code.
 
     Parameters
     ----------
@@ -202,7 +208,7 @@ def run_node(argv: list[str], factory: Callable[[], object], *, logger_name: str
                 return 1
             ex = make_executor(executor)
             ex.add_node(node)
-            spin(ex, stop=stop.requested)
+            spin(ex, stop=lambda: stop.requested() or getattr(node, "exit_code", None) is not None)
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         finally:
@@ -216,4 +222,4 @@ def run_node(argv: list[str], factory: Callable[[], object], *, logger_name: str
                 shutdown_executor(ex, [node])
             finally:
                 rclpy.try_shutdown()
-    return 0
+    return getattr(node, "exit_code", None) or 0

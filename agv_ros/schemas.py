@@ -239,6 +239,7 @@ class FormationConfig:
     own_odom_wall_timeout_s: float
     marker_period: float
     diagnostics_period: float
+    startup_timeout_s: float = 0.0
 
 
 @functools.lru_cache(maxsize=8)
@@ -315,7 +316,7 @@ def _formation_config(v: dict[str, Any]) -> FormationConfig:
     return FormationConfig(controller=settings, path_topic=v["path_topic"], scan_topic=v["scan_topic"],
                            neighbour_wait_s=v["neighbour_wait_s"],
                            own_odom_wall_timeout_s=v["own_odom_wall_timeout_s"], marker_period=v["marker_period"],
-                           diagnostics_period=v["diagnostics_period"])
+                           diagnostics_period=v["diagnostics_period"], startup_timeout_s=v["startup_timeout_s"])
 
 
 _L, _F, _U, _C = LeaderGains, FollowerGains, UnicycleGains, ControllerSettings
@@ -445,6 +446,10 @@ FORMATION = Schema("formation", [
           min=0.0, settable=True),
     Param("diagnostics_period", "double", 1.0, "sim seconds between /diagnostics reports (0 = only on events)",
           "s", min=0.0, settable=True),
+    Param("startup_timeout_s", "double", 0.0, "wall seconds from the node's start within which its own odometry "
+          "must arrive; past them it logs an ERROR and exits with code 75 (EX_TEMPFAIL) so that its supervisor "
+          "starts it again (a restarted process that hears nothing: issue 14 item 4). 0 = wait for ever (a node "
+          "started by hand); agv-fleet up and the demo set 60", "s", min=0.0),
 ], _formation_config)
 
 

@@ -42,6 +42,7 @@ def test_node_commands_write_params_files(tmp_path):
     assert p["role"] == "follower" and p["leader"] == "agv1"
     assert p["slots"] == [0.0, 0.0, -0.3, 1.0, -1.3, 0.0]
     assert p["edges"] == ["agv2<-agv1", "agv3<-agv1", "agv3<-agv2"]
+    assert p["startup_timeout_s"] == 60.0  # a process that hears nothing exits to be started again
     sim = yaml.safe_load(pathlib.Path(by["agv_sim"].params_file).read_text())["/agv_sim"]["ros__parameters"]
     assert sim["start_poses"] == [1.8, 48.5, 0.0, 1.5, 49.5, 0.0, 0.5, 48.5, 0.0]
     assert all(isinstance(v, float) for v in sim["start_poses"])

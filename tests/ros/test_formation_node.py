@@ -222,3 +222,28 @@ def test_the_leaders_progress_is_relayed_on_leader_arc(ros_context, ros_node):
         for f in (f2, f3):
             ex.remove_node(f)
             f.destroy_node()
+
+
+def test_a_node_that_hears_no_own_odometry_exits_to_be_started_again(node_processes, tmp_path):
+    """``startup_timeout_s`` (issue 14 item 4's restarted process that heard
+    nothing): with no simulator, a node, and a hosting process of two,
+    exit with code 75 (EX_TEMPFAIL) after the timeout and say why; the
+    supervisor restarts any exit."""
+    import yaml
+
+    from agv_ros.runtime import EXIT_RETRY
+
+    params = {"role": "follower", "agents": ["agv1", "agv2", "agv3"], "edges": ["agv2<-agv1", "agv3<-agv1"],
+              "slots": [0.0, 0.0, -1.0, 1.0, -1.0, -1.0], "leader": "agv1", "startup_timeout_s": 1.0}
+    params_file = tmp_path / "agv2.params.yaml"
+    params_file.write_text(yaml.safe_dump({"/agv2/formation": {"ros__parameters": params}}))
+    alone = node_processes("agv_ros.formation_node", "--ros-args", "-r", "__ns:=/agv2", "--params-file",
+                           str(params_file))
+    spec_file = tmp_path / "specs.yaml"
+    spec_file.write_text(yaml.safe_dump([{"namespace": f"/{a}", "parameters": params} for a in ("agv2", "agv3")]))
+    hosted = node_processes("agv_ros.formation_node", "--spec-file", str(spec_file))
+    for proc in (alone, hosted):
+        assert proc.wait(30.0) == EXIT_RETRY, proc.describe()
+        assert "no own odometry in the 1 s (wall) since this node started (path not heard either): exiting " \
+               "with code 75" in proc.output(), proc.describe()
+        assert "Traceback" not in proc.output()

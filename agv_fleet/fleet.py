@@ -96,6 +96,7 @@ __all__ = [
     "formation_parameters",
     "sim_parameters",
     "node_commands",
+    "startup_timeout",
     "resolve_map",
 ]
 
@@ -790,11 +791,20 @@ def formation_parameters(fleet: Fleet, name: str) -> dict[str, object]:
 SIM_STATE_FILE = "agv_sim.state"
 #: A planner's state file is ``<label>`` + this in the run's directory (formation_planner.plan_state).
 PLANNER_STATE_SUFFIX = ".plan.json"
-#: A formation node of a fleet run that has heard no own odometry this many wall seconds after its start
-#: exits to be started again (its ``startup_timeout_s``): longer than a cold start's wait (the simulator
-#: waits up to ``wait_for_agents``, 20 s by default, and then for the first path, planned within
-#: ``max_planning_time``, 20 s by default).
+#: The least ``startup_timeout_s`` of a fleet run's formation nodes (:func:`startup_timeout`).
 FORMATION_STARTUP_TIMEOUT_S = 60.0
+
+
+def startup_timeout(fleet: Fleet) -> float:
+    """Wall seconds after which a formation node of ``fleet``'s run that has
+    heard no own odometry exits to be started again (its
+    ``startup_timeout_s``): longer than a cold start may take, the
+    simulator's wait for its subscribers (``wait_for_agents``) plus the
+    first plan's budget (``max_planning_time``) plus 20 s, and at least
+    :data:`FORMATION_STARTUP_TIMEOUT_S`."""
+    wait = float(fleet.sim.get("wait_for_agents", SIM["wait_for_agents"].default))
+    budget = float(fleet.planner.get("max_planning_time", PLANNER["max_planning_time"].default))
+    return max(FORMATION_STARTUP_TIMEOUT_S, wait + (budget or FORMATION_STARTUP_TIMEOUT_S) + 20.0)
 #: The nodes restarted with ``resume:=true``: they go on from their state file.
 RESUMING_MODULES = ("agv_ros.sim_node", "agv_ros.planner_node")
 
@@ -888,7 +898,7 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
                      ["-r", "map:=/map"] if f.namespace else []))
     if not fleet.hosts:
         jobs += [(f"{a.name}/formation", "agv_ros.formation_node", "formation", f"/{a.name}",
-                  {**formation_parameters(fleet, a.name), "startup_timeout_s": FORMATION_STARTUP_TIMEOUT_S}, [])
+                  {**formation_parameters(fleet, a.name), "startup_timeout_s": startup_timeout(fleet)}, [])
                  for a in fleet.agvs]
     specs = []
     for label, module, node, ns, params, remaps in jobs:
@@ -903,7 +913,7 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
         # several formation nodes on one executor (agv_ros.formation_node.run_many)
         sf = wd / f"{label}.specs.yaml"
         doc = [{"namespace": f"/{n}", "parameters": {**formation_parameters(fleet, n), "use_sim_time": use_sim_time,
-                                                     "startup_timeout_s": FORMATION_STARTUP_TIMEOUT_S}}
+                                                     "startup_timeout_s": startup_timeout(fleet)}}
                for n in names]
         sf.write_text(yaml.safe_dump(doc, sort_keys=False, default_flow_style=None), encoding="utf-8")
         argv = [py, "-m", "agv_ros.formation_node", "--spec-file", str(sf), "--host-name", label]

@@ -16,8 +16,8 @@ Policies:
   next exit stops the fleet. While a formation node is down its AGV brakes
   (the simulator's ``cmd_timeout``) and lock-step goes on without it;
   restarted, it reads the latched path and the odometry it listens to and
-  takes up its slot (one that hears no own odometry within 60 s exits with
-  code 75 and is restarted again: ``startup_timeout_s``). A restarted planner publishes the last path it
+  takes up its slot (one that hears no own odometry within 60 s or more exits
+  with code 75 and is restarted again: ``startup_timeout_s``). A restarted planner publishes the last path it
   published again (its state file, ``resume:=true``; the formation nodes
   keep tracking it: nothing changes for them); with no saved path it plans
   from the leader's pose to its ``goal`` parameter. While the simulator is down time stands still (no

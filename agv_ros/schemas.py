@@ -449,7 +449,8 @@ FORMATION = Schema("formation", [
     Param("startup_timeout_s", "double", 0.0, "wall seconds from the node's start within which its own odometry "
           "must arrive; past them it logs an ERROR and exits with code 75 (EX_TEMPFAIL) so that its supervisor "
           "starts it again (a restarted process that hears nothing: issue 14 item 4). 0 = wait for ever (a node "
-          "started by hand); agv-fleet up and the demo set 60", "s", min=0.0),
+          "started by hand); agv-fleet up and the demo set the simulator's wait_for_agents + the planner's "
+          "max_planning_time + 20 s, at least 60 (agv_fleet.fleet.startup_timeout)", "s", min=0.0),
 ], _formation_config)
 
 

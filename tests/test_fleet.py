@@ -8,7 +8,7 @@ import pathlib
 import pytest
 import yaml
 
-from agv_fleet.fleet import FleetError, load_fleet, node_commands, parse_fleet
+from agv_fleet.fleet import FleetError, load_fleet, node_commands, parse_fleet, startup_timeout
 from formation_planner.maps import package_map
 
 EXAMPLE = pathlib.Path(__file__).resolve().parents[1] / "agv_fleet" / "fleets" / "example.yaml"
@@ -51,6 +51,8 @@ def test_node_commands_write_params_files(tmp_path):
     assert pl["state_file"] == str(tmp_path / "planner.plan.json")
     assert str(pathlib.Path(__file__).resolve().parents[1]) in f2.env["PYTHONPATH"].split(":")
     # the simulator and the planner go on from their state files when restarted; a formation node starts anew
+    slow = parse_fleet({**yaml.safe_load(EXAMPLE.read_text()), "sim": {"wait_for_agents": 120.0}})
+    assert startup_timeout(slow) == 120.0 + 20.0 + 20.0  # its wait, the plan's budget and 20 s
     assert by["agv_sim"].restart_argv == [*by["agv_sim"].argv, "-p", "resume:=true"]
     assert by["planner"].restart_argv == [*by["planner"].argv, "-p", "resume:=true"]
     assert f2.restart_argv == []

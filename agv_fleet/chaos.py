@@ -183,7 +183,8 @@ def main(argv: list[str] | None = None) -> int:
     (out / "chaos.json").write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")
     ok = summary["goal_reached"] and not summary["collisions"] and not orphans
     say(f"[chaos] {'OK' if ok else 'FAILED'}: "
-        f"goal reached {summary['goal_reached']}, collisions {summary['collisions']}, {len(done)} kills, "
+        f"goal reached {summary['goal_reached']}, collisions {summary['collisions']}, "
+        f"{len(done)} kill{'' if len(done) == 1 else 's'}, "
         f"restarts {sum(summary['restarts'].values())}, time lost "
         f"{'-' if lost is None else f'{lost:.1f} s'}, orphans {len(orphans)}, shared-memory segments left "
         f"{len(shm_left)} (removed) ({summary['end_reason']})")

@@ -805,6 +805,8 @@ def startup_timeout(fleet: Fleet) -> float:
     wait = float(fleet.sim.get("wait_for_agents", SIM["wait_for_agents"].default))
     budget = float(fleet.planner.get("max_planning_time", PLANNER["max_planning_time"].default))
     return max(FORMATION_STARTUP_TIMEOUT_S, wait + (budget or FORMATION_STARTUP_TIMEOUT_S) + 20.0)
+
+
 #: The nodes restarted with ``resume:=true``: they go on from their state file.
 RESUMING_MODULES = ("agv_ros.sim_node", "agv_ros.planner_node")
 

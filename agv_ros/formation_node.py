@@ -556,6 +556,7 @@ def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events"
                              parameter_overrides=[Parameter("use_sim_time", value=shared_clock)])
     nodes: list[FormationNode] = []
     dispatch = OdomDispatch() if shared_odom else None
+    gave_up: list[FormationNode] = []  # filled by the deadline timer: no scan of every node per callback
     ex = None
     try:
         for s in specs:
@@ -580,9 +581,11 @@ def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events"
             now = time.monotonic()
             for n in nodes:
                 n.check_deadline(now)
+                if n.exit_code is not None and not gave_up:
+                    gave_up.append(n)
 
         def done() -> bool:
-            return (stop is not None and stop()) or any(n.exit_code is not None for n in nodes)
+            return bool(gave_up) or (stop is not None and stop())
 
         wait = min((n.neighbour_wait_s for n in nodes), default=0.05)
         host.create_timer(max(wait / 2.0, 0.005), deadlines, clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -596,7 +599,7 @@ def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events"
     finally:
         gc.unfreeze()
         shutdown_executor(ex, [*nodes, host])
-    return next((n.exit_code for n in nodes if n.exit_code is not None), 0)
+    return gave_up[0].exit_code if gave_up else 0
 
 
 def main(args: list[str] | None = None) -> int:

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 import os
 import pathlib
 import signal
@@ -106,7 +107,7 @@ def parse_kill_at(specs: list[str], labels: list[str]) -> list[tuple[float, str,
             t = float(when)
         except ValueError:
             raise ValueError(f"--kill-at {spec!r}: the time {when!r} is not a number of seconds") from None
-        if not (t >= 0.0 and t < float("inf")):
+        if not (math.isfinite(t) and t >= 0.0):
             raise ValueError(f"--kill-at {spec!r}: the time must be >= 0 s and finite")
         if sig not in ("SIGKILL", "SIGTERM"):
             raise ValueError(f"--kill-at {spec!r}: the signal must be SIGKILL or SIGTERM")
@@ -131,7 +132,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"agv-fleet chaos: {exc}", file=sys.stderr)  # noqa: T201
         return 2
     try:
-        parse_kill_at(args.kill_at, fleet.node_labels)
+        named = parse_kill_at(args.kill_at, fleet.node_labels)  # checked before any run
     except ValueError as exc:
         print(f"agv-fleet chaos: {exc}", file=sys.stderr)  # noqa: T201
         return 2
@@ -146,10 +147,7 @@ def main(argv: list[str] | None = None) -> int:
         say("[chaos] baseline run without faults")
         base = run_demo(args.fleet, out / "baseline", domain_id=domain, progress_s=1e9, gif=False, stream=None)
     t_end = 0.8 * (base["sim_time_s"] if base and base.get("sim_time_s") else args.horizon)
-    if args.kill_at:
-        plan = parse_kill_at(args.kill_at, fleet.node_labels)  # checked before any run: see below
-    else:
-        plan = plan_kills(np.random.default_rng(args.seed), args.kills, t_end, fleet.node_labels)
+    plan = named or plan_kills(np.random.default_rng(args.seed), args.kills, t_end, fleet.node_labels)
     say("[chaos] kill plan: " + ", ".join(f"{lab} {sig} at t={t:.1f} s" for t, lab, sig in plan))
     todo = list(plan)
     done: list[dict] = []

@@ -886,6 +886,7 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
     base = child_env(env)
     sim_time = "true" if use_sim_time else "false"
 
+    startup_s = startup_timeout(fleet)
     state_file = wd / SIM_STATE_FILE
     state_file.unlink(missing_ok=True)  # a new run starts from the start poses
     jobs = [("agv_sim", "agv_ros.sim_node", "agv_sim", "/",
@@ -900,7 +901,7 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
                      ["-r", "map:=/map"] if f.namespace else []))
     if not fleet.hosts:
         jobs += [(f"{a.name}/formation", "agv_ros.formation_node", "formation", f"/{a.name}",
-                  {**formation_parameters(fleet, a.name), "startup_timeout_s": startup_timeout(fleet)}, [])
+                  {**formation_parameters(fleet, a.name), "startup_timeout_s": startup_s}, [])
                  for a in fleet.agvs]
     specs = []
     for label, module, node, ns, params, remaps in jobs:
@@ -915,7 +916,7 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
         # several formation nodes on one executor (agv_ros.formation_node.run_many)
         sf = wd / f"{label}.specs.yaml"
         doc = [{"namespace": f"/{n}", "parameters": {**formation_parameters(fleet, n), "use_sim_time": use_sim_time,
-                                                     "startup_timeout_s": startup_timeout(fleet)}}
+                                                     "startup_timeout_s": startup_s}}
                for n in names]
         sf.write_text(yaml.safe_dump(doc, sort_keys=False, default_flow_style=None), encoding="utf-8")
         argv = [py, "-m", "agv_ros.formation_node", "--spec-file", str(sf), "--host-name", label]

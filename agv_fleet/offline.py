@@ -287,8 +287,9 @@ def run_offline(fleet: Fleet, *, t_max_s: float = 600.0, settle_s: float = 30.0,
             for j, k in enumerate(nb_idx[i].tolist()):
                 c.neighbour_odometry(j, pose[k], vel[k], t)
             for j in c.arc_sources:  # the estimates published with the commands of the step before
-                if arcs[nb_idx[i][j]] is not None:
-                    c.neighbour_arc(j, arcs[nb_idx[i][j]])
+                est = arcs[nb_idx[i][j]]
+                if est is not None:
+                    c.neighbour_arc(j, est)
             scan = None if ranges is None else \
                 Scan(ranges[i], amin, inc, scan_cfg.range_min_m, scan_cfg.range_max_m, t_scan)
             ans = c.answer(pose[i], vel[i], t, scan)  # as the node: the latest scan

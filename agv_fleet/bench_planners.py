@@ -203,7 +203,9 @@ def run_scaling(sizes: list[int], seeds: list[int], progress) -> list[dict]:
     rows = []
     for k, n in enumerate(sizes):
         g = upscale(base, n).inflate(SCALING_INFLATION_M)
-        prepare(g)  # the move tables, outside every timing
+        t0 = time.perf_counter()
+        prepare(g)  # the move tables and A*'s landmarks, outside every timing (reported as "tables s")
+        t_prepare = time.perf_counter() - t0
         times: dict[str, list[float]] = {name: [] for name in ("dijkstra", *SCALING_PLANNERS)}
         over: dict[str, list[float]] = {name: [] for name in SCALING_PLANNERS}
         ratios: list[float] = []
@@ -229,7 +231,7 @@ def run_scaling(sizes: list[int], seeds: list[int], progress) -> list[dict]:
                         factors.add(r.coarse_factor)
         rows.append({
             "size": n, "cells": n * n, "resolution_m": g.resolution, "free_cells": int(g.free_flat.sum()),
-            "queries": len(SCALING_QUERIES), "failures": fails,
+            "queries": len(SCALING_QUERIES), "failures": fails, "tables_time_s": t_prepare,
             "dijkstra_time_median_s": float(np.median(times["dijkstra"])),
             **{f"{name.replace('-', '_')}_time_median_s": float(np.median(times[name])) if times[name] else None
                for name in SCALING_PLANNERS},
@@ -245,7 +247,7 @@ def run_scaling(sizes: list[int], seeds: list[int], progress) -> list[dict]:
     print(f"\nWarehouse floor resampled, inflated {SCALING_INFLATION_M:g} m, {len(SCALING_QUERIES)} queries, "
           f"{len(seeds)} apf-aco seeds each; ratios are per query against scipy Dijkstra in the same run")
     hdr = (f"{'size':>10}{'m/cell':>8}{'Dijkstra s':>11}{'A* s':>9}{'A*/Dij':>8}{'worst':>7}"
-           f"{'apf-aco s':>10}{'aco/Dij':>9}{'worst':>9}{'len/opt':>9}{'worst':>8}{'factor':>8}")
+           f"{'apf-aco s':>10}{'aco/Dij':>9}{'worst':>9}{'len/opt':>9}{'worst':>8}{'factor':>8}{'tables s':>9}")
     print(hdr)
     for r in rows:
         print(f"{r['size']:>5}x{r['size']:<4}{r['resolution_m']:>8.4f}{r['dijkstra_time_median_s']:>11.4f}"
@@ -253,9 +255,11 @@ def run_scaling(sizes: list[int], seeds: list[int], progress) -> list[dict]:
               f"{_num(r['astar_over_dijkstra_worst'], 7, 2)}{_num(r['apf_aco_time_median_s'], 10, 3)}"
               f"{_num(r['apf_aco_over_dijkstra_median'], 9, 1)}{_num(r['apf_aco_over_dijkstra_worst'], 9, 1)}"
               f"{_num(r['apf_aco_ratio_median'], 9, 4)}{_num(r['apf_aco_ratio_worst'], 8, 4)}"
-              f"{','.join(map(str, r['apf_aco_coarse_factors'])):>8}"
+              f"{','.join(map(str, r['apf_aco_coarse_factors'])):>8}{r['tables_time_s']:>9.3f}"
               + (f"  ({r['failures']} failed)" if r["failures"] else ""))
     print("  factor: the block side apf-aco searched on (1 = the full grid; formation_planner.multilevel)")
+    print("  tables s: building the grid's move graph and A*'s landmarks once per grid (exact.prepare), "
+          "outside every timing; a first query on a new grid pays it")
     print("  targets at real resolution (>= 1000 x 1000): apf-aco <= 10 x Dijkstra with len/opt <= 1.02, "
           "A* <= 2 x Dijkstra")
     if len(rows) >= 2:
@@ -278,10 +282,15 @@ def plot_scaling(rows: list[dict], out: pathlib.Path) -> pathlib.Path:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from formation_planner.aco import AcoParams
+    from formation_planner.exact import LANDMARK_MIN_CELLS
+
     cells = [r["cells"] for r in rows]
     fig, ax = plt.subplots(figsize=(6.4, 4.6))
-    for key, style, label in (("apf_aco_time_median_s", "o-", "APF-ACO (coarse-to-fine above 16384 free cells)"),
-                              ("astar_time_median_s", "s-", "A* (reduced-cost scipy Dijkstra)"),
+    aco_label = f"APF-ACO (coarse-to-fine above {AcoParams().coarse_above} free cells)"
+    astar_label = f"A* (landmark-bounded scipy Dijkstra above {LANDMARK_MIN_CELLS} cells)"
+    for key, style, label in (("apf_aco_time_median_s", "o-", aco_label),
+                              ("astar_time_median_s", "s-", astar_label),
                               ("dijkstra_time_median_s", "^-", "scipy csgraph Dijkstra")):
         ax.loglog(cells, [r[key] if r[key] else np.nan for r in rows], style, label=label)
     ax.set_xlabel("map cells")

@@ -18,13 +18,20 @@ from scipy.sparse.csgraph import dijkstra
 from agv_common.errors import ErrorCode, PlanningError
 from agv_common.grid import MOVE_COST, SQRT2, GridMap
 from formation_planner.cellplan import CellPlan
-from formation_planner.multilevel import block_of, coarsen
+from formation_planner.multilevel import block_of, coarsen, corridor_path
 
-__all__ = ["astar", "dijkstra_path", "distance_field", "grid_graph", "octile", "prepare"]
+__all__ = ["astar", "dijkstra_path", "distance_field", "grid_graph", "landmarks", "octile", "prepare"]
 
 # Per-grid caches (GridMap is immutable, so they never go stale).
 _ROWS_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
 _GRAPH_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+_LANDMARK_CACHE: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+#: Grids with more cells than this are searched by :func:`_landmark_search`
+#: (the octile heuristic alone opens about half of a warehouse floor).
+LANDMARK_MIN_CELLS = 1 << 13
+#: Landmarks per grid: their distance fields cost 4 bytes per cell each.
+N_LANDMARKS = 8
 
 
 def _check_cell(grid: GridMap, cell, which: str) -> int:
@@ -83,6 +90,14 @@ def astar(grid: GridMap, start: int, goal: int) -> CellPlan:
     another free region than the start (:attr:`GridMap.components`) is
     refused before any search.
 
+    On grids of more than :data:`LANDMARK_MIN_CELLS` cells the search is
+    :func:`_landmark_search` instead: the octile heuristic is weak in aisles
+    (it opens about half of a warehouse floor), and the lower bounds of
+    :func:`landmarks` (the ALT heuristic, Goldberg & Harrelson, SODA 2005)
+    bound the search to a band round the optimal routes. The first query
+    on such a grid pays for the landmarks' distance fields (:func:`prepare`
+    builds them ahead).
+
     Parameters
     ----------
     grid : GridMap
@@ -110,6 +125,8 @@ def astar(grid: GridMap, start: int, goal: int) -> CellPlan:
         return CellPlan(cells=np.array([s], dtype=np.int64))
     if not grid.connected(s, g):
         raise _walled_off(grid, s, g)
+    if grid.n_cells > LANDMARK_MIN_CELLS:
+        return _landmark_search(grid, s, g)
     graph = grid_graph(grid)
     h = octile(grid, g)
     reduced = graph.data + h[graph.indices] - h[_edge_sources(grid)]
@@ -126,6 +143,87 @@ def astar(grid: GridMap, start: int, goal: int) -> CellPlan:
     while path[-1] != s:
         path.append(int(pred[path[-1]]))
     return CellPlan(cells=np.array(path[::-1], dtype=np.int64))
+
+
+def landmarks(grid: GridMap) -> np.ndarray:
+    """Distance fields of :data:`N_LANDMARKS` landmark cells, cached per grid.
+
+    The landmarks are spread by farthest-point selection over the largest
+    free region: the first is the cell farthest from that region's first
+    cell, each next one the cell farthest from all chosen so far. By the
+    triangle inequality ``|d(L, u) - d(L, v)|`` is a lower bound of
+    ``d(u, v)`` for every landmark ``L`` (the ALT bound).
+
+    Returns
+    -------
+    numpy.ndarray of float32, shape (N_LANDMARKS, n_cells)
+        Distance in cells from each landmark; ``inf`` outside its region
+        and at occupied cells. float32 halves the memory; :func:`_landmark_search`
+        allows for its rounding.
+    """
+    fields = _LANDMARK_CACHE.get(grid)
+    if fields is not None:
+        return fields
+    graph = grid_graph(grid)
+    free = np.flatnonzero(grid.free_flat)
+    fields = np.full((N_LANDMARKS, grid.n_cells), np.inf, dtype=np.float32)
+    if free.size:
+        comp = grid.components[free]
+        region = int(np.bincount(comp).argmax())
+        d = dijkstra(graph, directed=True, indices=int(free[comp == region][0]))
+        nearest = np.where(np.isfinite(d), d, -1.0)  # distance to the nearest chosen cell (-1: unreachable)
+        for k in range(N_LANDMARKS):
+            cell = int(np.argmax(nearest))
+            d = dijkstra(graph, directed=True, indices=cell)
+            fields[k] = d
+            np.minimum(nearest, np.where(np.isfinite(d), d, -1.0), out=nearest)
+    _LANDMARK_CACHE[grid] = fields
+    return fields
+
+
+def _lower_bound(grid: GridMap, cell: int, fields: np.ndarray) -> np.ndarray:
+    """A lower bound of the distance from ``cell`` to every cell, flat float32:
+    the larger of the octile distance and the landmarks' ALT bound; ``inf``
+    at cells no landmark that reaches ``cell`` reaches (other regions)."""
+    cx, cy = cell % grid.width, cell // grid.width
+    dx = np.abs(np.arange(grid.width, dtype=np.float32) - cx)[None, :]
+    dy = np.abs(np.arange(grid.height, dtype=np.float32) - cy)[:, None]
+    bound = (np.maximum(dx, dy) + np.float32(SQRT2 - 1.0) * np.minimum(dx, dy)).ravel()
+    here = fields[:, cell]
+    use = fields[np.isfinite(here)]
+    if use.shape[0]:
+        np.maximum(bound, np.abs(use - here[np.isfinite(here), None]).max(axis=0), out=bound)
+    return bound
+
+
+def _landmark_search(grid: GridMap, s: int, g: int) -> CellPlan:
+    """Exact shortest path by Dijkstra on the cells that could lie on a route
+    of length at most ``U``: those whose lower bound ``lb(s, v) + lb(v, g)``
+    (:func:`_lower_bound`) is within ``U``.
+
+    Why it is exact: every cell of an optimal route of length ``L* <= U``
+    passes that test, so if the search finds a route of length ``<= U`` it
+    is optimal. ``U`` starts two cells above ``lb(s, g)``; a route longer
+    than ``U`` is an upper bound of ``L*`` and becomes the next ``U`` (then
+    the optimum is inside), and a band that does not join start and goal
+    widens fourfold. The caller has checked that the goal is reachable.
+    """
+    fields = landmarks(grid)
+    f = _lower_bound(grid, s, fields)
+    f += _lower_bound(grid, g, fields)
+    free = grid.free_flat
+    limit = float(f[s]) + 2.0
+    while True:  # ends: the band grows to the whole region, where the route is found
+        slack = 1e-3 + 1e-6 * limit  # f is float32: allow for its rounding
+        band = (f <= limit + slack) & free
+        route = corridor_path(grid, s, g, band.reshape(grid.height, grid.width))
+        if route is None:
+            limit = float(f[s]) + 4.0 * (limit - float(f[s]))
+            continue
+        length = grid.path_length_cells(route.cells)
+        if length <= limit:
+            return route
+        limit = length
 
 
 #: Cells of the coarse copy that :func:`_first_limit` estimates the optimum on.
@@ -164,9 +262,13 @@ def _edge_sources(grid: GridMap) -> np.ndarray:
 
 def prepare(grid: GridMap) -> None:
     """Build the per-grid tables :func:`astar` and :func:`dijkstra_path` use
-    (the move graph and its edge sources), so that the first query on a map
-    does not pay for them. They are cached per grid and freed with it."""
+    (the move graph and its edge sources, and on grids of more than
+    :data:`LANDMARK_MIN_CELLS` cells the :func:`landmarks`), so that the first
+    query on a map does not pay for them. They are cached per grid and freed
+    with it."""
     _edge_sources(grid)
+    if grid.n_cells > LANDMARK_MIN_CELLS:
+        landmarks(grid)
 
 
 def grid_graph(grid: GridMap) -> csr_matrix:

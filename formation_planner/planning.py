@@ -64,7 +64,8 @@ CellPlanner = Callable[..., CellPlan]
 
 def _run_astar(grid: GridMap, start: int, goal: int, params: Any, rng: np.random.Generator,
                deadline: float | None = None) -> CellPlan:
-    return exact.astar(grid, start, goal)  # not interruptible; at worst one Dijkstra over the grid
+    # not interruptible: at worst a few Dijkstras over the grid (a new large grid adds its landmarks)
+    return exact.astar(grid, start, goal)
 
 
 def _run_apf(grid: GridMap, start: int, goal: int, params: Any, rng: np.random.Generator,

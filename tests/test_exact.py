@@ -174,3 +174,77 @@ def test_prepare_builds_the_tables_astar_uses_once():
     np.testing.assert_array_equal(np.bincount(rows, minlength=g.n_cells), np.diff(graph.indptr))
     exact.astar(g, 0, g.n_cells - 1)
     assert exact._ROWS_CACHE[g] is rows  # the query reused them
+
+
+# --- the landmark-bounded search of large grids (exact._landmark_search) ---
+
+
+def _random_grid(rng: np.random.Generator, h: int, w: int, density: float) -> GridMap:
+    return GridMap(rng.random((h, w)) < density)
+
+
+def test_landmark_bounds_are_lower_bounds():
+    grid = _random_grid(np.random.default_rng(3), 40, 50, 0.25)
+    fields = exact.landmarks(grid)
+    assert fields.shape == (exact.N_LANDMARKS, grid.n_cells) and fields.dtype == np.float32
+    assert np.isinf(fields[:, grid.occupied.ravel()]).all()
+    free = np.flatnonzero(grid.free_flat)
+    rng = np.random.default_rng(4)
+    for u in rng.choice(free, 15, replace=False):
+        exact_d = distance_field(grid, int(u))
+        bound = exact._lower_bound(grid, int(u), fields)
+        reach = np.isfinite(exact_d)
+        assert (bound[reach] <= exact_d[reach] + 1e-3).all()
+        if np.isfinite(fields[:, u]).any():  # a landmark in u's region: other regions are out of bounds
+            assert np.isinf(bound[~reach & grid.free_flat]).all()
+    assert exact.landmarks(grid) is fields  # cached
+
+
+def test_landmark_search_matches_dijkstra_on_random_grids(monkeypatch):
+    monkeypatch.setattr(exact, "LANDMARK_MIN_CELLS", 0)  # every grid takes the landmark search
+    rng = np.random.default_rng(7)
+    calls = []
+    real = exact.corridor_path
+    monkeypatch.setattr(exact, "corridor_path", lambda *a: calls.append(1) or real(*a))
+    tries = []
+    for trial in range(12):
+        grid = _random_grid(rng, int(rng.integers(20, 60)), int(rng.integers(20, 60)), [0.1, 0.25, 0.35][trial % 3])
+        free = np.flatnonzero(grid.free_flat)
+        for _ in range(15):
+            s, g = (int(c) for c in rng.choice(free, 2, replace=False))
+            calls.clear()
+            try:
+                want = grid.path_length_cells(dijkstra_path(grid, s, g).cells)
+            except PlanningError:
+                with pytest.raises(PlanningError) as info:
+                    astar(grid, s, g)
+                assert info.value.code == ErrorCode.NO_VALID_PATH
+                continue
+            got = _check(grid, astar(grid, s, g), s, g)
+            np.testing.assert_allclose(got, want, atol=1e-9)
+            tries.append(len(calls))
+    # the first band sufficed for most queries; some needed the longer route's bound or a wider band
+    assert max(tries) >= 2 and np.median(tries) == 1
+
+
+def test_landmark_search_on_movingai_optima(monkeypatch):
+    monkeypatch.setattr(exact, "LANDMARK_MIN_CELLS", 0)
+    grid = _grid(MAI + "random-32-32-10.map")
+    scen = load_scenarios(package_map(MAI + "random-32-32-10-random-1.scen"))
+    got = [grid.path_length_cells(astar(grid, int(grid.index(*s.start_cell)), int(grid.index(*s.goal_cell))).cells)
+           for s in scen[::5]]
+    np.testing.assert_allclose(got, [s.optimal_length for s in scen[::5]], atol=1e-6, rtol=0)
+    for name, start, goal, optimum in [("maze-32-32-2.map", (1, 1), (31, 31), 125.79898987),
+                                       ("room-32-32-4.map", (3, 0), (31, 31), 54.89949494)]:
+        g = _grid(MAI + name)
+        s, t = _cell(g, *start), _cell(g, *goal)
+        np.testing.assert_allclose(_check(g, astar(g, s, t), s, t), optimum, atol=1e-6)
+
+
+def test_large_grid_takes_the_landmark_search():
+    grid = GridMap(np.zeros((300, 300), dtype=bool))  # 90000 cells > LANDMARK_MIN_CELLS
+    assert grid.n_cells > exact.LANDMARK_MIN_CELLS
+    exact.prepare(grid)
+    assert grid in exact._LANDMARK_CACHE
+    plan = astar(grid, 0, grid.n_cells - 1)
+    np.testing.assert_allclose(grid.path_length_cells(plan.cells), 299 * SQRT2)

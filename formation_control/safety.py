@@ -77,7 +77,7 @@ disc (so neighbours count even where the scan is off or occluded).
 Stalls
 ------
 :class:`SafetyFilter` also watches for a stall: the nominal command asks to
-move (``|v_nom| > stall_speed_mps``) but the filtered one does not, for
+move (``|v_nom| > stall_speed_mps``) but the barrier rows change it, for
 ``stall_s`` seconds of sim time without moving ``STALL_DISTANCE_M``. While
 stalled and ``yield_s`` after, the filter itself gives way, to the right
 first and to the left after each further ``yield_s`` of the stall
@@ -581,7 +581,7 @@ class SafetyFilter:
             u, relaxed = np.array([0.0, turn]), "turn"
         on = np.abs(a @ u - b) <= 1e-6 if a.size else np.zeros(0, dtype=bool)
         slowdown = 0.0 if abs(u0[0]) < 1e-9 else float(np.clip(1.0 - abs(u[0]) / abs(u0[0]), 0.0, 1.0))
-        stalled = self._watch(u0, u, c, t)
+        stalled = self._watch(u0, u, np.clip(u_nom, lo, hi), c, t)
         started = stalled and not self._stalled
         self._stalled = stalled
         if started:
@@ -629,12 +629,19 @@ class SafetyFilter:
             return np.clip(u, vbox_lo, vbox_hi), "acceleration"
         return np.array([np.clip(0.0, lo[0], hi[0]), np.clip(0.0, lo[1], hi[1])]), "brake"
 
-    def _watch(self, u0: np.ndarray, u: np.ndarray, xy: np.ndarray, t: float) -> bool:
+    def _watch(self, u0: np.ndarray, u: np.ndarray, asked: np.ndarray, xy: np.ndarray, t: float) -> bool:
         """A stall: in the last ``stall_s`` the AGV moved less than
         ``STALL_DISTANCE_M`` while the layer changed a command that asked to
-        move in at least half of the steps (it holds until the AGV moves)."""
+        move in at least half of the steps (it holds until the AGV moves).
+
+        "Changed" compares ``u`` with ``asked``, the command the barrier rows
+        were given (the give-way's turn included, within one step's change):
+        the give-way itself is not a block. Counted as one, it kept a stall
+        going by itself: an AGV beside a wall with a free way ahead swung
+        from side to side for good (suite scenario 47, ``turn_slowdown`` 4).
+        """
         s = self.settings
-        blocked = abs(u0[0]) > s.stall_speed_mps and bool(np.any(np.abs(u - u0) > 1e-6))
+        blocked = abs(u0[0]) > s.stall_speed_mps and bool(np.any(np.abs(u - asked) > 1e-6))
         if self._anchor is None or math.hypot(*(xy - self._anchor)) > STALL_DISTANCE_M:
             self._anchor, self._t_anchor, self._n, self._n_blocked = xy.copy(), t, 0, 0
         self._n += 1

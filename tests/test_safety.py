@@ -246,6 +246,28 @@ def test_a_stalled_agv_gives_way_to_its_right():
     assert reps[25].stalled and abs(reps[25].cmd[1]) < 1e-9
 
 
+def test_the_give_way_does_not_keep_a_stall_going_by_itself():
+    """A stall ends once the barrier no longer changes the command, even while
+    the AGV stands (here its pose is held) and the give-way still turns the
+    command: before, the give-way's own change counted as a block, and an AGV
+    beside a wall with a free way ahead swung from side to side for good
+    (suite scenario 47 with ``turn_slowdown`` 4). Blocked for good, it stays
+    stalled."""
+    wall = np.array([[0.5, 0.0]])
+    free = np.zeros((0, 2))
+    me, still = [0.0, 0.0, 0.0], [0.0, 0.0]
+    for points, stays in ((free, False), (wall, True)):
+        f = SafetyFilter(SafetySettings(stall_s=1.0, yield_s=2.0), LIM, DT)
+        reps = [f.filter([0.5, 0.0], me, still, k * DT, wall) for k in range(30)]
+        assert reps[-1].stalled
+        reps = [f.filter([0.5, 0.0], me, still, (30 + k) * DT, points) for k in range(100)]
+        assert reps[0].stalled  # the steps blocked before still count
+        assert reps[-1].stalled is stays
+        if not stays:
+            assert reps[0].cmd[1] < -0.1  # the give-way turned the command meanwhile
+            assert f.stalls == 1
+
+
 def test_two_agvs_head_on_pass_each_other():
     """Two AGVs driving straight at each other, each seeing the other only as
     a static point (no odometry shared), stop at the margin, stall, give way

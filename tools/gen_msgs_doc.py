@@ -89,11 +89,15 @@ def _make_nodes(ctx):
     planner = PlannerNode(context=ctx)
     leader = FormationNode(context=ctx, namespace="/agv1", parameter_overrides=FORMATION_PARAMS + [
         Parameter("role", Parameter.Type.STRING, "leader")])
+    middle = FormationNode(context=ctx, namespace="/agv2", parameter_overrides=FORMATION_PARAMS)
     follower = FormationNode(context=ctx, namespace="/agv3", parameter_overrides=FORMATION_PARAMS)
     return [
         ("agv_sim `sim_node` (node `/agv_sim`, shown for agents agv1..agv3)", sim, SIM),
         ("formation_planner `planner_node` (node `/planner`, leader agv1)", planner, PLANNER),
         ("formation_control `formation_node`, leader (node `/agv1/formation`)", leader, FORMATION),
+        ("formation_control `formation_node`, follower heard by a follower (node `/agv2/formation`, "
+         "listening to agv1; agv3 listens to it, so it relays the leader's progress on `leader_arc`)",
+         middle, None),
         ("formation_control `formation_node`, follower (node `/agv3/formation`, listening to agv2)",
          follower, FORMATION),
     ]
@@ -122,8 +126,9 @@ def generate() -> str:
             "",
         ]
         for title, node, schema in nodes:
-            lines += [f"## {title}", "", "### Topics", "", *_topic_rows(node), "",
-                      "### Parameters", "", *_param_rows(schema), ""]
+            lines += [f"## {title}", "", "### Topics", "", *_topic_rows(node), ""]
+            lines += (["### Parameters", "", *_param_rows(schema), ""] if schema is not None
+                      else ["Parameters: those of every formation node (the next section).", ""])
         for _, node, _ in nodes:
             node.destroy_node()
         return "\n".join(lines)

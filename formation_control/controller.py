@@ -269,6 +269,12 @@ class ControllerSettings:
     safety : SafetySettings, optional
         The safety layer under the command (default on).
 
+    Attributes
+    ----------
+    formation_shape : FormationShape
+        The shape of ``slots`` over the graph's hops and references, built
+        (and so checked: leader slot (0, 0), discs that overlap) once here.
+
     Raises
     ------
     ControllerError
@@ -294,6 +300,7 @@ class ControllerSettings:
     clearance: Callable[[np.ndarray], np.ndarray] | None = None
     extras: LeaderExtras = field(default_factory=LeaderExtras)
     safety: SafetySettings = field(default_factory=SafetySettings)
+    formation_shape: FormationShape = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         if self.role not in ROLES:
@@ -319,9 +326,11 @@ class ControllerSettings:
             raise ControllerError(f"follower {self.agent!r} listens to nobody (no edge '{self.agent}<-...')")
         self.graph.check_gain(self.follower.epsilon)
         try:  # the shape's own checks (leader slot (0, 0), discs that overlap)
-            FormationShape(slots, self.graph.leader_index, self.shape, self.graph.hops, self.graph.references())
+            shape = FormationShape(slots, self.graph.leader_index, self.shape, self.graph.hops,
+                                   self.graph.references())
         except ParameterError as exc:
             raise ControllerError(str(exc)) from None
+        object.__setattr__(self, "formation_shape", shape)
 
 
 @dataclass(frozen=True)
@@ -406,7 +415,7 @@ class FormationController:
         self.me = idx[s.agent]
         self.leader_i = g.leader_index
         refs_all = g.references()
-        self.shape = FormationShape(s.slots, self.leader_i, s.shape, g.hops, refs_all)
+        self.shape = s.formation_shape
         if s.role == "leader":
             fb = s.extras.feedback_gain_per_m > 0.0
             self.neighbours: tuple[str, ...] = tuple(n for n in g.names if n != s.agent) if fb else ()

@@ -276,21 +276,21 @@ class CommGraph:
         -------
         numpy.ndarray, shape (len(neighbours(name)),)
         """
-        i = self._idx(name)
-        nb = np.flatnonzero(self.adjacency[i])
-        if i == self.leader_index:
-            return np.zeros(nb.size)
-        return (self.hops[nb] == self.hops[i] - 1).astype(float)
+        return self._is_reference(self._idx(name)).astype(float)
 
     def references(self) -> list[np.ndarray]:
         """Per robot (``names`` order), the indices of its reference
         neighbours: those with weight 1 in :meth:`heading_weights` (none for
         the leader)."""
-        out = []
-        for i in range(len(self.names)):
-            nb = np.flatnonzero(self.adjacency[i])
-            out.append(nb[self.hops[nb] == self.hops[i] - 1] if i != self.leader_index else nb[:0])
-        return out
+        return [np.flatnonzero(self.adjacency[i])[self._is_reference(i)] for i in range(len(self.names))]
+
+    def _is_reference(self, i: int) -> np.ndarray:
+        """Over robot ``i``'s neighbours (index order): True for those one hop
+        nearer the leader than ``i`` (none for the leader)."""
+        nb = np.flatnonzero(self.adjacency[i])
+        if i == self.leader_index:
+            return np.zeros(nb.size, dtype=bool)
+        return self.hops[nb] == self.hops[i] - 1
 
     def _idx(self, name: str) -> int:
         try:

@@ -150,7 +150,8 @@ def landmarks(grid: GridMap) -> np.ndarray:
 
     The landmarks are spread by farthest-point selection over the largest
     free region: the first is the cell farthest from that region's first
-    cell, each next one the cell farthest from all chosen so far. By the
+    cell, each next one the cell farthest from that cell and all landmarks
+    chosen so far (the largest distance to the nearest of them). By the
     triangle inequality ``|d(L, u) - d(L, v)|`` is a lower bound of
     ``d(u, v)`` for every landmark ``L`` (the ALT bound).
 

@@ -262,14 +262,15 @@ def _edge_sources(grid: GridMap) -> np.ndarray:
 
 
 def prepare(grid: GridMap) -> None:
-    """Build the per-grid tables :func:`astar` and :func:`dijkstra_path` use
-    (the move graph and its edge sources, and on grids of more than
-    :data:`LANDMARK_MIN_CELLS` cells the :func:`landmarks`), so that the first
-    query on a map does not pay for them. They are cached per grid and freed
-    with it."""
-    _edge_sources(grid)
+    """Build the per-grid tables :func:`astar` and :func:`dijkstra_path` use,
+    so that the first query on a map does not pay for them: the move graph,
+    and on grids of more than :data:`LANDMARK_MIN_CELLS` cells the
+    :func:`landmarks`, else the graph's edge sources (the reduced-cost
+    search's). They are cached per grid and freed with it."""
     if grid.n_cells > LANDMARK_MIN_CELLS:
-        landmarks(grid)
+        landmarks(grid)  # builds the move graph first
+    else:
+        _edge_sources(grid)
 
 
 def grid_graph(grid: GridMap) -> csr_matrix:

@@ -245,6 +245,7 @@ def test_large_grid_takes_the_landmark_search():
     grid = GridMap(np.zeros((300, 300), dtype=bool))  # 90000 cells > LANDMARK_MIN_CELLS
     assert grid.n_cells > exact.LANDMARK_MIN_CELLS
     exact.prepare(grid)
-    assert grid in exact._LANDMARK_CACHE
+    assert grid in exact._LANDMARK_CACHE and grid in exact._GRAPH_CACHE
+    assert grid not in exact._ROWS_CACHE  # the reduced-cost search's table: not used here
     plan = astar(grid, 0, grid.n_cells - 1)
     np.testing.assert_allclose(grid.path_length_cells(plan.cells), 299 * SQRT2)

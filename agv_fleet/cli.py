@@ -4,8 +4,8 @@ Subcommands::
 
     agv-fleet plan   --map FILE --start X,Y --goal X,Y [--planner P] [--seed N]
                      [--ants M] [--iterations N] [--smooth] [--inflate R] [--json]
-    agv-fleet bench  {table3,formation,sim,planners,fleet,ablation,planner-ablation,scenarios,
-                     safety} [ARGS]
+    agv-fleet bench  {table3,formation,sim,planners,fleet,law,ablation,planner-ablation,
+                     scenarios,safety} [ARGS]
     agv-fleet up     FLEET.yaml [ARGS]
     agv-fleet demo   [ARGS]
     agv-fleet topic  {list,echo} [ARGS]
@@ -34,6 +34,7 @@ _BENCHES = {
     "planners": ("agv_fleet.bench_planners", "planner quality/speed vs exact optimum on Moving AI maps"),
     "heldout": ("agv_fleet.bench_heldout", "apf-aco quality on generated random/room maps it was never tuned on"),
     "fleet": ("agv_fleet.bench_fleet", "control-loop latency and fleet scale over ROS 2"),
+    "law": ("agv_fleet.bench_law", "the formation law's cost per answer, safety layer on/off, without ROS"),
     "ablation": ("agv_fleet.bench_ablation", "fleet files offline with each control addition switched on in turn"),
     "planner-ablation": ("agv_fleet.bench_planner_ablation",
                          "apf-aco vs the paper's apf-aco-paper, each planner addition on/off"),

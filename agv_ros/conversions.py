@@ -101,14 +101,13 @@ def yaw_to_quaternion(yaw: float) -> Quaternion:
 
 def quaternion_to_yaw(q: Quaternion, *, check: bool = True) -> float:
     """Yaw of a quaternion; refuses non-finite or non-unit ones when ``check``."""
-    v = np.array([q.x, q.y, q.z, q.w], dtype=float)
+    x, y, z, w = float(q.x), float(q.y), float(q.z), float(q.w)  # floats: a message per AGV and step
     if check:
-        if not np.all(np.isfinite(v)):
+        if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(w)):
             raise MessageError("orientation quaternion has non-finite components")
-        n = float(np.linalg.norm(v))
+        n = math.sqrt(x * x + y * y + z * z + w * w)
         if abs(n - 1.0) > QUATERNION_NORM_TOLERANCE:
             raise MessageError(f"orientation quaternion is not unit length (norm {n:.6g})")
-    x, y, z, w = v
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 

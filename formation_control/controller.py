@@ -70,7 +70,7 @@ from agv_common.limits import AgvLimits
 from formation_control import consensus
 from formation_control.arrival import STOP_OMEGA_RADPS
 from formation_control.graph import CommGraph
-from formation_control.pathframe import PathFrame
+from formation_control.pathframe import RATE_STEP_M, PathFrame, shared_frame
 from formation_control.safety import SafetyFilter, SafetyReport, SafetySettings, Scan, scan_points
 from formation_control.shape import SIGMA_ORDERED, FormationShape, ShapeSettings
 from formation_control.unicycle import UnicycleGains, limit_command, unicycle_command
@@ -424,6 +424,7 @@ class FormationController:
             self.neighbours = tuple(g.neighbours(s.agent))
             self.heading_weights = g.heading_weights(s.agent)
         self.nb_index = np.array([idx[n] for n in self.neighbours], dtype=int)
+        self._own_rows = np.r_[self.me, self.nb_index].astype(int)  # the slots the follower law reads
         self.own_slot = s.slots[self.me]
         self._reference = self.heading_weights > 0
         # in front of every reference in the column: it cannot learn the leader's
@@ -479,7 +480,7 @@ class FormationController:
         turns to at the end (the last pose's orientation, the goal's yaw)."""
         self.path = np.asarray(points, dtype=float)
         self.end_yaw = None if end_yaw is None else float(end_yaw)
-        self.frame = PathFrame(self.path, self.shape, self.settings.clearance, start_heading=start_yaw)
+        self.frame = shared_frame(self.path, self.shape, self.settings.clearance, start_heading=start_yaw)
         self.path_key = path_key(self.path)
         self.arc = None
         self.progress = 0
@@ -682,7 +683,7 @@ class FormationController:
             self.sigma = self.frame.rotate_sigma
             slots = self.shape.slots_at(self.sigma)
             around = self.frame.points[0] + slots @ consensus.rotation(heading).T  # round the leader's start
-            desired, error = self._consensus(pose, around, np.zeros(2))
+            desired, error = self._consensus(pose, around[self._own_rows], np.zeros(2))
         else:
             desired, error = self._path_law(pose, s_l)
         self.error_m = float(np.hypot(*error))
@@ -809,22 +810,23 @@ class FormationController:
                    frame: PathFrame | None = None, arcs: np.ndarray | None = None,
                    alone: bool = False) -> tuple[np.ndarray, np.ndarray]:
         """Eqs. 26-27 on the slot errors ``x_k - D_k`` of itself and its
-        neighbours (``desired`` (N, 2) every agent's slot position); returns
-        (velocity, mean disagreement). With ``frame`` (and ``arcs`` (N,), every
-        slot's arc length on it), the neighbours' errors are carried to the own
+        neighbours (``desired`` (1 + M, 2): the own slot position, then each
+        neighbour's, in ``nb_odom`` order); returns (velocity, mean
+        disagreement). With ``frame`` (and ``arcs`` (1 + M,), the same slots'
+        arc lengths on it), the neighbours' errors are carried to the own
         slot in the path's axes (:meth:`~formation_control.pathframe.PathFrame.carry`)
         and their mean moves the own slot only as far as keeps clear of the
         shelves (:meth:`~formation_control.pathframe.PathFrame.shifted`).
         ``alone`` (with ``frame``): only the part of their mean across the
         path at the own slot (see :meth:`_path_law`)."""
         s = self.settings
-        e_i = pose[:2] - desired[self.me]
-        e_j = self.nb_odom[:, :2] - desired[self.nb_index]
+        e_i = pose[:2] - desired[0]
+        e_j = self.nb_odom[:, :2] - desired[1:]
         if frame is not None:
-            mine = desired[self.me][None, :]
-            mean = np.mean(frame.carry(e_j, arcs[self.nb_index], arcs[self.me]), axis=0)
+            mine = desired[:1]
+            mean = np.mean(frame.carry(e_j, arcs[1:], arcs[0]), axis=0)
             if alone:  # across the path only: along it they wait behind it
-                th = float(frame.heading(arcs[self.me]))
+                th = float(frame.heading(arcs[0]))
                 tangent = np.array([math.cos(th), math.sin(th)])
                 mean = mean - float(mean @ tangent) * tangent
                 e_j = e_j[:1]
@@ -852,20 +854,25 @@ class FormationController:
         in the leader's view)."""
         s = self.settings
         fr = self.frame
+        # the own slot and the neighbours' at s_L, and the own slot a step either side
+        # (the feed-forward dD/ds_L, as PathFrame.desired_rate): one call
+        step = RATE_STEP_M
+        d = fr.desired_many([s_l + step, s_l - step, s_l], rows=self._own_rows)  # sigma(s_l) is self.sigma
+        rate = (d[0, 0] - d[1, 0]) / (2.0 * step)
         ff = np.zeros(2)
         if s.follower.feedforward:
             odo = self.nb_odom[self._reference]
             along = odo[:, 3] * np.cos(odo[:, 2] - fr.heading(s_l))  # reference speed along the path
-            ff = fr.desired_rate(s_l, rows=[self.me])[0] * float(np.mean(along))
+            ff = rate * float(np.mean(along))
         # in front of all its references in the column: its slot at the relayed progress,
         # their errors across the path only (along it, it would wait for AGVs it blocks itself)
         # (for a follower that does not hear the leader, self.arc is this step's relayed estimate or None)
         alone = not self._hears_leader and self.arc is not None and self._ahead_of_refs \
             and self.sigma <= SIGMA_ORDERED
         if alone and s.follower.feedforward:
-            ff = fr.desired_rate(s_l, rows=[self.me])[0] * self.arc.rate_mps
-        vel, error = self._consensus(pose, fr.desired(s_l, self.sigma), ff, fr, fr.slot_arcs(s_l, self.sigma),
-                                     alone=alone)
+            ff = rate * self.arc.rate_mps
+        arcs = s_l + self.shape.x_at(self.sigma, self._own_rows)  # PathFrame.slot_arcs of these rows
+        vel, error = self._consensus(pose, d[2], ff, fr, arcs, alone=alone)
         return self._line_of_sight(pose, vel, error, s_l), error
 
     def _make_room(self, pose: np.ndarray, vel: np.ndarray, s_l: float) -> np.ndarray:

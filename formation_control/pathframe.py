@@ -77,6 +77,7 @@ Every error raises :class:`agv_common.errors.ParameterError`.
 from __future__ import annotations
 
 import math
+import weakref
 from collections.abc import Callable
 
 import numpy as np
@@ -85,7 +86,7 @@ from numpy.typing import ArrayLike
 from agv_common.errors import ParameterError
 from formation_control.shape import SIGMA_COLUMN_X, SIGMA_FULL, SIGMA_ORDERED, FormationShape
 
-__all__ = ["PathFrame"]
+__all__ = ["PathFrame", "shared_frame"]
 
 ClearanceFn = Callable[[np.ndarray], np.ndarray]
 
@@ -111,6 +112,30 @@ SHIFT_SAMPLES = 11
 #: A follower not yet on the path moves to where it joins it over this much of
 #: the leader's travel before its turn (one after the other, not all at once).
 JOIN_M = 1.0
+#: half-step (m of the leader's travel) of the central difference in :meth:`PathFrame.desired_rate`
+RATE_STEP_M = 0.05
+
+
+_SHARED: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
+
+
+def shared_frame(path: ArrayLike, shape: FormationShape, clearance: ClearanceFn | None = None, *,
+                 start_heading: float | None = None) -> PathFrame:
+    """``PathFrame(path, shape, clearance, start_heading=start_heading)``,
+    built once per process for the same path, shape (:attr:`FormationShape.key`),
+    clearance function (the same object) and start heading, and shared while
+    someone holds it (a frame is not changed after it is built).
+
+    A process that hosts many formation nodes of one formation (``agv-fleet
+    up``'s host processes) otherwise builds the same frame once per node
+    (about 70 ms each for a 1 km path: 7 s for 100 nodes)."""
+    pts = np.ascontiguousarray(path, dtype=float)
+    key = (pts.shape, pts.tobytes(), shape.key, clearance, None if start_heading is None else float(start_heading))
+    frame = _SHARED.get(key)
+    if frame is None:
+        frame = PathFrame(pts, shape, clearance, start_heading=start_heading)
+        _SHARED[key] = frame
+    return frame
 
 
 def _dedupe(path: ArrayLike) -> np.ndarray:
@@ -395,24 +420,39 @@ class PathFrame:
         (default: the schedule's); only the agents ``rows`` (in that order)
         when given (each row is computed on its own: the same values)."""
         sg = self.sigma(s_leader) if sigma is None else sigma
-        sl = self.shape.slots_at(sg)
-        start = self._start_slots
-        if rows is not None:
-            sl, start = sl[rows], start[rows]
-        x = sl[:, 0].copy()
-        sl[:, 0] += s_leader
-        out = self._on_curve(sl)
-        waiting = (sl[:, 0] < 0.0) & (x < 0.0)
+        return self.desired_many([s_leader], [sg], rows)[0]
+
+    def desired_many(self, s_leader: ArrayLike, sigma: ArrayLike | None = None,
+                     rows: ArrayLike | None = None) -> np.ndarray:
+        """:meth:`desired` for K leader arc lengths ``s_leader`` (K,) at once
+        (``sigma`` (K,), default the schedule's): shape (K, N, 2), or (K, R, 2)
+        for the agents ``rows``; element by element the same values as K calls
+        (one set of numpy calls instead of K: the follower law asks for three
+        per step, :meth:`desired_rate` and the slots themselves)."""
+        s_l = np.asarray(s_leader, dtype=float).reshape(-1)
+        sg = self.sigma_at(s_l) if sigma is None else np.asarray(sigma, dtype=float).reshape(-1)
+        sh = self.shape
+        sg = np.minimum(np.maximum(sg, 0.0), SIGMA_FULL)  # as FormationShape.slots_at
+        cols = np.arange(sh.n) if rows is None else np.asarray(rows, dtype=int).reshape(-1)
+        x = sh.x_at(sg, cols)  # (K, R)
+        lat = np.array([sh.lateral(g) for g in sg.tolist()])
+        y = lat[:, None] * sh.slots[cols, 1][None, :]
+        arc = x + s_l[:, None]
+        out = self._on_curve(np.column_stack([arc.ravel(), y.ravel()])).reshape(s_l.size, cols.size, 2)
+        waiting = (arc < 0.0) & (x < 0.0)
         if not self.rigid_start and waiting.any():
             # a slot not yet on the path (behind its start) runs straight from the
             # follower's start slot to where it joins the path, as the leader drives
             # on (not along the path's extension behind the start: a wall may be there)
-            join = self._on_curve(np.column_stack([np.zeros(int(waiting.sum())), sl[waiting, 1]]))
+            kk, rr = np.nonzero(waiting)
+            start = self._start_slots[cols[rr]]
+            join = self._on_curve(np.column_stack([np.zeros(kk.size), y[kk, rr]]))
             # each moves only over the last JOIN_M of the leader's travel before its turn,
             # so followers one behind the other join one after the other
-            lead_in = np.minimum(-x[waiting], JOIN_M)
-            f = np.clip((s_leader + x[waiting] + lead_in) / lead_in, 0.0, 1.0)[:, None]
-            out[waiting] = start[waiting] + f * (join - start[waiting])
+            xw = x[kk, rr]
+            lead_in = np.minimum(-xw, JOIN_M)
+            f = np.clip((s_l[kk] + xw + lead_in) / lead_in, 0.0, 1.0)[:, None]
+            out[kk, rr] = start + f * (join - start)
         return out
 
     def desired_round(self, s_leader: float, leader_xy: ArrayLike, leader_index: int,
@@ -505,9 +545,9 @@ class PathFrame:
         normal = np.column_stack([-np.sin(th), np.cos(th)])
         return self.curve(sk_y[:, 0]) + sk_y[:, 1:2] * normal
 
-    def desired_rate(self, s_leader: float, step_m: float = 0.05, rows: ArrayLike | None = None) -> np.ndarray:
+    def desired_rate(self, s_leader: float, step_m: float = RATE_STEP_M, rows: ArrayLike | None = None) -> np.ndarray:
         """``dD_k / ds_L`` (N, 2), or of the agents ``rows`` only: multiply by
         the leader's speed along the path for each slot's velocity (the
         feed-forward)."""
-        ahead, behind = self.desired(s_leader + step_m, rows=rows), self.desired(s_leader - step_m, rows=rows)
+        ahead, behind = self.desired_many([s_leader + step_m, s_leader - step_m], rows=rows)
         return (ahead - behind) / (2.0 * step_m)

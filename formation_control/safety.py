@@ -476,6 +476,12 @@ class SafetyFilter:
         self.settings = settings
         self.limits = limits
         self.dt_s = float(dt_s)
+        lim = limits
+        self._vbox_lo = np.array([lim.min_v_mps, -lim.max_omega_radps])
+        self._vbox_hi = np.array([lim.max_v_mps, lim.max_omega_radps])
+        self._step = np.array([lim.max_accel_mps2, lim.max_alpha_radps2]) * self.dt_s
+        self._weight = np.array([1.0, settings.lookahead_m ** 2])
+        self._box_f = (tuple(self._vbox_lo.tolist()), tuple(self._vbox_hi.tolist()), tuple(self._step.tolist()))
         self.last: SafetyReport | None = None
         self.modified_steps = 0
         self.stalls = 0
@@ -544,17 +550,19 @@ class SafetyFilter:
                 pts = np.vstack([pts, surf])
                 pvel = np.vstack([pvel, uj[near]])
                 own = np.concatenate([own, np.ones(surf.shape[0], dtype=bool)])
-        lim = self.limits
-        vbox_lo = np.array([lim.min_v_mps, -lim.max_omega_radps])
-        vbox_hi = np.array([lim.max_v_mps, lim.max_omega_radps])
-        step = np.array([lim.max_accel_mps2, lim.max_alpha_radps2]) * self.dt_s
-        lo = np.maximum(vbox_lo, vel - step)
-        hi = np.minimum(vbox_hi, vel + step)
-        lo = np.minimum(lo, hi)  # a current velocity outside the box: the box edge
-        weight = np.array([1.0, s.lookahead_m ** 2])
-        u_nom = np.clip(self._give_way(u0, t), vbox_lo, vbox_hi)
+        # the boxes in Python floats (min/max of floats: the values np.clip gives, at
+        # a fraction of the cost for two numbers)
+        (vlo, wlo), (vhi, whi), (dv, dw) = self._box_f
+        v1, w1 = float(vel[0]), float(vel[1])
+        hv, hw = min(vhi, v1 + dv), min(whi, w1 + dw)
+        lv, lw = min(max(vlo, v1 - dv), hv), min(max(wlo, w1 - dw), hw)  # outside the box: its edge
+        lo, hi = np.array([lv, lw]), np.array([hv, hw])
+        g0, g1 = (float(x) for x in self._give_way(u0, t))
+        nv, nw = min(max(g0, vlo), vhi), min(max(g1, wlo), whi)
+        u_nom = np.array([nv, nw])
+        asked = np.array([min(max(nv, lv), hv), min(max(nw, lw), hw)])  # u_nom within one step's change
         a, b, gap = barrier_rows(pose, pts, pvel, s)
-        u, relaxed = self._solve(u_nom, weight, a, b, lo, hi, vbox_lo, vbox_hi)
+        u, relaxed = self._solve(u_nom, self._weight, a, b, lo, hi, self._vbox_lo, self._vbox_hi, asked)
         if relaxed == "brake":
             # inside the margin already: the margin becomes the present worst gap, so
             # the AGV may move (along a wall, past a neighbour) but never closer
@@ -568,10 +576,10 @@ class SafetyFilter:
                 # = (c - o) / |c - o| . e v.
                 ac, bc = centre_rows(pose, pts, pvel, gap, s.margin_m, own)
                 a2, b2 = np.vstack([a2, ac]), np.concatenate([b2, bc])
-                u2, r2 = self._solve(u_nom, weight, a2, b2, lo, hi, vbox_lo, vbox_hi)
+                u2, r2 = self._solve(u_nom, self._weight, a2, b2, lo, hi, self._vbox_lo, self._vbox_hi, asked)
                 if r2 != "brake":
                     u, relaxed = u2, "inside"
-        turn = float(np.clip(u_nom[1], lo[1], hi[1]))  # the nominal turn within one step's change
+        turn = float(asked[1])  # the nominal turn within one step's change
         if 0.0 <= u[0] < TURN_ESCAPE_V_MPS and abs(turn - u[1]) > 1e-3 and pts.size:
             # the rows hold the look-ahead point, which swings sideways as the AGV
             # turns; facing into a corner, every turn brings it nearer one face and
@@ -580,8 +588,9 @@ class SafetyFilter:
             # of the disc, so it is safe whatever the rows say.
             u, relaxed = np.array([0.0, turn]), "turn"
         on = np.abs(a @ u - b) <= 1e-6 if a.size else np.zeros(0, dtype=bool)
-        slowdown = 0.0 if abs(u0[0]) < 1e-9 else float(np.clip(1.0 - abs(u[0]) / abs(u0[0]), 0.0, 1.0))
-        stalled = self._watch(u0, u, np.clip(u_nom, lo, hi), c, t)
+        uv, uw, v0 = float(u[0]), float(u[1]), float(u0[0])
+        slowdown = 0.0 if abs(v0) < 1e-9 else min(max(1.0 - abs(uv) / abs(v0), 0.0), 1.0)
+        stalled = self._watch(u0, u, asked, c, t)
         started = stalled and not self._stalled
         self._stalled = stalled
         if started:
@@ -594,7 +603,7 @@ class SafetyFilter:
         self.last = SafetyReport(u, u0.copy(), int(a.shape[0]), int(on.sum()), slowdown,
                                  float(gap.min()) if gap.size else math.inf, relaxed, stalled, started, pts,
                                  pts[on], unknown)
-        self.modified_steps += self.last.modified
+        self.modified_steps += abs(uv - v0) > 1e-9 or abs(uw - float(u0[1])) > 1e-9  # SafetyReport.modified
         return self.last
 
     def _give_way(self, u0: np.ndarray, t: float) -> np.ndarray:
@@ -609,15 +618,15 @@ class SafetyFilter:
         return np.array([c * u0[0] + sn * lat, (c * lat - sn * u0[0]) / s.lookahead_m])
 
     @staticmethod
-    def _solve(u_nom, weight, a, b, lo, hi, vbox_lo, vbox_hi) -> tuple[np.ndarray, str]:
+    def _solve(u_nom, weight, a, b, lo, hi, vbox_lo, vbox_hi, u_box=None) -> tuple[np.ndarray, str]:
         """The QP with the acceleration box, else without it, else the strongest brake.
 
         The weights are separable, so over the box alone the optimum is the
-        nominal clipped to it; when that point keeps every barrier row it is
-        the optimum of the whole QP (the common case: nothing near), and the
-        enumeration is skipped."""
-        u_box = np.clip(u_nom, lo, hi)
-        if a.size == 0 or bool(np.all(a @ u_box >= b - 1e-9)):
+        nominal clipped to it (``u_box``, computed when not given); when that
+        point keeps every barrier row it is the optimum of the whole QP (the
+        common case: nothing near), and the enumeration is skipped."""
+        u_box = np.clip(u_nom, lo, hi) if u_box is None else u_box
+        if a.size == 0 or bool((a @ u_box >= b - 1e-9).all()):
             return np.clip(u_box, vbox_lo, vbox_hi), ""
         ba, bb = _box_rows(lo, hi)
         u = solve_qp_2d(u_nom, weight, np.vstack([a, ba]), np.concatenate([b, bb]))
@@ -641,7 +650,8 @@ class SafetyFilter:
         from side to side for good (suite scenario 47, ``turn_slowdown`` 4).
         """
         s = self.settings
-        blocked = abs(u0[0]) > s.stall_speed_mps and bool(np.any(np.abs(u - asked) > 1e-6))
+        blocked = abs(u0[0]) > s.stall_speed_mps and (abs(float(u[0]) - float(asked[0])) > 1e-6
+                                                        or abs(float(u[1]) - float(asked[1])) > 1e-6)
         if self._anchor is None or math.hypot(*(xy - self._anchor)) > STALL_DISTANCE_M:
             self._anchor, self._t_anchor, self._n, self._n_blocked = xy.copy(), t, 0, 0
         self._n += 1

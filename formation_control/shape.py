@@ -188,6 +188,11 @@ class FormationShape:
         if np.any(p[li] != 0.0):
             raise ParameterError(f"the leader's slot must be (0, 0), got {p[li].tolist()}")
         self.slots = p
+        #: the inputs, hashable: two shapes of one key are the same shape
+        #: (:func:`formation_control.pathframe.shared_frame` shares frames by it)
+        self.key = (p.shape, p.tobytes(), li, s, None if hops is None else np.asarray(hops, dtype=float).tobytes(),
+                    None if references is None else tuple(tuple(np.asarray(r, dtype=int).ravel().tolist())
+                                                          for r in references))
         d = np.hypot(*(p[:, None, :] - p[None, :, :]).transpose(2, 0, 1))
         np.fill_diagonal(d, np.inf)
         if n > 1 and d.min() < 2.0 * s.radius_m - 1e-9:

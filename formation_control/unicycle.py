@@ -31,6 +31,7 @@ All functions take one robot (``desired`` shape (2,)) or N at once
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -190,10 +191,49 @@ def unicycle_command(desired_vxy, yaw_rad, previous_cmd, dt_s: float, limits: Ag
         ``[v_mps, omega_radps]`` inside the limits.
     """
     g = UnicycleGains() if gains is None else gains
+    one = _one_command(desired_vxy, yaw_rad, previous_cmd, dt_s, limits, g)
+    if one is not None:
+        return one
     raw = planar_to_unicycle(desired_vxy, yaw_rad, g)
     if g.scale_saturation:
         raw = scale_into_box(raw, limits)
     return limit_command(raw, previous_cmd, dt_s, limits)
+
+
+def _one_command(desired_vxy, yaw_rad, previous_cmd, dt_s: float, limits: AgvLimits,
+                 g: UnicycleGains) -> np.ndarray | None:
+    """:func:`unicycle_command` of one robot in ``"lookahead"`` mode, in Python
+    floats (the same operations in the same order as the array functions, so
+    the same values; about a tenth of their numpy calls, which dominate for
+    one robot); None for anything else (N robots, the other mode, a shape or a
+    value the array functions must reject with their own message)."""
+    if g.mode != "lookahead" or not (np.ndim(desired_vxy) == 1 and np.ndim(previous_cmd) == 1
+                                     and np.ndim(yaw_rad) == 0):
+        return None
+    if len(desired_vxy) != 2 or len(previous_cmd) != 2:
+        return None
+    ux, uy = float(desired_vxy[0]), float(desired_vxy[1])
+    pv, pw = float(previous_cmd[0]), float(previous_cmd[1])
+    yaw, dt = float(yaw_rad), float(dt_s)
+    if not all(math.isfinite(x) for x in (ux, uy, pv, pw, yaw, dt)) or dt <= 0.0:
+        return None
+    c, s = float(np.cos(yaw)), float(np.sin(yaw))  # numpy's, as the array path (libm's may differ in the last bit)
+    v = c * ux + s * uy
+    w = (-s * ux + c * uy) / g.lookahead_b_m
+    lim = limits
+    if g.scale_saturation:  # scale_into_box
+        fv = lim.max_v_mps / v if v > lim.max_v_mps else (lim.min_v_mps / v if v < lim.min_v_mps else 1.0)
+        fw = lim.max_omega_radps / abs(w) if abs(w) > lim.max_omega_radps else 1.0
+        f = min(fv, fw)
+        if v < lim.min_v_mps:
+            v, w = lim.min_v_mps, min(max(w, -lim.max_omega_radps), lim.max_omega_radps)
+        else:
+            v, w = v * f, w * f
+    # apply_limits: the velocity box, then one step's change
+    bv = min(max(v, lim.min_v_mps), lim.max_v_mps)
+    bw = min(max(w, -lim.max_omega_radps), lim.max_omega_radps)
+    dv, dw = lim.max_accel_mps2 * dt, lim.max_alpha_radps2 * dt
+    return np.array([pv + min(max(bv - pv, -dv), dv), pw + min(max(bw - pw, -dw), dw)])
 
 
 def scale_into_box(cmd, limits: AgvLimits) -> np.ndarray:

@@ -340,3 +340,46 @@ def test_the_desired_positions_of_some_agents_are_those_of_the_whole_formation()
         np.testing.assert_array_equal(fr.desired_rate(s_l, rows=[4]), fr.desired_rate(s_l)[[4]])
     sig = np.linspace(0.0, 2.0, 41)
     np.testing.assert_array_equal(shape.x_at(sig, [2, 0]), shape.x_at(sig)[:, [2, 0]])
+
+
+def test_desired_many_is_the_desired_of_each_leader_arc_length():
+    """PathFrame.desired_many over K arc lengths (the follower law's three per
+    step) gives, element for element, the K single answers, slots still
+    waiting behind the path's start (s_L < their -x) included."""
+    shape = FormationShape(np.array([[0.0, 0.0], [-1.0, 1.0], [-1.0, -1.0], [-2.0, 0.0], [-3.0, 0.5]]), 0)
+    fr = PathFrame(np.array([[0.0, 0.0], [6.0, 0.0], [6.0, 6.0], [12.0, 6.0]]), shape, start_heading=0.5)
+    s_l = np.array([0.05, -0.05, 0.0, 1.5, 2.95, 6.3, 11.0])
+    many = fr.desired_many(s_l)
+    assert many.shape == (s_l.size, 5, 2)
+    for k, s in enumerate(s_l):
+        np.testing.assert_array_equal(many[k], fr.desired(float(s)))
+    rows = [4, 0, 2]
+    sig = np.array([0.3, 1.0, 2.0, 0.0, 1.7, 0.6, 2.0])
+    part = fr.desired_many(s_l, sig, rows)
+    for k, s in enumerate(s_l):
+        np.testing.assert_array_equal(part[k], fr.desired(float(s), float(sig[k]))[rows])
+    # a slot behind the start at s_L = 0.5 runs toward where it joins the path (not along the extension)
+    d = fr.desired_many([0.5])[0]
+    assert d[4, 0] < 0.0 and np.all(np.isfinite(d))
+
+
+def test_controllers_of_one_process_share_a_path_frame():
+    """shared_frame builds one frame per path, shape, clearance and start
+    heading, and drops it when nobody holds it."""
+    import gc
+    import weakref
+
+    from formation_control.pathframe import shared_frame
+
+    slots = np.array([[0.0, 0.0], [-1.0, 1.0], [-1.0, -1.0]])
+    path = np.array([[0.0, 0.0], [6.0, 0.0], [6.0, 6.0]])
+    a, b = FormationShape(slots, 0), FormationShape(slots.copy(), 0)  # equal inputs, two objects
+    fa = shared_frame(path, a, start_heading=0.0)
+    assert shared_frame(path.copy(), b, start_heading=0.0) is fa
+    assert shared_frame(path, a, start_heading=0.3) is not fa
+    assert shared_frame(path, FormationShape(slots * 1.5, 0), start_heading=0.0) is not fa
+    np.testing.assert_array_equal(fa.desired(3.0), PathFrame(path, b, start_heading=0.0).desired(3.0))
+    gone = weakref.ref(fa)
+    del fa
+    gc.collect()
+    assert gone() is None

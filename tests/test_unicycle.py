@@ -94,3 +94,23 @@ def test_unicycle_follower_settles_in_sim():
         assert not coll
     err = formation_error(state.pose[0], state.pose[:, :2], slots)
     assert np.hypot(*err[1]) < 1e-3
+
+
+def test_one_robot_gives_the_values_of_the_array_path():
+    """unicycle_command of one robot (Python floats) equals, bit for bit, the
+    same request as a 1-row array (numpy): saturated, reversing and
+    acceleration-limited requests included, with and without scaling."""
+    rng = np.random.default_rng(3)
+    lim = AgvLimits()
+    for scale in (True, False):
+        gains = UnicycleGains(scale_saturation=scale)
+        for _ in range(400):
+            req = rng.normal(0.0, 1.5, 2)
+            prev = rng.uniform([lim.min_v_mps, -lim.max_omega_radps], [lim.max_v_mps, lim.max_omega_radps])
+            yaw = float(rng.uniform(-4.0, 4.0))
+            one = unicycle_command(req, yaw, prev, 0.05, lim, gains)
+            rows = unicycle_command(req[None, :], np.array([yaw]), prev[None, :], 0.05, lim, gains)
+            assert one.shape == (2,)
+            np.testing.assert_array_equal(one, rows[0])
+    with pytest.raises(ParameterError, match="finite"):
+        unicycle_command(np.array([np.nan, 0.0]), 0.0, np.zeros(2), 0.05, lim)

@@ -319,13 +319,15 @@ def select_points(centre: ArrayLike, points: ArrayLike, range_m: float, sectors:
     d = pts - c
     dist = np.hypot(d[:, 0], d[:, 1])
     near = dist <= range_m
-    if not near.any():
-        return np.zeros((0, 2))
-    pts, d, dist = pts[near], d[near], dist[near]
+    if not near.all():  # (the scan's own returns come cut at range_m already)
+        if not near.any():
+            return np.zeros((0, 2))
+        pts, d, dist = pts[near], d[near], dist[near]
     sector = np.floor((np.arctan2(d[:, 1], d[:, 0]) + math.pi) / (2 * math.pi) * sectors).astype(int) % sectors
     order = np.lexsort((dist, sector))  # by sector, nearest first
+    ranked = sector[order]
     first = np.ones(order.size, dtype=bool)
-    first[1:] = sector[order][1:] != sector[order][:-1]
+    first[1:] = ranked[1:] != ranked[:-1]
     return pts[order[first]]
 
 
@@ -534,15 +536,18 @@ class SafetyFilter:
         own = np.zeros(pts.shape[0], dtype=bool)  # rows that are a heard neighbour's nearest point
         if neighbours is not None:
             nb = np.asarray(neighbours, dtype=float).reshape(-1, 5)
-            nb = nb[np.all(np.isfinite(nb), axis=1)]
+            finite = np.isfinite(nb).all(axis=1)
+            if not finite.all():
+                nb = nb[finite]
             if nb.size:
                 uj = np.column_stack([nb[:, 3] * np.cos(nb[:, 2]), nb[:, 3] * np.sin(nb[:, 2])])
                 if pts.size:  # scan points on a heard neighbour's disc move with it
-                    dd = np.hypot(*(pts[:, None, :] - nb[None, :, :2]).transpose(2, 0, 1))
-                    k = np.argmin(dd, axis=1)
-                    heard = dd[np.arange(pts.shape[0]), k] <= s.neighbour_radius_m + 0.1
-                    pvel[heard] = uj[k[heard]]
-                    unknown = pts[~heard]
+                    rel = pts[:, None, :] - nb[None, :, :2]
+                    dd = np.hypot(rel[..., 0], rel[..., 1])
+                    heard = dd.min(axis=1) <= s.neighbour_radius_m + 0.1
+                    if heard.any():
+                        pvel[heard] = uj[dd[heard].argmin(axis=1)]
+                        unknown = pts[~heard]
                 d = c - nb[:, :2]
                 dist = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
                 near = dist - s.neighbour_radius_m <= s.range_m

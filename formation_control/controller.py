@@ -871,7 +871,7 @@ class FormationController:
             and self.sigma <= SIGMA_ORDERED
         if alone and s.follower.feedforward:
             ff = rate * self.arc.rate_mps
-        arcs = s_l + self.shape.x_at(self.sigma, self._own_rows)  # PathFrame.slot_arcs of these rows
+        arcs = fr.slot_arcs(s_l, self.sigma, self._own_rows)
         vel, error = self._consensus(pose, d[2], ff, fr, arcs, alone=alone)
         return self._line_of_sight(pose, vel, error, s_l), error
 

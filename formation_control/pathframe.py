@@ -468,9 +468,10 @@ class PathFrame:
         out[leader_index] = lp
         return out
 
-    def slot_arcs(self, s_leader: float, sigma: float) -> np.ndarray:
-        """Every slot's arc length ``s_L + x_k`` (N,) in the shape ``sigma``."""
-        return s_leader + self.shape.x_at(sigma)
+    def slot_arcs(self, s_leader: float, sigma: float, rows: ArrayLike | None = None) -> np.ndarray:
+        """Every slot's arc length ``s_L + x_k`` (N,) in the shape ``sigma``
+        (the agents ``rows`` only, in that order, when given)."""
+        return s_leader + self.shape.x_at(sigma, rows)
 
     def carry(self, offset: ArrayLike, from_s: ArrayLike, to_s: ArrayLike) -> np.ndarray:
         """World offsets measured at arc lengths ``from_s``, carried to ``to_s``

@@ -257,7 +257,8 @@ class SafetyReport:
     @property
     def modified(self) -> bool:
         """The filter changed the command."""
-        return bool(np.any(np.abs(self.cmd - self.nominal) > 1e-9))
+        (v, w), (v0, w0) = self.cmd.tolist(), self.nominal.tolist()
+        return abs(v - v0) > 1e-9 or abs(w - w0) > 1e-9
 
 
 class Scan(NamedTuple):
@@ -593,7 +594,7 @@ class SafetyFilter:
             # of the disc, so it is safe whatever the rows say.
             u, relaxed = np.array([0.0, turn]), "turn"
         on = np.abs(a @ u - b) <= 1e-6 if a.size else np.zeros(0, dtype=bool)
-        uv, uw, v0 = float(u[0]), float(u[1]), float(u0[0])
+        uv, v0 = float(u[0]), float(u0[0])
         slowdown = 0.0 if abs(v0) < 1e-9 else min(max(1.0 - abs(uv) / abs(v0), 0.0), 1.0)
         stalled = self._watch(u0, u, asked, c, t)
         started = stalled and not self._stalled
@@ -608,7 +609,7 @@ class SafetyFilter:
         self.last = SafetyReport(u, u0.copy(), int(a.shape[0]), int(on.sum()), slowdown,
                                  float(gap.min()) if gap.size else math.inf, relaxed, stalled, started, pts,
                                  pts[on], unknown)
-        self.modified_steps += abs(uv - v0) > 1e-9 or abs(uw - float(u0[1])) > 1e-9  # SafetyReport.modified
+        self.modified_steps += self.last.modified
         return self.last
 
     def _give_way(self, u0: np.ndarray, t: float) -> np.ndarray:

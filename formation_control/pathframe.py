@@ -431,12 +431,9 @@ class PathFrame:
         per step, :meth:`desired_rate` and the slots themselves)."""
         s_l = np.asarray(s_leader, dtype=float).reshape(-1)
         sg = self.sigma_at(s_l) if sigma is None else np.asarray(sigma, dtype=float).reshape(-1)
-        sh = self.shape
-        sg = np.minimum(np.maximum(sg, 0.0), SIGMA_FULL)  # as FormationShape.slots_at
-        cols = np.arange(sh.n) if rows is None else np.asarray(rows, dtype=int).reshape(-1)
-        x = sh.x_at(sg, cols)  # (K, R)
-        lat = np.array([sh.lateral(g) for g in sg.tolist()])
-        y = lat[:, None] * sh.slots[cols, 1][None, :]
+        cols = np.arange(self.shape.n) if rows is None else np.asarray(rows, dtype=int).reshape(-1)
+        slots = self.shape.slots_many(sg, cols)  # (K, R, 2)
+        x, y = slots[..., 0], slots[..., 1]
         arc = x + s_l[:, None]
         out = self._on_curve(np.column_stack([arc.ravel(), y.ravel()])).reshape(s_l.size, cols.size, 2)
         waiting = (arc < 0.0) & (x < 0.0)

@@ -265,6 +265,14 @@ class FormationShape:
         sg = min(max(float(sigma), 0.0), SIGMA_FULL)
         return np.column_stack([self.x_at(sg), self.lateral(sg) * self.slots[:, 1]])
 
+    def slots_many(self, sigma: ArrayLike, cols: ArrayLike | None = None) -> np.ndarray:
+        """:meth:`slots_at` for K shapes ``sigma`` (K,) at once: (K, N, 2), or
+        the slots ``cols`` only: (K, len(cols), 2); the same values."""
+        sg = np.minimum(np.maximum(np.asarray(sigma, dtype=float).reshape(-1), 0.0), SIGMA_FULL)
+        y = self.slots[:, 1] if cols is None else self.slots[cols, 1]
+        lat = np.array([self.lateral(g) for g in sg.tolist()])
+        return np.stack([self.x_at(sg, cols), lat[:, None] * y[None, :]], axis=-1)
+
     def reach(self, sigma: float) -> float:
         """Distance of the farthest slot of the shape ``sigma`` from the leader."""
         p = self.slots_at(sigma)

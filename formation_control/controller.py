@@ -57,6 +57,7 @@ neighbour's odometry of the current step has arrived.
 
 from __future__ import annotations
 
+import functools
 import math
 import zlib
 from collections.abc import Callable
@@ -76,7 +77,7 @@ from formation_control.shape import SIGMA_ORDERED, FormationShape, ShapeSettings
 from formation_control.unicycle import UnicycleGains, limit_command, unicycle_command
 
 __all__ = ["FRAMES", "ROLES", "Answer", "ArcEstimate", "ControllerError", "ControllerSettings", "FormationController",
-           "LeaderExtras", "SafetySettings", "path_key"]
+           "LeaderExtras", "SafetySettings", "clear_shared_shapes", "path_key"]
 
 ROLES = ("leader", "follower")
 
@@ -101,8 +102,11 @@ LEADER_STOP_FRACTION = 0.5
 #: No progress: a distance that has not fallen by ``PROGRESS_M`` in ``NO_PROGRESS_S``
 #: of sim time. A leader within the tolerance then stops where it is; a
 #: follower within the tolerance of its slot, beside standing reference
-#: neighbours, stops too (the safety layer holds it off its slot: suite
-#: scenarios 169 and 174 turned on the spot for good).
+#: neighbours, stops too when its safety layer's rows changed one of its
+#: commands in that time (held off its slot by the layer: suite scenario 174
+#: turned on the spot for good). Not otherwise: slow on its own way in
+#: (turning toward its slot after a give-way) it was stopped 0.23 m off, and
+#: the followers behind it in the chain copied the offset (suite scenario 169).
 PROGRESS_M = 0.01
 NO_PROGRESS_S = 2.0
 #: A scan return farther than this from every obstacle of the map is one the
@@ -326,11 +330,28 @@ class ControllerSettings:
             raise ControllerError(f"follower {self.agent!r} listens to nobody (no edge '{self.agent}<-...')")
         self.graph.check_gain(self.follower.epsilon)
         try:  # the shape's own checks (leader slot (0, 0), discs that overlap)
-            shape = FormationShape(slots, self.graph.leader_index, self.shape, self.graph.hops,
-                                   self.graph.references())
+            shape = _shared_shape(self.graph, slots.shape, slots.tobytes(), self.shape)
         except ParameterError as exc:
             raise ControllerError(str(exc)) from None
         object.__setattr__(self, "formation_shape", shape)
+
+
+@functools.lru_cache(maxsize=16)
+def _shared_shape(graph: CommGraph, shape: tuple[int, ...], slots: bytes, settings: ShapeSettings) -> FormationShape:
+    """One :class:`FormationShape` per graph, slots and shape settings in a
+    process (the settings of the nodes of one formation share it; the graph
+    keys by identity, and the cache keeps it alive). Its arrays are read-only."""
+    out = FormationShape(np.frombuffer(slots, dtype=float).reshape(shape).copy(), graph.leader_index, settings,
+                         graph.hops, graph.references())
+    for a in vars(out).values():
+        if isinstance(a, np.ndarray):
+            a.flags.writeable = False
+    return out
+
+
+def clear_shared_shapes() -> None:
+    """Forget the shapes :class:`ControllerSettings` share (a benchmark's cold start)."""
+    _shared_shape.cache_clear()
 
 
 @dataclass(frozen=True)
@@ -468,6 +489,8 @@ class FormationController:
         self.safety = SafetyFilter(s.safety, s.limits, s.dt_s)
         self._asked = False  # the leader asked for a way round (this path)
         self._progress = _Progress()  # the leader's distance to the goal, a follower's slot error
+        self._t_layer = -math.inf  # sim time the safety layer's rows last changed a command of this AGV
+        self._held = False  # a follower held off its slot (see _follower)
         self._poses: dict[float, np.ndarray] = {}  # own recent poses by sim time (a scan's pose)
         self._scan_t = math.nan  # stamp of the scan whose points are cached
         self._scan_pts: np.ndarray | None = None  # its returns in the map frame
@@ -531,6 +554,8 @@ class FormationController:
             return law
         pts = self._scan_world(pose, t, scan)
         rep = self.safety.filter(law.cmd, pose, vel, t, pts, self.nb_odom[self._fresh(t)])
+        if rep.active or rep.relaxed:  # its barrier rows changed the command (not the give-way's turn)
+            self._t_layer = t
         blocked = None
         if rep.stall_started and s.role == "leader" and s.extras.replan_on_stall and not self._asked \
                 and not self.arrived:
@@ -694,7 +719,9 @@ class FormationController:
         calm = still and bool(np.all(np.abs(ref[:, 4]) < STOP_OMEGA_RADPS))
         if not calm or self.error_m > s.leader.xy_goal_tolerance:
             self._progress.reset()
-        held = calm and self.error_m <= s.leader.xy_goal_tolerance and self._progress.stalled(self.error_m, t)
+        # held by the layer (it changed a command in the window), not slow on its own way in; then it stays
+        held = self._held = calm and self.error_m <= s.leader.xy_goal_tolerance \
+            and self._progress.stalled(self.error_m, t) and (self._held or t - self._t_layer <= NO_PROGRESS_S)
         settled = self.error_m < s.settle_tolerance_m
         if settled and not rigid and not turning and not self._hears_leader:  # along the path: a fifth of it
             th = float(self.frame.heading(s_l + float(self.shape.x_at(self.sigma, [self.me])[0])))

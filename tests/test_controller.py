@@ -289,30 +289,43 @@ def test_the_leader_stops_inside_the_tolerance_and_where_it_is_held_within_it():
 
 def test_a_follower_held_off_its_slot_beside_standing_neighbours_stops():
     """0.11 m from its slot (outside settle_tolerance, inside the goal
-    tolerance), not getting nearer, the leader standing: after NO_PROGRESS_S
-    it stops instead of turning on the spot for good (suite scenarios 169,
-    174); a leader that turns, or an error beyond the tolerance, keeps it
-    correcting."""
+    tolerance), not getting nearer, the leader standing, and the safety
+    layer's rows holding it (a return 0.5 m ahead): after NO_PROGRESS_S it
+    stops instead of turning on the spot for good (suite scenario 174); a
+    leader that turns, or an error beyond the tolerance, keeps it correcting.
+    With nothing holding it, slow on its own way in (turning toward the slot),
+    it never stops there (suite scenario 169: a follower stopped 0.23 m off
+    after a give-way, and the followers that read it copied its offset)."""
     from formation_control.controller import NO_PROGRESS_S
+    from formation_control.safety import Scan
 
-    c = FormationController(_settings("agv2"))
     pose = np.array([-1.1, 0.05, 0.0])
     leader = np.array([0.0, 0.0, 0.0])
     n = int(round(NO_PROGRESS_S / DT))
+
+    def scan(t: float) -> Scan:  # one return 0.5 m ahead: the disc 0.2 m from it, the rows hold v at 0
+        return Scan(np.array([0.5]), 0.0, 0.01, 0.05, 8.0, t)
+
+    c = FormationController(_settings("agv2"))
     for k in range(n + 2):
         t = 2.0 + k * DT
         c.neighbour_odometry(0, leader, np.zeros(2), t)
-        cmd = c.answer(pose, np.zeros(2), t).cmd
+        ans = c.answer(pose, np.zeros(2), t, scan(t))
         if k < n:
-            assert np.any(cmd != 0.0), k
-    np.testing.assert_array_equal(cmd, [0.0, 0.0])  # within a step of NO_PROGRESS_S: stopped
+            assert np.any(ans.cmd != 0.0), k
+            assert ans.safety.active or ans.safety.relaxed, k  # the rows change its command
+    np.testing.assert_array_equal(ans.cmd, [0.0, 0.0])  # within a step of NO_PROGRESS_S: stopped
     t += DT
     c.neighbour_odometry(0, leader, np.array([0.0, 0.3]), t)  # the leader turns: correct again
-    assert np.any(c.answer(pose, np.zeros(2), t).cmd != 0.0)
+    assert np.any(c.answer(pose, np.zeros(2), t, scan(t)).cmd != 0.0)
+    free = FormationController(_settings("agv2"))
     far = FormationController(_settings("agv2"))
-    for k in range(int(round(3 * NO_PROGRESS_S / DT))):  # 0.4 m off: beyond the tolerance, never stops
-        far.neighbour_odometry(0, leader, np.zeros(2), 2.0 + k * DT)
-        assert np.any(far.answer(np.array([-1.4, 0.0, 0.0]), np.zeros(2), 2.0 + k * DT).cmd != 0.0)
+    for k in range(int(round(3 * NO_PROGRESS_S / DT))):
+        t = 2.0 + k * DT
+        free.neighbour_odometry(0, leader, np.zeros(2), t)  # nothing near: never held
+        assert np.any(free.answer(pose, np.zeros(2), t).cmd != 0.0), k
+        far.neighbour_odometry(0, leader, np.zeros(2), t)  # 0.4 m off: beyond the tolerance, never stops
+        assert np.any(far.answer(np.array([-1.4, 0.0, 0.0]), np.zeros(2), t, scan(t)).cmd != 0.0)
 
 
 def test_a_follower_in_front_of_every_agv_it_hears_makes_room_in_a_column():

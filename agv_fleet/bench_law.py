@@ -21,6 +21,11 @@ law alone per lock-step step), and the layer's share of it (on against off,
 medians of the same run). The fleets drive 40 warm-up steps before the
 timed ones. The trajectory's digest is printed so that a change meant to
 leave the behaviour unchanged can be checked (the same digest).
+
+"settings ms/node" is the time to build every AGV's controller settings from
+its parameters (``FORMATION.configure``, the part of a formation node's
+start-up that is not ROS), from a cold start (the shared graphs and shapes
+forgotten first), divided by the fleet size.
 """
 
 from __future__ import annotations
@@ -33,7 +38,7 @@ import time
 import numpy as np
 
 from agv_fleet.bench_fleet import DT, _formation_params, make_fleet
-from agv_ros.schemas import FORMATION, SIM
+from agv_ros.schemas import FORMATION, SIM, clear_shared_formations
 from agv_sim.kinematics import make_state, step
 from agv_sim.scan import scan_ranges
 from formation_control.controller import FormationController
@@ -59,10 +64,15 @@ def run_law(n: int, steps: int, warmup: int, safety: bool) -> dict:
     fleet = make_fleet(n)
     names = fleet["agents"]
     ctls = []
+    clear_shared_formations()
+    t_set = 0.0
     for name in names:
         params = {**_formation_params(fleet, name, safety), "agent": name}
         params.pop("use_sim_time")
-        ctls.append(FormationController(FORMATION.configure(FORMATION.resolve(params)).controller))
+        t0 = time.perf_counter()
+        settings = FORMATION.configure(FORMATION.resolve(params)).controller
+        t_set += time.perf_counter() - t0
+        ctls.append(FormationController(settings))
     x0, y0 = fleet["start"][0, :2]
     path = np.column_stack([np.linspace(x0, x0 + 1000.0, 1001), np.full(1001, y0)])
     for c in ctls:
@@ -108,7 +118,8 @@ def run_law(n: int, steps: int, warmup: int, safety: bool) -> dict:
     return {"n": n, "safety": safety, "steps": steps,
             "leader_us": float(np.median(lead_t)) * 1e6,
             "follower_us": float(np.median(foll_t)) * 1e6 if foll_t else math.nan,
-            "step_ms": float(np.median(step_t)) * 1e3, "digest": digest.hexdigest()[:16],
+            "step_ms": float(np.median(step_t)) * 1e3, "settings_ms": t_set / n * 1e3,
+            "digest": digest.hexdigest()[:16],
             "collisions": collisions, "leader_x_m": float(state.pose[0, 0] - x0)}
 
 
@@ -130,14 +141,16 @@ def main(argv: list[str] | None = None) -> int:
         _parser().error(f"--sizes must be a comma list of integers, got {args.sizes!r}")
     if not sizes or min(sizes) < 1 or args.steps < 1 or args.warmup < 0 or args.repeat < 1:
         _parser().error("sizes and --steps, --repeat must be >= 1, --warmup >= 0")
-    lines = ["   N layer  leader us  follower us  law ms/step  layer share  digest            collisions"]
+    lines = ["   N layer  leader us  follower us  law ms/step  layer share  settings ms/node  digest            "
+             "collisions"]
     for n in sizes:
         runs: dict[bool, list[dict]] = {True: [], False: []}
         for r in range(args.repeat):
             for on in (True, False):
                 _say(f"N={n} layer {'on' if on else 'off'}: run {r + 1} of {args.repeat}")
                 runs[on].append(run_law(n, args.steps, args.warmup, on))
-        med = {on: {key: float(np.median([x[key] for x in rs])) for key in ("leader_us", "follower_us", "step_ms")}
+        med = {on: {key: float(np.median([x[key] for x in rs]))
+                    for key in ("leader_us", "follower_us", "step_ms", "settings_ms")}
                for on, rs in runs.items()}
         for on in (True, False):
             m, rs = med[on], runs[on]
@@ -145,7 +158,8 @@ def main(argv: list[str] | None = None) -> int:
             digests = sorted({x["digest"] for x in rs})
             lines.append(f"{n:4d} {'on ' if on else 'off'}   {m['leader_us']:9.0f}  {m['follower_us']:11.0f}  "
                          f"{m['step_ms']:11.2f}  {'' if math.isnan(share) else f'{100 * share:10.0f}%'}"
-                         f"{'' if not math.isnan(share) else ' ' * 11}  {','.join(digests):16s}  "
+                         f"{'' if not math.isnan(share) else ' ' * 11}  {m['settings_ms']:16.2f}  "
+                         f"{','.join(digests):16s}  "
                          f"{max(x['collisions'] for x in rs)}")
     print(f"$ agv-fleet bench law --sizes {args.sizes} --steps {args.steps} --warmup {args.warmup} "  # noqa: T201
           f"--repeat {args.repeat}")

@@ -32,7 +32,7 @@ from agv_common.schema import Param, ParamError, Schema, core_default
 from agv_sim.kinematics import SimConfig
 from agv_sim.scan import ScanConfig
 from formation_control.consensus import FollowerGains, LeaderGains
-from formation_control.controller import FRAMES, ROLES, ControllerSettings, LeaderExtras
+from formation_control.controller import FRAMES, ROLES, ControllerSettings, LeaderExtras, clear_shared_shapes
 from formation_control.graph import CommGraph
 from formation_control.safety import SafetySettings
 from formation_control.shape import ShapeSettings
@@ -47,6 +47,7 @@ __all__ = [
     "SIM",
     "SCHEMAS",
     "FormationConfig",
+    "clear_shared_formations",
     "PlannerConfig",
     "SimSettings",
     "RESERVED_NAMES",
@@ -258,6 +259,21 @@ def _map_clearance(map_yaml: str) -> Callable[[np.ndarray], np.ndarray] | None:
         raise ParamError("map_yaml", str(exc)) from None
 
 
+@functools.lru_cache(maxsize=16)
+def _shared_graph(agents: tuple[str, ...], edges: tuple[str, ...], leader: str) -> CommGraph:
+    """One :class:`CommGraph` per formation in a process: the formation nodes a
+    process hosts share it, its spectrum and its reference lists (computed once,
+    not once per node: 300 nodes of one formation each built the 300-AGV graph)."""
+    return CommGraph(agents, tuple(parse_edges(edges)), leader)
+
+
+def clear_shared_formations() -> None:
+    """Forget the graphs and shapes the formation nodes of a process share
+    (a benchmark's cold start: the next configure builds them again)."""
+    _shared_graph.cache_clear()
+    clear_shared_shapes()
+
+
 def _formation_config(v: dict[str, Any]) -> FormationConfig:
     me, role, agents, leader = v["agent"], v["role"], list(v["agents"]), v["leader"]
     if not me:
@@ -269,7 +285,7 @@ def _formation_config(v: dict[str, Any]) -> FormationConfig:
     slots = np.asarray(v["slots"], dtype=float)
     if slots.size != 2 * len(agents):
         raise ParamError("slots", f"must hold 2 finite numbers per agent ({2 * len(agents)}), got {slots.size}")
-    graph = _core(lambda: CommGraph(tuple(agents), tuple(parse_edges(v["edges"])), leader), {}, "edges")
+    graph = _core(lambda: _shared_graph(tuple(agents), tuple(v["edges"]), leader), {}, "edges")
     fgains = _core(lambda: FollowerGains(epsilon=v["epsilon"], feedforward=v["feedforward"],
                                          normalized=v["normalize_by_degree"]), {}, "epsilon")
     lgains = _core(lambda: LeaderGains(desired_speed_mps=v["desired_speed"], speed_gain_per_m=v["k"],

@@ -281,8 +281,15 @@ class CommGraph:
     def references(self) -> list[np.ndarray]:
         """Per robot (``names`` order), the indices of its reference
         neighbours: those with weight 1 in :meth:`heading_weights` (none for
-        the leader)."""
-        return [np.flatnonzero(self.adjacency[i])[self._is_reference(i)] for i in range(len(self.names))]
+        the leader). Read-only arrays, computed once per graph."""
+        return list(self._references)
+
+    @cached_property
+    def _references(self) -> tuple[np.ndarray, ...]:
+        refs = tuple(np.flatnonzero(self.adjacency[i])[self._is_reference(i)] for i in range(len(self.names)))
+        for r in refs:
+            r.flags.writeable = False
+        return refs
 
     def _is_reference(self, i: int) -> np.ndarray:
         """Over robot ``i``'s neighbours (index order): True for those one hop

@@ -15,7 +15,7 @@ def test_the_law_bench_drives_the_generated_fleet_repeatably():
     for r in (on, off):
         assert r["collisions"] == 0
         assert r["leader_x_m"] > 0.0  # the leader drives along its path
-        assert r["leader_us"] > 0.0 and r["follower_us"] > 0.0 and r["step_ms"] > 0.0
+        assert r["leader_us"] > 0.0 and r["follower_us"] > 0.0 and r["step_ms"] > 0.0 and r["settings_ms"] > 0.0
         assert r["steps"] == 6
 
 

@@ -108,6 +108,24 @@ def test_configure_builds_the_cores_and_blames_the_parameter():
         assert info.value.param == param, (values, info.value)
 
 
+def test_the_nodes_of_one_formation_share_its_graph_and_shape():
+    """The settings of the formation nodes of one formation in a process share
+    one CommGraph and one FormationShape (built once, not once per node); other
+    slots give another shape, and the shared shape's arrays cannot be written."""
+    base = {"agents": ["a", "b", "c"], "edges": ["b<-a", "c<-b"], "slots": [0, 0, -1, 0, -2, 0], "leader": "a"}
+    b = schemas.FORMATION.configure({**base, "agent": "b"}).controller
+    c = schemas.FORMATION.configure({**base, "agent": "c"}).controller
+    assert b.graph is c.graph and b.formation_shape is c.formation_shape
+    assert b.agent == "b" and c.agent == "c"
+    other = schemas.FORMATION.configure({**base, "agent": "c", "slots": [0, 0, -1, 0, -2.5, 0]}).controller
+    assert other.graph is b.graph and other.formation_shape is not b.formation_shape
+    np.testing.assert_array_equal(other.formation_shape.slots, [[0, 0], [-1, 0], [-2.5, 0]])
+    with pytest.raises(ValueError, match="read-only"):
+        b.formation_shape.slots[1, 0] = 5.0
+    with pytest.raises(ValueError, match="read-only"):
+        b.graph.references()[2][0] = 0
+
+
 # ------------------------------------------------------------------ fleet loader
 @pytest.mark.parametrize(("section", "key", "value", "words"), [
     ("planner", "rho", 5.0, "< 1"),

@@ -47,7 +47,9 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from agv_fleet.fleet import default_parameter_services
 from agv_fleet.processes import REPO_ROOT, ProcessGroup, child_env, claim_domain_id
+from agv_ros.host_specs import dump_host_specs
 from agv_ros.signals import StopSignals
 
 __all__ = ["main", "make_fleet", "machine_busy_s", "proc_cpu_s", "proc_rss_mb"]
@@ -319,7 +321,10 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
     ``layout``: ``per-process`` (one process per formation node),
     ``one-process`` (all formation nodes in one process, one odometry
     subscription per topic), ``one-process-per-node-subs`` (all in one
-    process, every node its own subscriptions), ``two-processes`` or
+    process, every node its own subscriptions), ``one-process-params-on`` and
+    ``-params-off`` (all in one process, the hosted nodes' parameter services on
+    or off; otherwise as :func:`agv_fleet.fleet.default_parameter_services`
+    sets them for the process's node count), ``two-processes`` or
     ``four-processes`` (the formation nodes split into that many host
     processes in file order). ``safety`` False: every formation node's safety layer off and
     the simulator without scans (the layer's cost is the difference).
@@ -370,10 +375,14 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
             parts = [list(p) for p in np.array_split(np.array(specs, dtype=object), k_parts) if len(p)]
             for k, part in enumerate(parts):
                 sf = run_dir / f"specs{k}.yaml"
-                sf.write_text(yaml.safe_dump(part))
+                sf.write_text(dump_host_specs(part))
                 argv = [sys.executable, "-m", mod, "--executor", executor, "--spec-file", str(sf)]
                 if layout == "one-process-per-node-subs":
                     argv += ["--odom-dispatch", "per-node"]
+                services = default_parameter_services(len(part))  # as agv-fleet up would host them
+                if layout.endswith(("-params-on", "-params-off")):
+                    services = layout.endswith("-params-on")
+                argv += ["--parameter-services", "on" if services else "off"]
                 prefix = list(prefixes[k]) if k < len(prefixes) else []
                 _spawn(procs, f"host{k}" if len(parts) > 1 else "host", [*prefix, *argv])
         overrides = {"map_yaml": "none", "agents": fleet["agents"],
@@ -405,7 +414,8 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
             return sim.n_steps >= warmup
 
         _spin_until(ex, ctx, warm)
-        startup_s = time.monotonic() - wall0
+        startup_s = time.monotonic() - wall0  # to the end of the warm-up steps
+        connect_s = sim._wall_start - wall0  # to the first step: every AGV connected (or wait_for_agents over)
         cpu0 = {k: proc_cpu_s(p) for k, p in pids.items()}
         busy0 = machine_busy_s()
         k0, t0, w0 = sim.n_steps, sim.state.t_s, time.monotonic()
@@ -433,7 +443,7 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
         return {
             "n": n, "layout": name if safety else f"{name} (no safety)", "safety": safety,
             "executor": executor, "steps": int(sim.n_steps - k0),
-            "wall_s": wall, "startup_s": startup_s, "sim_s": sim_s, "rtf": sim_s / wall,
+            "wall_s": wall, "startup_s": startup_s, "connect_s": connect_s, "sim_s": sim_s, "rtf": sim_s / wall,
             "steps_per_s": (sim.n_steps - k0) / wall,
             "lockstep_timeouts": int(sim.n_lockstep_timeouts - to0), "collisions": int(sim.n_collisions),
             "latency_median_ms": float(np.median(lat)) if lat.size else math.nan,
@@ -489,7 +499,8 @@ def _table(floor: dict | None, rows: list[dict]) -> str:
                      f"{floor['executor']} executor: median {floor['median_ms']:.3f} ms, p99 "
                      f"{floor['p99_ms']:.3f} ms ({floor['rounds']} round trips)")
     hdr = (f"{'N':>4} {'layout':<26} {'steps/s':>8} {'RTF':>6} {'lat med':>8} {'lat p99':>8} {'x floor':>8} "
-           f"{'CPU sim':>8} {'CPU form':>9} {'RSS sim':>8} {'RSS form':>9} {'procs':>5} {'tmo':>4} {'other':>5}")
+           f"{'CPU sim':>8} {'CPU form':>9} {'RSS sim':>8} {'RSS form':>9} {'procs':>5} {'tmo':>4} {'other':>5} "
+           f"{'up s':>6}")
     lines += [hdr, "-" * len(hdr)]
     fm = floor["median_ms"] if floor else math.nan
     for r in rows:
@@ -498,7 +509,7 @@ def _table(floor: dict | None, rows: list[dict]) -> str:
             f"{r['latency_median_ms']:>8.2f} {r['latency_p99_ms']:>8.2f} {r['latency_median_ms'] / fm:>8.1f} "
             f"{r['cpu_sim']:>8.2f} {r['cpu_formation_total']:>9.2f} {r['rss_sim_mb']:>8.0f} "
             f"{r['rss_formation_total_mb']:>9.0f} {r['processes']:>5} {r['lockstep_timeouts']:>4} "
-            f"{r['cpu_other']:>5.2f}")
+            f"{r['cpu_other']:>5.2f} {r.get('connect_s', math.nan):>6.1f}")
     groups: dict[tuple[int, str], list[dict]] = {}
     for r in rows:
         groups.setdefault((r["n"], r["layout"]), []).append(r)
@@ -512,7 +523,9 @@ def _table(floor: dict | None, rows: list[dict]) -> str:
                  "every measured step); x floor = lat median / ping-pong median; CPU = (user+sys) s per wall s "
                  "(sim: this process; form: sum over formation processes); RSS in MiB (VmRSS, form: sum); "
                  "tmo = lock-step timeouts in the window; RTF = sim s / wall s at dt = 0.05 s (20 Hz control); "
-                 "other = CPU s/s used meanwhile by every other process of the machine (of 2 cores)")
+                 "other = CPU s/s used meanwhile by every other process of the machine (of 2 cores); "
+                 "up s = wall s from starting the formation processes to the simulator's first step (every "
+                 "AGV connected)")
     return "\n".join(lines)
 
 
@@ -523,8 +536,17 @@ def _plot(path: pathlib.Path, floor: dict | None, rows: list[dict]) -> None:
     import matplotlib.pyplot as plt
 
     fig, (a1, a2) = plt.subplots(1, 2, figsize=(11, 4))
+    drawn = {a1: False, a2: False}
+
+    def draw(ax, ns: list[int], ys: list[float], mk: str, **kw) -> None:  # finite positive points only (log axes)
+        keep = [(n, y) for n, y in zip(ns, ys, strict=True) if math.isfinite(y) and y > 0.0]
+        if keep:
+            ax.plot([n for n, _ in keep], [y for _, y in keep], mk, **kw)
+            drawn[ax] = True
+
     for layout, mk in (("per-process", "o-"), ("one-process", "s-"), ("one-process-per-node-subs", "^--"),
-                       ("one-process (no safety)", "x:"), ("two-processes", "D-"), ("four-processes", "v-"),
+                       ("one-process (no safety)", "x:"), ("one-process-params-on", "P--"),
+                       ("one-process-params-off", "P:"), ("two-processes", "D-"), ("four-processes", "v-"),
                        ("three hosts", "*")):
         ns = sorted({r["n"] for r in rows if r["layout"] == layout})
         if not ns:
@@ -533,12 +555,12 @@ def _plot(path: pathlib.Path, floor: dict | None, rows: list[dict]) -> None:
         def med(key: str, ns=ns, layout=layout) -> list[float]:  # median over repeated runs
             return [float(np.median([r[key] for r in rows if r["layout"] == layout and r["n"] == n])) for n in ns]
 
-        a1.plot(ns, med("rtf"), mk, label=layout)
-        a2.plot(ns, med("latency_median_ms"), mk, label=f"{layout} median")
-        a2.plot(ns, med("latency_p99_ms"), mk, alpha=0.4, label=f"{layout} p99")
+        draw(a1, ns, med("rtf"), mk, label=layout)
+        draw(a2, ns, med("latency_median_ms"), mk, label=f"{layout} median")
+        draw(a2, ns, med("latency_p99_ms"), mk, alpha=0.4, label=f"{layout} p99")
     a1.axhline(1.0, color="k", ls=":", lw=0.8, label="real time")
     a1.set_xscale("log")
-    a1.set_yscale("log")
+    a1.set_yscale("log" if drawn[a1] else "linear")
     a1.set_xlabel("AGVs")
     a1.set_ylabel("real-time factor (dt = 0.05 s)")
     a1.legend(fontsize=8)
@@ -546,7 +568,7 @@ def _plot(path: pathlib.Path, floor: dict | None, rows: list[dict]) -> None:
     if floor is not None:
         a2.axhline(floor["median_ms"], color="k", ls=":", lw=0.8, label="ping-pong floor (median)")
     a2.set_xscale("log")
-    a2.set_yscale("log")
+    a2.set_yscale("log" if drawn[a2] else "linear")
     a2.set_xlabel("AGVs")
     a2.set_ylabel("odom -> cmd_vel latency (ms)")
     a2.legend(fontsize=7)
@@ -572,6 +594,10 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--safety-ablation", action=argparse.BooleanOptionalAction, default=None,
                    help="also run the one-process sizes with the safety layer and the scans off, alternating "
                         "(default: yes, no with --quick)")
+    p.add_argument("--param-services-ablation", action="store_true",
+                   help="also run the one-process sizes with the hosted nodes' parameter services switched "
+                        "the other way than agv-fleet up's default for that many, alternating (their DDS "
+                        "endpoints: start-up and memory)")
     p.add_argument("--repeat", type=int, default=3,
                    help="runs of each one-process size (alternating with --before; default 3)")
     p.add_argument("--steps", type=int, default=None, help="measured steps per size (default 300; quick 60)")
@@ -665,6 +691,8 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
         for _ in range(args.repeat):
             runs += [(n, "one-process", True)] + ([(n, "one-process-per-node-subs", True)] if before else [])
             runs += [(n, "one-process", False)] if ablation else []
+            flipped = "one-process-params-" + ("off" if default_parameter_services(n) else "on")
+            runs += [(n, flipped, True)] if args.param_services_ablation else []
     for n in _ints(args.split_sizes, []):
         runs += [(n, "two-processes", True), (n, "four-processes", True)]
     multi = _ints(args.multi_host, [] if args.quick else [25])
@@ -687,7 +715,8 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
             r = measure_scale(n, layout, steps, args.warmup, args.executor, work, safety=safety)
         rows.append(r)
         _say(f"  N={n} {r['layout']}: {r['steps_per_s']:.1f} steps/s, RTF {r['rtf']:.2f}, latency median "
-             f"{r['latency_median_ms']:.2f} ms (start-up {r['startup_s']:.1f} s)"
+             f"{r['latency_median_ms']:.2f} ms (start-up: connected after {r['connect_s']:.1f} s, "
+             f"{args.warmup} warm-up steps done after {r['startup_s']:.1f} s)"
              + (f"; MiB through each host's interface: {r['host_traffic_mb']}" if "host_traffic_mb" in r else ""))
     wh = None
     if not args.no_warehouse:

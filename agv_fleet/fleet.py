@@ -17,9 +17,11 @@ Rules (every violation raises :class:`FleetError` naming the key at fault):
 
 * Top-level keys: ``map`` (required), ``agvs`` (required), ``planner``,
   ``control``, ``sim``, ``graph``, ``supervision``
-  (:mod:`agv_fleet.supervision`), ``hosting`` (``{agvs_per_process: K}``:
-  the formation nodes of K AGVs share one process; default
-  :func:`default_agvs_per_process`) (optional). Unknown keys are refused at
+  (:mod:`agv_fleet.supervision`), ``hosting`` (``{agvs_per_process: K,
+  parameter_services: BOOL}``: the formation nodes of K AGVs share one
+  process, default :func:`default_agvs_per_process`; whether those hosted
+  nodes get rclpy's parameter services, default
+  :func:`default_parameter_services`) (optional). Unknown keys are refused at
   every level.
 * ``planner`` / ``control`` / ``sim`` hold parameters of the planner node,
   of every formation node and of the simulator node; the accepted keys and
@@ -72,6 +74,7 @@ from agv_common.errors import MapError
 from agv_common.schema import Param, ParamError
 from agv_fleet.processes import child_env
 from agv_fleet.supervision import Supervision, SupervisionError, parse_supervision
+from agv_ros.host_specs import dump_host_specs
 from agv_ros.schemas import FORMATION, PLANNER, SIM, agv_name_problem
 from agv_sim.collisions import collision_map_for
 from agv_sim.errors import SimParameterError
@@ -98,6 +101,8 @@ __all__ = [
     "node_commands",
     "startup_timeout",
     "resolve_map",
+    "default_agvs_per_process",
+    "default_parameter_services",
 ]
 
 #: The node parameters a fleet file may set, by section (``planner:``,
@@ -115,6 +120,20 @@ ONE_PROCESS_PER_AGV_MAX = 8
 #: Larger fleets host their formation nodes in this many processes by default
 #: (each hosting several nodes on one executor, as ROS 2 composition does).
 DEFAULT_FORMATION_PROCESSES = 2
+
+
+#: A host process of more formation nodes than this starts them without
+#: rclpy's parameter services by default (``hosting.parameter_services``):
+#: 14 of a hosted node's 23 DDS endpoints, and creating them grows with the
+#: number already in the process (BENCHMARKS.md section 5, the 300-AGV start-up).
+HOSTED_PARAMETER_SERVICES_MAX = 50
+
+
+def default_parameter_services(hosted: int) -> bool:
+    """Whether the formation nodes of a process hosting ``hosted`` of them get
+    rclpy's parameter services when the fleet file does not say
+    (``hosting.parameter_services``): up to :data:`HOSTED_PARAMETER_SERVICES_MAX`."""
+    return hosted <= HOSTED_PARAMETER_SERVICES_MAX
 
 
 def default_agvs_per_process(n: int) -> int:
@@ -186,6 +205,10 @@ class Fleet:
         The AGVs whose formation nodes share one process
         (``formation_host<i>``, :func:`node_commands`), in file order; empty:
         one process per formation node.
+    parameter_services : bool
+        Whether the nodes of a host process get rclpy's parameter services
+        (``hosting.parameter_services``; default :func:`default_parameter_services`
+        of the largest host). A node alone in its process always has them.
     """
 
     map_yaml: str
@@ -200,6 +223,7 @@ class Fleet:
     namespace: str = ""
     supervision: Supervision = field(default_factory=Supervision)
     hosts: tuple[tuple[str, ...], ...] = ()
+    parameter_services: bool = True
 
     @property
     def names(self) -> list[str]:
@@ -385,20 +409,26 @@ def _top_level(doc) -> None:
             raise _err(req, "required key is missing")
 
 
-def _hosting(raw, agvs: list[AgvSpec]) -> tuple[tuple[str, ...], ...]:
-    """The ``hosting`` section -> :attr:`Fleet.hosts`."""
+def _hosting(raw, agvs: list[AgvSpec]) -> tuple[tuple[tuple[str, ...], ...], bool]:
+    """The ``hosting`` section -> (:attr:`Fleet.hosts`, :attr:`Fleet.parameter_services`)."""
     k = default_agvs_per_process(len(agvs))
+    services = None
     if raw is not None:
         if not isinstance(raw, Mapping):
             raise _err("hosting", f"must be a mapping such as {{agvs_per_process: 4}}, got {raw!r}")
-        _check_keys(raw, ("agvs_per_process",), "hosting.")
+        _check_keys(raw, ("agvs_per_process", "parameter_services"), "hosting.")
         k = raw.get("agvs_per_process", k)
         if not isinstance(k, int) or isinstance(k, bool) or k < 1:
             raise _err("hosting.agvs_per_process", f"must be an integer >= 1, got {k!r}")
+        services = raw.get("parameter_services")
+        if services is not None and not isinstance(services, bool):
+            raise _err("hosting.parameter_services", f"must be true or false, got {services!r}")
+    if services is None:
+        services = default_parameter_services(min(k, len(agvs)))
     if k == 1:
-        return ()
+        return (), True
     names = [a.name for a in agvs]
-    return tuple(tuple(names[i:i + k]) for i in range(0, len(names), k))
+    return tuple(tuple(names[i:i + k]) for i in range(0, len(names), k)), services
 
 
 def _load_map(value, base: pathlib.Path | None):
@@ -687,9 +717,10 @@ def parse_fleet(doc, base_dir=None, source: str = "") -> Fleet:
     groups = _formations(agvs, graph)
     for g in groups:
         _check_slots(every, g, radius, sim_grid)
+    hosts, services = _hosting(doc.get("hosting"), agvs)
     fleet = Fleet(map_yaml=str(map_path), agvs=tuple(agvs), graph=graph, planner=planner,
                   control=control, sim=sim, source=source, parked=parked,
-                  groups=groups if len(groups) > 1 else (), hosts=_hosting(doc.get("hosting"), agvs))
+                  groups=groups if len(groups) > 1 else (), hosts=hosts, parameter_services=services)
     try:
         sup = parse_supervision(doc.get("supervision"), fleet.node_labels)
     except SupervisionError as exc:
@@ -918,7 +949,9 @@ def node_commands(fleet: Fleet, workdir, *, python: str | None = None,
         doc = [{"namespace": f"/{n}", "parameters": {**formation_parameters(fleet, n), "use_sim_time": use_sim_time,
                                                      "startup_timeout_s": startup_s}}
                for n in names]
-        sf.write_text(yaml.safe_dump(doc, sort_keys=False, default_flow_style=None), encoding="utf-8")
+        sf.write_text(dump_host_specs(doc), encoding="utf-8")
         argv = [py, "-m", "agv_ros.formation_node", "--spec-file", str(sf), "--host-name", label]
+        if not fleet.parameter_services:
+            argv += ["--parameter-services", "off"]
         specs.append(NodeSpec(name=label, argv=argv, env=dict(base), params_file=str(sf)))
     return specs

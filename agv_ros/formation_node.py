@@ -92,6 +92,7 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.signals import SignalHandlerOptions
+from rclpy.type_description_service import START_TYPE_DESCRIPTION_SERVICE_PARAM
 from sensor_msgs.msg import LaserScan
 from visualization_msgs.msg import MarkerArray
 
@@ -112,6 +113,7 @@ from agv_ros.conversions import (
     sec_to_time,
     twist_msg,
 )
+from agv_ros.host_specs import HostSpecError, load_host_specs
 from agv_ros.params import declare, on_set, overrides, values
 from agv_ros.qos import LATCHED, STATE, STATUS
 from agv_ros.runtime import EXECUTORS, EXIT_RETRY, make_executor, run_node, shutdown_executor, spin
@@ -516,7 +518,8 @@ class FormationNode(Node):
 
 # ------------------------------------------------------------------ hosting
 def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events",
-             shared_clock: bool = True, shared_odom: bool = True, stop=None, host_name: str = "formation_host") -> int:
+             shared_clock: bool = True, shared_odom: bool = True, stop=None, host_name: str = "formation_host",
+             parameter_services: bool = True) -> int:
     """Host several formation nodes in one process and spin them.
 
     Parameters
@@ -544,6 +547,11 @@ def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events"
     host_name : str
         Name of the process's own node (``/formation_host`` by default; each
         process of a fleet gets its own, ``/formation_host1`` ...).
+    parameter_services : bool
+        When False, the hosted nodes start without rclpy's parameter and
+        type-description services (7 services, 14 DDS endpoints of a hosted
+        node's 23; the host node keeps its own): their parameters are then
+        read and set only through the spec file, not at run time.
 
     Returns
     -------
@@ -563,9 +571,11 @@ def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events"
             params = dict(s.get("parameters", {}))
             if shared_clock:
                 params["use_sim_time"] = False
+            extra = [] if parameter_services else [Parameter(START_TYPE_DESCRIPTION_SERVICE_PARAM, value=False)]
             try:
                 node = FormationNode(namespace=s["namespace"], context=context, own_deadline_timer=False,
-                                     odom_dispatch=dispatch, parameter_overrides=overrides(params))
+                                     odom_dispatch=dispatch, parameter_overrides=overrides(params) + extra,
+                                     start_parameter_services=parameter_services)
             except FormationNodeError:
                 return 1
             if shared_clock:
@@ -604,15 +614,18 @@ def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events"
 
 def main(args: list[str] | None = None) -> int:
     """Run one formation node (or, with ``--spec-file FILE``, every node
-    listed in a YAML file ``[{namespace: /agv2, parameters: {...}}, ...]``
-    in this one process). Returns the exit code (1: refused to start).
+    listed in a YAML file (:mod:`agv_ros.host_specs`: ``[{namespace: /agv2,
+    parameters: {...}}, ...]``, or ``{common: {...}, nodes: [...]}``) in this
+    one process). Returns the exit code (1: refused to start).
 
     Non-ROS options (before ``--ros-args``): ``--executor {events,single}``
     (default events), ``--spec-file FILE``, ``--odom-dispatch
     {shared,per-node}`` (with ``--spec-file``: one odometry subscription per
     topic for all hosted nodes, the default, or one per node; see
     :func:`run_many`), ``--host-name NAME`` (with ``--spec-file``: the
-    process's own node).
+    process's own node), ``--parameter-services {on,off}`` (with
+    ``--spec-file``: the hosted nodes' parameter services, default on; see
+    :func:`run_many`).
     """
     from rclpy.utilities import remove_ros_args
 
@@ -622,14 +635,17 @@ def main(args: list[str] | None = None) -> int:
     parser.add_argument("--spec-file", default=None)
     parser.add_argument("--odom-dispatch", choices=("shared", "per-node"), default="shared")
     parser.add_argument("--host-name", default="formation_host")
+    parser.add_argument("--parameter-services", choices=("on", "off"), default="on")
     opts, _ = parser.parse_known_args(remove_ros_args(argv))
     if not opts.spec_file:
         return run_node(argv, FormationNode, logger_name="formation", logged=(FormationNodeError,),
                         executor=opts.executor)
-    import yaml
-
-    with open(opts.spec_file, encoding="utf-8") as f:
-        specs = yaml.safe_load(f)
+    try:
+        with open(opts.spec_file, encoding="utf-8") as f:
+            specs = load_host_specs(f.read(), opts.spec_file)
+    except (OSError, HostSpecError) as exc:
+        sys.stderr.write(f"agv-formation-node: {exc}\n")
+        return 1
     # as run_node: a signal ends the loop between callbacks
     with early() or StopSignals(STOP_LIMIT_S, label="formation") as signals:
         if signals.requested():
@@ -637,7 +653,8 @@ def main(args: list[str] | None = None) -> int:
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
         try:
             return run_many(specs, executor=opts.executor, shared_odom=opts.odom_dispatch == "shared",
-                            stop=signals.requested, host_name=opts.host_name)
+                            stop=signals.requested, host_name=opts.host_name,
+                            parameter_services=opts.parameter_services == "on")
         finally:
             rclpy.try_shutdown()
 

@@ -9,6 +9,7 @@ import pytest
 import yaml
 
 from agv_fleet.fleet import FleetError, load_fleet, node_commands, parse_fleet, startup_timeout
+from agv_ros.host_specs import load_host_specs
 from formation_planner.maps import package_map
 
 EXAMPLE = pathlib.Path(__file__).resolve().parents[1] / "agv_fleet" / "fleets" / "example.yaml"
@@ -205,7 +206,7 @@ def test_formation_nodes_share_processes_as_the_hosting_section_or_the_fleet_siz
     assert host.name == "formation_host2"
     assert host.argv[1:] == ["-m", "agv_ros.formation_node", "--spec-file", host.params_file,
                              "--host-name", "formation_host2"]
-    hosted = yaml.safe_load(pathlib.Path(specs[-2].params_file).read_text())
+    hosted = load_host_specs(pathlib.Path(specs[-2].params_file).read_text())
     assert [h["namespace"] for h in hosted] == ["/agv1", "/agv2"]
     assert hosted[1]["parameters"]["role"] == "follower" and hosted[1]["parameters"]["use_sim_time"] is True
     assert hosted[1]["parameters"]["slots"] == [0.0, 0.0, -0.3, 1.0, -1.3, 0.0]
@@ -213,7 +214,28 @@ def test_formation_nodes_share_processes_as_the_hosting_section_or_the_fleet_siz
     assert parse_fleet(doc).supervision.policy("formation_host1").policy == "ignore"
 
 
+def test_large_hosts_start_their_nodes_without_parameter_services(example_doc, tmp_path):
+    """hosting.parameter_services: by default on up to HOSTED_PARAMETER_SERVICES_MAX nodes in a
+    process, off above (their endpoints slow a large host's start-up); the fleet file decides."""
+    from agv_fleet.fleet import HOSTED_PARAMETER_SERVICES_MAX, default_parameter_services
+
+    assert default_parameter_services(HOSTED_PARAMETER_SERVICES_MAX)
+    assert not default_parameter_services(HOSTED_PARAMETER_SERVICES_MAX + 1)
+    doc = copy.deepcopy(example_doc)
+    doc["hosting"] = {"agvs_per_process": 3}
+    fleet = parse_fleet(doc)
+    assert fleet.parameter_services  # 3 in one process: kept
+    assert "--parameter-services" not in node_commands(fleet, tmp_path)[-1].argv
+    doc["hosting"]["parameter_services"] = False
+    fleet = parse_fleet(doc)
+    assert not fleet.parameter_services
+    assert node_commands(fleet, tmp_path)[-1].argv[-2:] == ["--parameter-services", "off"]
+    doc["hosting"] = {"agvs_per_process": 1, "parameter_services": False}  # a node alone keeps them
+    assert parse_fleet(doc).parameter_services
+
+
 @pytest.mark.parametrize(("value", "text"), [
+    ({"agvs_per_process": 2, "parameter_services": "no"}, "hosting.parameter_services: must be true or false"),
     (0, "hosting.agvs_per_process: must be an integer >= 1, got 0"),
     ("all", "hosting.agvs_per_process: must be an integer >= 1"),
     ({"per": 2}, "hosting.per: unknown key"),

@@ -4,6 +4,7 @@ fake latched path by a test node; one answer per lock-step odometry."""
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from geometry_msgs.msg import Twist
 from nav_msgs.msg import Odometry, Path
 from rclpy.parameter import Parameter
@@ -107,12 +108,16 @@ def test_bad_graph_refuses_to_start(ros_context):
         _node(ros_context, "/agv2", "follower", edges=["agv1<-agv2"])
 
 
-def test_many_nodes_in_one_process_answer_each_step(ros_node, node_processes, tmp_path):
+@pytest.mark.parametrize("services", ["on", "off"])
+def test_many_nodes_in_one_process_answer_each_step(ros_node, node_processes, tmp_path, services):
     """`formation_node --spec-file`: several AGVs' nodes hosted by one process
-    (one executor, shared odometry subscriptions) each answer once per step."""
+    (one executor, shared odometry subscriptions) each answer once per step;
+    with `--parameter-services off` (the spec file in its common-part form)
+    the hosted nodes have no parameter services, the host node keeps its own."""
     import yaml
     from rosgraph_msgs.msg import Clock
 
+    from agv_ros.host_specs import dump_host_specs
     from agv_ros.qos import CLOCK
 
     node, ex = ros_node
@@ -120,13 +125,13 @@ def test_many_nodes_in_one_process_answer_each_step(ros_node, node_processes, tm
               "slots": [0.0, 0.0, -1.0, 1.0, -1.0, -1.0], "leader": "agv1", "role": "follower"}
     specs = [{"namespace": f"/{a}", "parameters": dict(common)} for a in ("agv2", "agv3")]
     spec_file = tmp_path / "specs.yaml"
-    spec_file.write_text(yaml.safe_dump(specs))
+    spec_file.write_text(yaml.safe_dump(specs) if services == "on" else dump_host_specs(specs))
     cmds: dict[str, list[np.ndarray]] = {"agv2": [], "agv3": []}
     for a in cmds:
         node.create_subscription(Twist, f"/{a}/cmd_vel", lambda m, a=a: cmds[a].append(twist_to_array(m)), STATE)
     pubs = {a: node.create_publisher(Odometry, f"/{a}/odom", STATE) for a in ("agv1", "agv2", "agv3")}
     clock = node.create_publisher(Clock, "/clock", CLOCK)
-    proc = node_processes("agv_ros.formation_node", "--spec-file", str(spec_file))
+    proc = node_processes("agv_ros.formation_node", "--spec-file", str(spec_file), "--parameter-services", services)
     assert spin_until(ex, lambda: all(p.get_subscription_count() > 0 for p in pubs.values()), 30.0), \
         proc.describe()
     # leader at (5, 5) facing +x: slots (4, 6) for agv2 and (4, 4) for agv3; both start at x = 2
@@ -139,6 +144,15 @@ def test_many_nodes_in_one_process_answer_each_step(ros_node, node_processes, tm
         assert spin_until(ex, lambda k=k: all(len(c) >= k for c in cmds.values()), 10.0), proc.describe()
     assert all(len(c) == 3 for c in cmds.values())  # exactly one answer per step each
     assert all(c[-1][0] > 0.0 for c in cmds.values())  # both drive forward toward their slots
+
+    def service_names() -> set[str]:
+        return {name for name, _types in node.get_service_names_and_types()}
+
+    assert spin_until(ex, lambda: "/formation_host/get_parameters" in service_names(), 10.0)
+    if services == "on":
+        assert spin_until(ex, lambda: "/agv2/formation/get_parameters" in service_names(), 10.0)
+    else:  # created before its cmd_vel publisher, which was heard: it would be known by now
+        assert not any(n.startswith(("/agv2/", "/agv3/")) for n in service_names()), sorted(service_names())
 
 
 def test_scan_obstacle_ahead_cuts_the_command(ros_context, ros_node):

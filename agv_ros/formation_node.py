@@ -583,6 +583,12 @@ def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events"
             nodes.append(node)
         if dispatch is not None:
             dispatch.subscribe(host)
+        names = [n.agent for n in nodes]
+        host.get_logger().info(f"hosting {len(nodes)} formation node(s): "
+                               + (", ".join(names) if len(names) <= 6 else f"{names[0]} ... {names[-1]}"))
+        if nodes and not parameter_services:
+            host.get_logger().info("the hosted nodes have no parameter services (their parameters come from the "
+                                   "spec file only); this host node has its own")
         # the many nodes' long-lived objects leave the collector's generations: full collections stay cheap
         gc.collect()
         gc.freeze()

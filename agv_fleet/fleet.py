@@ -423,6 +423,10 @@ def _hosting(raw, agvs: list[AgvSpec]) -> tuple[tuple[tuple[str, ...], ...], boo
         services = raw.get("parameter_services")
         if services is not None and not isinstance(services, bool):
             raise _err("hosting.parameter_services", f"must be true or false, got {services!r}")
+    if k == 1 and services is False:
+        raise _err("hosting.parameter_services", "false applies to processes that host several formation "
+                   "nodes; with one process per node (agvs_per_process 1, the default up to "
+                   f"{ONE_PROCESS_PER_AGV_MAX} AGVs) every node keeps its parameter services")
     if services is None:
         services = default_parameter_services(min(k, len(agvs)))
     if k == 1:

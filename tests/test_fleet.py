@@ -230,8 +230,11 @@ def test_large_hosts_start_their_nodes_without_parameter_services(example_doc, t
     fleet = parse_fleet(doc)
     assert not fleet.parameter_services
     assert node_commands(fleet, tmp_path)[-1].argv[-2:] == ["--parameter-services", "off"]
-    doc["hosting"] = {"agvs_per_process": 1, "parameter_services": False}  # a node alone keeps them
+    doc["hosting"] = {"agvs_per_process": 1, "parameter_services": True}  # a node alone keeps them
     assert parse_fleet(doc).parameter_services
+    doc["hosting"] = {"parameter_services": False}  # 3 AGVs: one process each by default, nothing to switch off
+    with pytest.raises(FleetError, match="hosting.parameter_services: false applies to processes that host"):
+        parse_fleet(doc)
 
 
 @pytest.mark.parametrize(("value", "text"), [

@@ -41,7 +41,7 @@ from agv_fleet.bench_fleet import DT, _formation_params, make_fleet
 from agv_ros.schemas import FORMATION, SIM, clear_shared_formations
 from agv_sim.kinematics import make_state, step
 from agv_sim.scan import scan_ranges
-from formation_control.controller import FormationController
+from formation_control.controller import FormationController, answer_many
 from formation_control.safety import Scan
 
 __all__ = ["main", "run_law"]
@@ -51,8 +51,12 @@ def _say(text: str) -> None:
     print(f"[bench law] {text}", flush=True)  # noqa: T201 - a CLI progress line
 
 
-def run_law(n: int, steps: int, warmup: int, safety: bool) -> dict:
+def run_law(n: int, steps: int, warmup: int, safety: bool, together: bool = False) -> dict:
     """One run of ``n`` AGVs: ``warmup`` untimed steps, then ``steps`` timed ones.
+
+    ``together``: every step's answers in one :func:`formation_control.controller.answer_many`
+    call (as a host of many formation nodes answers them), timed as a whole;
+    ``leader_us`` and ``follower_us`` are then nan.
 
     Returns
     -------
@@ -94,6 +98,7 @@ def run_law(n: int, steps: int, warmup: int, safety: bool) -> dict:
         pose, vel = state.pose, state.vel
         ranges = scan_ranges(pose, pose[:, :2], cfg.radius_m, None, sc, rng=rng) if safety else None
         total = 0.0
+        scans = []
         for i, c in enumerate(ctls):
             for j, m in enumerate(nb_idx[i]):
                 c.neighbour_odometry(j, pose[m], vel[m], t)
@@ -102,6 +107,9 @@ def run_law(n: int, steps: int, warmup: int, safety: bool) -> dict:
                     c.neighbour_arc(j, arcs[nb_idx[i][j]])
             scan = None if ranges is None else \
                 Scan(ranges[i], sc.angle_min_rad, sc.angle_increment_rad, sc.range_min_m, sc.range_max_m, t)
+            if together:
+                scans.append(scan)
+                continue
             t0 = time.perf_counter()
             ans = c.answer(pose[i], vel[i], t, scan)
             dt = time.perf_counter() - t0
@@ -109,6 +117,11 @@ def run_law(n: int, steps: int, warmup: int, safety: bool) -> dict:
             if k >= warmup:
                 total += dt
                 (lead_t if i == 0 else foll_t).append(dt)
+        if together:
+            t0 = time.perf_counter()
+            answers = answer_many(ctls, list(pose), list(vel), [t] * n, scans)
+            total = time.perf_counter() - t0
+            cmd[:] = [a.cmd for a in answers]
         arcs = [c.arc for c in ctls]
         if k >= warmup:
             step_t.append(total)
@@ -116,11 +129,15 @@ def run_law(n: int, steps: int, warmup: int, safety: bool) -> dict:
         state, cols = step(state, cmd, age, None, cfg)
         collisions += len(cols)
     return {"n": n, "safety": safety, "steps": steps,
-            "leader_us": float(np.median(lead_t)) * 1e6,
+            "leader_us": float(np.median(lead_t)) * 1e6 if lead_t else math.nan,
             "follower_us": float(np.median(foll_t)) * 1e6 if foll_t else math.nan,
             "step_ms": float(np.median(step_t)) * 1e3, "settings_ms": t_set / n * 1e3,
             "digest": digest.hexdigest()[:16],
             "collisions": collisions, "leader_x_m": float(state.pose[0, 0] - x0)}
+
+
+def _us(value: float, width: int = 9) -> str:
+    return f"{'-':>{width}s}" if math.isnan(value) else f"{value:{width}.0f}"
 
 
 def _parser() -> argparse.ArgumentParser:
@@ -141,22 +158,23 @@ def main(argv: list[str] | None = None) -> int:
         _parser().error(f"--sizes must be a comma list of integers, got {args.sizes!r}")
     if not sizes or min(sizes) < 1 or args.steps < 1 or args.warmup < 0 or args.repeat < 1:
         _parser().error("sizes and --steps, --repeat must be >= 1, --warmup >= 0")
-    lines = ["   N layer  leader us  follower us  law ms/step  layer share  settings ms/node  digest            "
+    modes = (("on", True, False), ("on, together", True, True), ("off", False, False))
+    lines = ["   N layer         leader us  follower us  law ms/step  layer share  settings ms/node  digest            "
              "collisions"]
     for n in sizes:
-        runs: dict[bool, list[dict]] = {True: [], False: []}
+        runs: dict[str, list[dict]] = {m[0]: [] for m in modes}
         for r in range(args.repeat):
-            for on in (True, False):
-                _say(f"N={n} layer {'on' if on else 'off'}: run {r + 1} of {args.repeat}")
-                runs[on].append(run_law(n, args.steps, args.warmup, on))
-        med = {on: {key: float(np.median([x[key] for x in rs]))
-                    for key in ("leader_us", "follower_us", "step_ms", "settings_ms")}
-               for on, rs in runs.items()}
-        for on in (True, False):
-            m, rs = med[on], runs[on]
-            share = (1.0 - med[False]["step_ms"] / m["step_ms"]) if on else math.nan
+            for name, on, together in modes:
+                _say(f"N={n} layer {name}: run {r + 1} of {args.repeat}")
+                runs[name].append(run_law(n, args.steps, args.warmup, on, together))
+        med = {name: {key: float(np.median([x[key] for x in rs]))
+                      for key in ("leader_us", "follower_us", "step_ms", "settings_ms")}
+               for name, rs in runs.items()}
+        for name, on, _ in modes:
+            m, rs = med[name], runs[name]
+            share = (1.0 - med["off"]["step_ms"] / m["step_ms"]) if on else math.nan
             digests = sorted({x["digest"] for x in rs})
-            lines.append(f"{n:4d} {'on ' if on else 'off'}   {m['leader_us']:9.0f}  {m['follower_us']:11.0f}  "
+            lines.append(f"{n:4d} {name:12s}  {_us(m['leader_us'])}  {_us(m['follower_us'], 11)}  "
                          f"{m['step_ms']:11.2f}  {'' if math.isnan(share) else f'{100 * share:10.0f}%'}"
                          f"{'' if not math.isnan(share) else ' ' * 11}  {m['settings_ms']:16.2f}  "
                          f"{','.join(digests):16s}  "
@@ -165,7 +183,8 @@ def main(argv: list[str] | None = None) -> int:
           f"--repeat {args.repeat}")
     print("\n".join(lines))  # noqa: T201
     print("medians over the runs; per answer: FormationController.answer (law, safety layer, unicycle mapping), "  # noqa: T201
-          "wall us; law ms/step: the sum over the fleet's AGVs; layer share: 1 - off / on of law ms/step")
+          "wall us; law ms/step: the sum over the fleet's AGVs (together: one answer_many call for all, as a host "
+          "answers them); layer share: 1 - off / on of law ms/step")
     return 0
 
 

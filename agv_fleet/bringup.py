@@ -273,7 +273,9 @@ def main(argv: list[str] | None = None) -> int:
             signal.signal(s, h)
         if tmp is not None:
             shutil.rmtree(tmp, ignore_errors=True)
-    sys.stderr.write("agv-fleet up: stopped (" + ", ".join(f"{k}: {v}" for k, v in codes.items()) + ")\n")
+    sys.stderr.write("agv-fleet up: stopped (" + ", ".join(
+        f"{k}: {v}" + ("" if v == 0 or not group.children[k].stopped_cleanly() else " (stopped while it started)")
+        for k, v in codes.items()) + ")\n")
     return rc
 
 

@@ -45,6 +45,7 @@ __all__ = [
     "DOMAIN_FIRST",
     "DOMAIN_LAST",
     "ChildProcess",
+    "catches_signal",
     "ProcessGroup",
     "child_env",
     "claim_domain_id",
@@ -120,6 +121,20 @@ def _signal_group(pid: int, sig: int) -> None:
         pass
 
 
+def catches_signal(pid: int, sig: int) -> bool | None:
+    """Whether process ``pid`` has a handler for ``sig`` now (the ``SigCgt``
+    mask of ``/proc/<pid>/status``); None when that cannot be read (gone, or
+    no ``/proc``)."""
+    try:
+        with open(f"/proc/{pid}/status", encoding="ascii") as f:
+            for line in f:
+                if line.startswith("SigCgt:"):
+                    return bool(int(line.split()[1], 16) >> (int(sig) - 1) & 1)
+    except (OSError, ValueError):
+        return None
+    return None
+
+
 class ChildProcess:
     """A child process in its own session and process group.
 
@@ -143,6 +158,16 @@ class ChildProcess:
     append : bool, optional
         Append to ``log_path`` instead of starting it afresh (a restart).
 
+    Attributes
+    ----------
+    term_caught : bool or None
+        Set by :meth:`terminate`: whether the process had a SIGTERM handler
+        when the signal was sent (:func:`catches_signal`; None: not sent, or
+        unknown). A node stopped while its interpreter is still starting,
+        before its stop handler is in (:func:`agv_ros.signals.install_early`),
+        dies of the signal's default action (exit code -15) with nothing to
+        tear down yet: :meth:`stopped_cleanly` counts that as a clean stop.
+
     Examples
     --------
     >>> p = ChildProcess(["sleep", "60"], log_path="/tmp/sleep.log").start()  # doctest: +SKIP
@@ -163,6 +188,7 @@ class ChildProcess:
         self.proc: subprocess.Popen | None = None
         self._log = None
         self._reader: threading.Thread | None = None
+        self.term_caught: bool | None = None
 
     # ------------------------------------------------------------ start
     def start(self) -> ChildProcess:
@@ -251,9 +277,17 @@ class ChildProcess:
         _signal_group(self._started().pid, sig)
 
     def terminate(self) -> None:
-        """SIGTERM the group if the process still runs."""
+        """SIGTERM the group if the process still runs (noting in
+        :attr:`term_caught` whether it had a handler for it)."""
         if self.proc is not None and self.proc.poll() is None:
+            self.term_caught = catches_signal(self.proc.pid, signal.SIGTERM)
             self.signal(signal.SIGTERM)
+
+    def stopped_cleanly(self) -> bool:
+        """The process exited 0, or died of the SIGTERM of a stop that came
+        before it had a handler for it (see :attr:`term_caught`)."""
+        code = None if self.proc is None else self.proc.returncode
+        return code == 0 or (code == -signal.SIGTERM and self.term_caught is False)
 
     def kill(self, timeout_s: float = 5.0) -> int | None:
         """SIGKILL the group (also when the process itself has exited: no

@@ -65,7 +65,11 @@ so that the supervisor starts it again (a hosting process of
 Hosting many nodes in one process: :func:`run_many` (also ``main
 --spec-file FILE``) adds several nodes to one executor, with one shared
 steady-clock timer for the neighbour deadlines and, optionally, one shared
-``/clock`` subscription.
+``/clock`` subscription. Its nodes answer together (:class:`AnswerBatch`):
+a node whose inputs of a step are all here waits until the executor has
+nothing more to deliver, and then every waiting node is answered by one
+:func:`formation_control.controller.answer_many` call (the same commands
+as one by one, with their safety layers' array work done for all at once).
 """
 
 from __future__ import annotations
@@ -119,10 +123,10 @@ from agv_ros.qos import LATCHED, STATE, STATUS
 from agv_ros.runtime import EXECUTORS, EXIT_RETRY, make_executor, run_node, shutdown_executor, spin
 from agv_ros.schemas import FORMATION, FormationConfig, parse_edges
 from agv_ros.signals import STOP_LIMIT_S, StopSignals, early
-from formation_control.controller import FormationController
+from formation_control.controller import FormationController, answer_many
 
-__all__ = ["FormationNode", "FormationNodeError", "OdomDispatch", "parse_edges", "read_odometry", "run_many",
-           "main"]
+__all__ = ["AnswerBatch", "FormationNode", "FormationNodeError", "OdomDispatch", "parse_edges", "read_odometry",
+           "run_many", "main"]
 
 class FormationNodeError(ParameterError):
     """The formation node's parameters are invalid (it refuses to start)."""
@@ -177,6 +181,65 @@ class OdomDispatch:
         return cb
 
 
+class AnswerBatch:
+    """The answers of the formation nodes of one process, computed together
+    (:func:`run_many`).
+
+    A node ready to answer a step (:meth:`FormationNode._answer`) hands its
+    inputs to :meth:`defer` instead of answering; :meth:`after_spin`, called
+    by the spin loop after every ``spin_once``, answers every waiting node at
+    once (:meth:`flush`) as soon as a ``spin_once`` delivered no input (the
+    executor has nothing more for now), and otherwise asks for the next
+    ``spin_once`` without waiting. A node that publishes a hold meanwhile
+    (invalid own odometry, the simulator gone) drops its waiting answer.
+
+    Attributes
+    ----------
+    flushes, answers : int
+        :meth:`flush` calls that answered at least one node, and the answers
+        they gave.
+    """
+
+    def __init__(self, idle_timeout_s: float = 0.1) -> None:
+        self.idle_timeout_s = float(idle_timeout_s)
+        self.pending: dict[FormationNode, tuple] = {}
+        self.heard = False  # an input arrived since the last after_spin
+        self.flushes = self.answers = 0
+
+    def defer(self, node: FormationNode, pose: np.ndarray, vel: np.ndarray, t: float, scan) -> None:
+        """Queue ``node``'s answer for own odometry ``(pose, vel, t)`` and ``scan``."""
+        self.pending[node] = (pose, vel, t, scan)
+        self.heard = True
+
+    def discard(self, node: FormationNode) -> None:
+        """Drop ``node``'s waiting answer (it published a hold instead)."""
+        self.pending.pop(node, None)
+
+    def flush(self) -> int:
+        """Answer every waiting node (one ``answer_many``), publish the
+        answers in the order the nodes became ready; returns how many."""
+        if not self.pending:
+            return 0
+        items = list(self.pending.items())
+        self.pending.clear()
+        nodes = [node for node, _ in items]
+        answers = answer_many([node.ctl for node in nodes], [x[0] for _, x in items], [x[1] for _, x in items],
+                              [x[2] for _, x in items], [x[3] for _, x in items])
+        for node, (pose, _, t, _), ans in zip(nodes, [x for _, x in items], answers, strict=True):
+            node._deliver(ans, pose, t)
+        self.flushes += 1
+        self.answers += len(items)
+        return len(items)
+
+    def after_spin(self) -> float:
+        """Flush when the last ``spin_once`` delivered no input; returns the
+        timeout of the next ``spin_once`` (0 while answers wait)."""
+        if self.pending and not self.heard:
+            self.flush()
+        self.heard = False
+        return 0.0 if self.pending else self.idle_timeout_s
+
+
 class FormationNode(Node):
     """Leader or follower formation node (see the module docstring): wiring of
     one :class:`formation_control.controller.FormationController`.
@@ -190,6 +253,9 @@ class FormationNode(Node):
         When given, the node creates no odometry subscription of its own but
         registers its topics with this dispatcher (:func:`run_many`: one
         subscription per topic for every node of the process).
+    batch : AnswerBatch, optional
+        When given, the node's answers are computed together with the other
+        nodes' of the batch (:func:`run_many`); None: each when it is ready.
     **kwargs
         Passed to :class:`rclpy.node.Node` (``namespace``, ``context``,
         ``parameter_overrides``, ...).
@@ -201,9 +267,10 @@ class FormationNode(Node):
     """
 
     def __init__(self, node_name: str = "formation", *, own_deadline_timer: bool = True,
-                 odom_dispatch: OdomDispatch | None = None, **kwargs) -> None:
+                 odom_dispatch: OdomDispatch | None = None, batch: AnswerBatch | None = None, **kwargs) -> None:
         super().__init__(node_name, **kwargs)
         self._odom_dispatch = odom_dispatch
+        self._batch = batch
         try:
             declare(self, FORMATION)
             given = values(self, FORMATION)
@@ -328,6 +395,7 @@ class FormationNode(Node):
             self.pending = False
             self._publish_cmd(np.zeros(2), "own odometry invalid")
             return
+        self._heard()
         self.own = (pose, vel, t)
         self.pending = True
         self._pending_wall = self._own_wall = time.monotonic()
@@ -341,7 +409,13 @@ class FormationNode(Node):
         sc = self.scan
         return self.ctl.ready(t) and (sc is None or sc.t >= t - 1e-6 or sc.t + sc.scan_time > t + 1e-6)
 
+    def _heard(self) -> None:
+        """An input arrived: a batch waits for the executor's next one before answering."""
+        if self._batch is not None:
+            self._batch.heard = True
+
     def _on_scan(self, msg: LaserScan) -> None:
+        self._heard()
         try:
             self.scan = laser_scan_to_arrays(msg)
         except MessageError as exc:
@@ -359,6 +433,7 @@ class FormationNode(Node):
 
     def _arc_callback(self, j: int):
         def cb(msg: PointStamped) -> None:
+            self._heard()
             try:
                 est = point_to_arc_estimate(msg)
             except MessageError as exc:
@@ -379,6 +454,7 @@ class FormationNode(Node):
             self._warn_once(f"nb{j}", f"dropped odometry of {self.nbrs[j]}: {exc} "
                             f"[{self.n_bad_odom} bad so far]; holding")
             return
+        self._heard()
         self.ctl.neighbour_odometry(j, pose, vel, t)
         if self.pending and self._ready(self.own[2]):
             self._answer()
@@ -427,7 +503,13 @@ class FormationNode(Node):
     def _answer(self) -> None:
         self.pending = False
         pose, vel, t = self.own
-        ans = self.ctl.answer(pose, vel, t, self.scan)
+        if self._batch is not None:
+            self._batch.defer(self, pose, vel, t, self.scan)  # answered with the others (AnswerBatch.flush)
+            return
+        self._deliver(self.ctl.answer(pose, vel, t, self.scan), pose, t)
+
+    def _deliver(self, ans, pose: np.ndarray, t: float) -> None:
+        """Log, report and publish the answer ``ans`` to own odometry ``pose`` of step ``t``."""
         if ans.arrived_now:
             self.get_logger().info(f"goal reached at t={t:.2f} s ({self.ctl.distance_to_goal_m:.3f} m)")
         was_stalled = self.safety_report is not None and self.safety_report.stalled
@@ -451,6 +533,8 @@ class FormationNode(Node):
         self._periodic(t, pose)
 
     def _publish_cmd(self, cmd: np.ndarray, reason: str) -> None:
+        if self._batch is not None:
+            self._batch.discard(self)  # a hold published now replaces an answer still waiting
         t = self.own[2] if self.own is not None else 0.0
         if reason:
             self.n_holds += 1
@@ -564,6 +648,7 @@ def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events"
                              parameter_overrides=[Parameter("use_sim_time", value=shared_clock)])
     nodes: list[FormationNode] = []
     dispatch = OdomDispatch() if shared_odom else None
+    batch = AnswerBatch()
     gave_up: list[FormationNode] = []  # filled by the deadline timer: no scan of every node per callback
     ex = None
     try:
@@ -574,7 +659,8 @@ def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events"
             extra = [] if parameter_services else [Parameter(START_TYPE_DESCRIPTION_SERVICE_PARAM, value=False)]
             try:
                 node = FormationNode(namespace=s["namespace"], context=context, own_deadline_timer=False,
-                                     odom_dispatch=dispatch, parameter_overrides=overrides(params) + extra,
+                                     odom_dispatch=dispatch, batch=batch,
+                                     parameter_overrides=overrides(params) + extra,
                                      start_parameter_services=parameter_services)
             except FormationNodeError:
                 return 1
@@ -609,11 +695,14 @@ def run_many(specs: Sequence[Mapping], *, context=None, executor: str = "events"
         ex.add_node(host)
         for n in nodes:
             ex.add_node(n)
-        spin(ex, context, stop=done)
+        spin(ex, context, stop=done, between=batch.after_spin)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         gc.unfreeze()
+        if batch.flushes:
+            host.get_logger().info(f"answered {batch.answers} step(s) of the hosted nodes in {batch.flushes} "
+                                   f"batch(es), {batch.answers / batch.flushes:.1f} a batch")
         shutdown_executor(ex, [*nodes, host])
     return gave_up[0].exit_code if gave_up else 0
 

@@ -90,7 +90,8 @@ def make_executor(kind: str, context=None):
     raise ValueError(f"unknown executor {kind!r}; choose one of {', '.join(EXECUTORS)}")
 
 
-def spin(executor, context=None, stop: Callable[[], bool] | None = None, timeout_sec: float = 0.1) -> None:
+def spin(executor, context=None, stop: Callable[[], bool] | None = None, timeout_sec: float = 0.1,
+         between: Callable[[], float] | None = None) -> None:
     """Spin ``executor`` until ``context`` shuts down or ``stop()`` is true.
 
     ``EventsExecutor.spin()`` in the Jazzy PyPI wheels never fires timers
@@ -111,10 +112,16 @@ def spin(executor, context=None, stop: Callable[[], bool] | None = None, timeout
     timeout_sec : float
         Longest wait of one ``spin_once`` (how late ``stop`` may be noticed
         when nothing happens).
+    between : callable, optional
+        Called after every ``spin_once``; returns the longest wait of the
+        next one (:meth:`agv_ros.formation_node.AnswerBatch.after_spin`).
     """
+    wait = timeout_sec
     while rclpy.ok(context=context) and not (stop is not None and stop()):
         try:
-            executor.spin_once(timeout_sec=timeout_sec)
+            executor.spin_once(timeout_sec=wait)
+            if between is not None:
+                wait = between()
         except _impl.RCLError:
             # SIGINT/SIGTERM shut the context down while a callback was publishing
             # ("publisher's context is invalid"): that is a normal shutdown, not a crash

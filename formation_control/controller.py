@@ -51,6 +51,11 @@ of one step, in order:
    hears (a control barrier function; it changes nothing where nothing is
    near). :attr:`Answer.safety` says what it did.
 
+:func:`answer_many` answers several controllers at once (a process hosting
+many formation nodes): the same answers as one call each, with the safety
+layers' array work done for all of them together
+(:func:`formation_control.safety.filter_many`).
+
 Lock-step readiness: :meth:`FormationController.ready` tells whether every
 neighbour's odometry of the current step has arrived.
 """
@@ -60,7 +65,7 @@ from __future__ import annotations
 import functools
 import math
 import zlib
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -72,12 +77,19 @@ from formation_control import consensus
 from formation_control.arrival import STOP_OMEGA_RADPS
 from formation_control.graph import CommGraph
 from formation_control.pathframe import RATE_STEP_M, PathFrame, shared_frame
-from formation_control.safety import SafetyFilter, SafetyReport, SafetySettings, Scan, scan_points
+from formation_control.safety import (
+    SafetyFilter,
+    SafetyReport,
+    SafetySettings,
+    Scan,
+    filter_many,
+    scan_points_many,
+)
 from formation_control.shape import SIGMA_ORDERED, FormationShape, ShapeSettings
 from formation_control.unicycle import UnicycleGains, limit_command, unicycle_command
 
 __all__ = ["FRAMES", "ROLES", "Answer", "ArcEstimate", "ControllerError", "ControllerSettings", "FormationController",
-           "LeaderExtras", "SafetySettings", "clear_shared_shapes", "path_key"]
+           "LeaderExtras", "SafetySettings", "answer_many", "clear_shared_shapes", "path_key"]
 
 ROLES = ("leader", "follower")
 
@@ -548,12 +560,15 @@ class FormationController:
         ``t`` come from the same state; an older scan, with a scan period
         longer than a step, from the pose of its own step, kept for
         ``odom_timeout_s``), and reused until the next scan."""
-        law = self._leader(pose, vel, t) if self.settings.role == "leader" else self._follower(pose, vel, t)
+        return answer_many([self], [pose], [vel], [t], [scan])[0]
+
+    def _law(self, pose: np.ndarray, vel: np.ndarray, t: float) -> Answer:
+        """The formation law's answer, before the safety layer."""
+        return self._leader(pose, vel, t) if self.settings.role == "leader" else self._follower(pose, vel, t)
+
+    def _finish(self, law: Answer, rep: SafetyReport, t: float) -> Answer:
+        """The answer after the safety layer's report ``rep`` on ``law``."""
         s = self.settings
-        if not s.safety.enabled:
-            return law
-        pts = self._scan_world(pose, t, scan)
-        rep = self.safety.filter(law.cmd, pose, vel, t, pts, self.nb_odom[self._fresh(t)])
         if rep.active or rep.relaxed:  # its barrier rows changed the command (not the give-way's turn)
             self._t_layer = t
         blocked = None
@@ -576,8 +591,12 @@ class FormationController:
             return np.ones(len(points), dtype=bool)
         return np.asarray(self.settings.clearance(points), dtype=float) > UNKNOWN_M
 
-    def _scan_world(self, pose: np.ndarray, t: float, scan: Scan | None) -> np.ndarray | None:
-        """The latest scan's returns (K, 2) in the map frame (see :meth:`answer`)."""
+    def _scan_due(self, pose: np.ndarray, t: float, scan: Scan | None) -> tuple | None:
+        """Which scan returns the safety layer uses at ``t`` (see :meth:`answer`):
+        None (no scan, or a stale one), ``()`` (the cached returns of the
+        latest scan) or, for a new scan, the arguments of
+        :func:`formation_control.safety.scan_points` (its pose: the own pose
+        of the scan's stamp)."""
         s = self.settings
         key = round(t, 6)
         self._poses[key] = np.array(pose[:3], dtype=float)
@@ -585,12 +604,10 @@ class FormationController:
             del self._poses[old]
         if scan is None or abs(t - scan.t) > s.odom_timeout_s:
             return None
-        if scan.t != self._scan_t:  # a new scan: its returns from the pose it was taken at
-            at = self._poses.get(round(scan.t, 6), pose)
-            self._scan_pts = scan_points(at, scan.ranges, scan.angle_min, scan.angle_increment, scan.range_min,
-                                         min(scan.range_max, s.safety.range_m))
-            self._scan_t = scan.t
-        return self._scan_pts
+        if scan.t == self._scan_t:
+            return ()
+        return (self._poses.get(round(scan.t, 6), pose), scan.ranges, scan.angle_min, scan.angle_increment,
+                scan.range_min, min(scan.range_max, s.safety.range_m))
 
     def _leader(self, pose: np.ndarray, vel: np.ndarray, t: float) -> Answer:
         s = self.settings
@@ -1000,3 +1017,34 @@ class FormationController:
         if stale:
             return f"stale odometry from {stale} (older than {timeout:g} s)"
         return ""
+
+
+def answer_many(controllers: Sequence[FormationController], pose: Sequence[np.ndarray],
+                vel: Sequence[np.ndarray], t: Sequence[float], scan: Sequence[Scan | None]) -> list[Answer]:
+    """:meth:`FormationController.answer` of several controllers (one entry per
+    controller in every argument), the same answers, bit for bit, as one call
+    each: every law first, then their safety layers together
+    (:func:`formation_control.safety.filter_many`, the per-point work of all
+    filters in one set of array operations). A host of many formation nodes
+    answers one step's ready nodes through this."""
+    n = len(controllers)
+    if not all(len(x) == n for x in (pose, vel, t, scan)):
+        raise ValueError("answer_many: every argument needs one entry per controller")
+    laws = [c._law(pose[i], vel[i], t[i]) for i, c in enumerate(controllers)]
+    live = [i for i, c in enumerate(controllers) if c.settings.safety.enabled]
+    if not live:
+        return laws
+    due = [controllers[i]._scan_due(pose[i], t[i], scan[i]) for i in live]
+    new = [k for k, d in enumerate(due) if d]
+    if new:  # the new scans' returns in the map frame, all at once, kept until the next scan
+        placed = scan_points_many(*zip(*[due[k] for k in new], strict=True))
+        for k, pts in zip(new, placed, strict=True):
+            c = controllers[live[k]]
+            c._scan_pts, c._scan_t = pts, scan[live[k]].t
+    reps = filter_many([controllers[i].safety for i in live], [laws[i].cmd for i in live],
+                       [pose[i] for i in live], [vel[i] for i in live], [t[i] for i in live],
+                       [None if d is None else controllers[i]._scan_pts for i, d in zip(live, due, strict=True)],
+                       [controllers[i].nb_odom[controllers[i]._fresh(t[i])] for i in live])
+    for k, i in enumerate(live):
+        laws[i] = controllers[i]._finish(laws[i], reps[k], t[i])
+    return laws

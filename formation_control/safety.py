@@ -86,12 +86,23 @@ so two AGVs that block each other head-on both turn right and pass; what
 else resolves it is the caller's choice (the leader asks for a new path,
 see msgs_doc/algorithms.md).
 
+Several AGVs at once
+--------------------
+:func:`filter_many` filters the commands of several AGVs in one call (a
+process hosting many formation nodes): the sector selection, the
+neighbours' points and the barrier rows of all of them in one set of array
+operations, each AGV's QP and stall watch on its own; every report is the
+one its own :meth:`SafetyFilter.filter` call gives, bit for bit
+(:meth:`SafetyFilter.filter` is :func:`filter_many` of one). Likewise
+:func:`scan_points_many` for :func:`scan_points`.
+
 Pure numpy.
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
@@ -102,7 +113,8 @@ from agv_common.errors import ParameterError, check_nonnegative
 from agv_common.limits import AgvLimits
 
 __all__ = ["Scan", "SafetyError", "SafetyFilter", "SafetyReport", "SafetySettings", "barrier_gap", "barrier_rate",
-           "barrier_rows", "centre_rows", "scan_points", "select_points", "solve_qp_2d"]
+           "barrier_rows", "centre_rows", "filter_many", "scan_points", "scan_points_many", "select_points",
+           "solve_qp_2d"]
 
 
 #: :func:`centre_rows` holds the points this close (m) to the smallest gap.
@@ -304,40 +316,93 @@ def scan_points(pose: ArrayLike, ranges: ArrayLike, angle_min: float, angle_incr
     range_min, range_max : float, optional
         The sensor's valid interval.
     """
-    p = np.asarray(pose, dtype=float)
-    r = np.asarray(ranges, dtype=float)
-    r = np.where(r == -np.inf, range_min, r)  # REP 117: -inf is a hit too close to measure
-    k = np.flatnonzero(np.isfinite(r) & (r >= range_min) & (r <= range_max))
-    ang = p[2] + angle_min + angle_increment * k  # the angles of the kept beams only
-    return np.column_stack([p[0] + r[k] * np.cos(ang), p[1] + r[k] * np.sin(ang)])
+    return scan_points_many([pose], [ranges], [angle_min], [angle_increment], [range_min], [range_max])[0]
+
+
+def scan_points_many(pose: Sequence[ArrayLike], ranges: Sequence[ArrayLike], angle_min: Sequence[float],
+                     angle_increment: Sequence[float], range_min: Sequence[float],
+                     range_max: Sequence[float]) -> list[np.ndarray]:
+    """:func:`scan_points` of several scans (one entry per scan in every
+    argument) in one set of array operations; the same points, bit for bit."""
+    n = len(pose)
+    if n == 0:
+        return []
+    p = np.array([np.asarray(x, dtype=float)[:3] for x in pose]).reshape(n, 3)
+    rs = [np.asarray(r, dtype=float).reshape(-1) for r in ranges]
+    sizes = [r.size for r in rs]
+    owner = None if n == 1 else np.repeat(np.arange(n), sizes)
+    r = rs[0] if n == 1 else np.concatenate(rs)
+    beam = np.arange(r.size) if owner is None else np.arange(r.size) - np.repeat(np.cumsum(sizes) - sizes, sizes)
+    lo = _rows_of(np.asarray(range_min, dtype=float), owner)
+    r = np.where(r == -np.inf, lo, r)  # REP 117: -inf is a hit too close to measure
+    k = np.flatnonzero(np.isfinite(r) & (r >= lo) & (r <= _rows_of(np.asarray(range_max, dtype=float), owner)))
+    who = None if owner is None else owner[k]
+    # the angles of the kept beams only: yaw + angle_min + angle_increment * beam
+    ang = (_rows_of(p[:, 2], who) + _rows_of(np.asarray(angle_min, dtype=float), who)) \
+        + _rows_of(np.asarray(angle_increment, dtype=float), who) * beam[k]
+    r = r[k]
+    pts = np.column_stack([_rows_of(p[:, 0], who) + r * np.cos(ang), _rows_of(p[:, 1], who) + r * np.sin(ang)])
+    if who is None:
+        return [pts]
+    ends = np.cumsum(np.bincount(who, minlength=n)).tolist()
+    return [pts[lo_:hi_] for lo_, hi_ in zip([0, *ends[:-1]], ends, strict=True)]
 
 
 def select_points(centre: ArrayLike, points: ArrayLike, range_m: float, sectors: int) -> np.ndarray:
     """The nearest of ``points`` (K, 2) within ``range_m`` of ``centre`` in each
     of ``sectors`` equal angular sectors; shape (<= sectors, 2)."""
-    c = np.asarray(centre, dtype=float)[:2]
+    c = np.asarray(centre, dtype=float)[:2].reshape(1, 2)
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    d = pts - c
+    sel, _ = _select_many(c, pts, None, np.array([float(range_m)]), np.array([int(sectors)]))
+    return sel
+
+
+def _rows_of(values: np.ndarray, owner: np.ndarray | None) -> np.ndarray:
+    """Per-AGV ``values`` (N, ...) per row of AGV ``owner``; ``owner`` None:
+    one AGV, whose values broadcast (the same numbers without an index array)."""
+    return values[0] if owner is None else values[owner]
+
+
+def _select_many(centres: np.ndarray, pts: np.ndarray, owner: np.ndarray | None, range_m: np.ndarray,
+                 sectors: np.ndarray) -> tuple[np.ndarray, np.ndarray | None]:
+    """:func:`select_points` for several AGVs at once: ``pts`` (P, 2) of AGV
+    ``owner`` (P,) (non-decreasing; None: all of one AGV), ``centres`` (N, 2),
+    ``range_m`` and ``sectors`` (N,) per AGV. Returns the selected points and
+    their owners, each AGV's in :func:`select_points`' order (by sector, then
+    distance)."""
+    d = pts - _rows_of(centres, owner)
     dist = np.hypot(d[:, 0], d[:, 1])
-    near = dist <= range_m
+    near = dist <= _rows_of(range_m, owner)
     if not near.all():  # (the scan's own returns come cut at range_m already)
         if not near.any():
-            return np.zeros((0, 2))
+            return np.zeros((0, 2)), None if owner is None else np.zeros(0, dtype=np.intp)
         pts, d, dist = pts[near], d[near], dist[near]
-    sector = np.floor((np.arctan2(d[:, 1], d[:, 0]) + math.pi) / (2 * math.pi) * sectors).astype(int) % sectors
-    order = np.lexsort((dist, sector))  # by sector, nearest first
-    ranked = sector[order]
+        owner = None if owner is None else owner[near]
+    per = _rows_of(sectors, owner)
+    sector = np.floor((np.arctan2(d[:, 1], d[:, 0]) + math.pi) / (2 * math.pi) * per).astype(int) % per
+    if owner is None:
+        order = np.lexsort((dist, sector))  # by sector, nearest first
+        ranked = sector[order]
+        first = np.ones(order.size, dtype=bool)
+        first[1:] = ranked[1:] != ranked[:-1]
+        return pts[order[first]], None
+    order = np.lexsort((dist, sector, owner))  # by AGV, then sector, nearest first
+    ranked, whose = sector[order], owner[order]
     first = np.ones(order.size, dtype=bool)
-    first[1:] = ranked[1:] != ranked[:-1]
-    return pts[order[first]]
+    first[1:] = (ranked[1:] != ranked[:-1]) | (whose[1:] != whose[:-1])
+    return pts[order[first]], whose[first]
 
 
 def barrier_rate(h: ArrayLike, settings: SafetySettings) -> np.ndarray:
     """``alpha(h) = min(gamma h, sqrt(2 a_b h))`` (``gamma h`` for ``h < 0``:
     inside the margin the AGV must move out at that rate)."""
-    h = np.asarray(h, dtype=float)
-    brake = np.sqrt(2.0 * settings.decel_mps2 * np.maximum(h, 0.0))
-    return np.where(h > 0.0, np.minimum(settings.gamma_per_s * h, brake), settings.gamma_per_s * h)
+    return _rate(np.asarray(h, dtype=float), settings.gamma_per_s, settings.decel_mps2)
+
+
+def _rate(h: np.ndarray, gamma, decel) -> np.ndarray:
+    """:func:`barrier_rate` with ``gamma`` and ``decel`` scalars or arrays like ``h``."""
+    brake = np.sqrt(2.0 * decel * np.maximum(h, 0.0))
+    return np.where(h > 0.0, np.minimum(gamma * h, brake), gamma * h)
 
 
 def _ahead(pose: ArrayLike, points: ArrayLike, settings: SafetySettings
@@ -454,6 +519,18 @@ def _box_rows(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return np.vstack([eye, -eye]), np.concatenate([lo, -hi])
 
 
+class _Rows(NamedTuple):
+    """One AGV's obstacle points and barrier rows (:func:`filter_many`)."""
+
+    points: np.ndarray  # (K, 2): the selected scan returns, then the heard neighbours' nearest points
+    point_vel: np.ndarray  # (K, 2)
+    own: np.ndarray  # (K,) bool: a heard neighbour's nearest point
+    unknown: np.ndarray  # (S, 2): the selected returns on no heard neighbour's disc
+    a: np.ndarray  # (K, 2)
+    b: np.ndarray  # (K,)
+    gap: np.ndarray  # (K,)
+
+
 class SafetyFilter:
     """One AGV's safety layer: a stateless CBF filter plus a stall watch.
 
@@ -485,6 +562,9 @@ class SafetyFilter:
         self._step = np.array([lim.max_accel_mps2, lim.max_alpha_radps2]) * self.dt_s
         self._weight = np.array([1.0, settings.lookahead_m ** 2])
         self._box_f = (tuple(self._vbox_lo.tolist()), tuple(self._vbox_hi.tolist()), tuple(self._step.tolist()))
+        s = settings  # the numbers filter_many reads, one row per filter (see _gather)
+        self._row = (s.radius_m, s.neighbour_radius_m, s.range_m, s.sectors, s.lookahead_m, s.keep_out_m,
+                     s.gamma_per_s, s.decel_mps2)
         self.last: SafetyReport | None = None
         self.modified_steps = 0
         self.stalls = 0
@@ -523,39 +603,13 @@ class SafetyFilter:
         -------
         SafetyReport
         """
+        return filter_many([self], [nominal], [pose], [vel], [t], [points], [neighbours])[0]
+
+    def _decide(self, u0: np.ndarray, pose: np.ndarray, vel: np.ndarray, t: float, rows: _Rows) -> SafetyReport:
+        """The command and the report from this AGV's gathered points and barrier rows."""
         s = self.settings
-        u0 = np.asarray(nominal, dtype=float).reshape(2)
-        if not s.enabled:
-            self.last = SafetyReport(u0.copy(), u0.copy())
-            return self.last
-        pose = np.asarray(pose, dtype=float)
-        vel = np.asarray(vel, dtype=float).reshape(2)
         c = pose[:2]
-        pts = np.zeros((0, 2)) if points is None else select_points(c, points, s.range_m, s.sectors)
-        pvel = np.zeros_like(pts)
-        unknown = pts
-        own = np.zeros(pts.shape[0], dtype=bool)  # rows that are a heard neighbour's nearest point
-        if neighbours is not None:
-            nb = np.asarray(neighbours, dtype=float).reshape(-1, 5)
-            finite = np.isfinite(nb).all(axis=1)
-            if not finite.all():
-                nb = nb[finite]
-            if nb.size:
-                uj = np.column_stack([nb[:, 3] * np.cos(nb[:, 2]), nb[:, 3] * np.sin(nb[:, 2])])
-                if pts.size:  # scan points on a heard neighbour's disc move with it
-                    rel = pts[:, None, :] - nb[None, :, :2]
-                    dd = np.hypot(rel[..., 0], rel[..., 1])
-                    heard = dd.min(axis=1) <= s.neighbour_radius_m + 0.1
-                    if heard.any():
-                        pvel[heard] = uj[dd[heard].argmin(axis=1)]
-                        unknown = pts[~heard]
-                d = c - nb[:, :2]
-                dist = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
-                near = dist - s.neighbour_radius_m <= s.range_m
-                surf = nb[near, :2] + s.neighbour_radius_m * d[near] / dist[near, None]
-                pts = np.vstack([pts, surf])
-                pvel = np.vstack([pvel, uj[near]])
-                own = np.concatenate([own, np.ones(surf.shape[0], dtype=bool)])
+        pts, pvel, own, unknown, a, b, gap = rows
         # the boxes in Python floats (min/max of floats: the values np.clip gives, at
         # a fraction of the cost for two numbers)
         (vlo, wlo), (vhi, whi), (dv, dw) = self._box_f
@@ -567,7 +621,6 @@ class SafetyFilter:
         nv, nw = min(max(g0, vlo), vhi), min(max(g1, wlo), whi)
         u_nom = np.array([nv, nw])
         asked = np.array([min(max(nv, lv), hv), min(max(nw, lw), hw)])  # u_nom within one step's change
-        a, b, gap = barrier_rows(pose, pts, pvel, s)
         u, relaxed = self._solve(u_nom, self._weight, a, b, lo, hi, self._vbox_lo, self._vbox_hi, asked)
         if relaxed == "brake":
             # inside the margin already: the margin becomes the present worst gap, so
@@ -663,3 +716,137 @@ class SafetyFilter:
         self._n += 1
         self._n_blocked += blocked
         return t - self._t_anchor >= s.stall_s and 2 * self._n_blocked >= self._n
+
+
+def filter_many(filters: Sequence[SafetyFilter], nominal: Sequence[ArrayLike], pose: Sequence[ArrayLike],
+                vel: Sequence[ArrayLike], t: Sequence[float], points: Sequence[ArrayLike | None],
+                neighbours: Sequence[ArrayLike | None]) -> list[SafetyReport]:
+    """:meth:`SafetyFilter.filter` of several AGVs at once (one entry per filter
+    in every argument), with the same reports, bit for bit, as one call each:
+    the per-point work (the sector selection, the neighbours' points, the
+    barrier rows) is done for all AGVs in one set of array operations, the
+    rest (the boxes, the QP when a row binds, the stall watch) per AGV.
+
+    A host of many formation nodes answers them together through this
+    (:func:`formation_control.controller.answer_many`): at 100 AGVs the
+    per-AGV calls were about 0.3 ms each, mostly numpy's per-call cost.
+    """
+    n = len(filters)
+    if not all(len(x) == n for x in (nominal, pose, vel, t, points, neighbours)):
+        raise ValueError("filter_many: every argument needs one entry per filter")
+    out: list[SafetyReport | None] = [None] * n
+    live = []
+    for i, f in enumerate(filters):
+        u0 = np.asarray(nominal[i], dtype=float).reshape(2)
+        if f.settings.enabled:
+            live.append(i)
+        else:
+            out[i] = f.last = SafetyReport(u0.copy(), u0.copy())
+    if live:
+        poses = [np.asarray(pose[i], dtype=float) for i in live]
+        rows = _gather(np.array([filters[i]._row for i in live]), np.array([p[:3] for p in poses]),
+                       [points[i] for i in live], [neighbours[i] for i in live])
+        for k, i in enumerate(live):
+            out[i] = filters[i]._decide(np.asarray(nominal[i], dtype=float).reshape(2), poses[k],
+                                        np.asarray(vel[i], dtype=float).reshape(2), t[i], rows[k])
+    return out
+
+
+def _gather(settings: np.ndarray, pose: np.ndarray, points: Sequence[ArrayLike | None],
+            neighbours: Sequence[ArrayLike | None]) -> list[_Rows]:
+    """Every AGV's obstacle points and barrier rows (:class:`_Rows`), computed
+    for all AGVs together; ``settings`` (N, 8): each filter's ``_row``
+    (radius, neighbour radius, range, sectors, look-ahead, keep-out, gamma,
+    braking deceleration), ``pose`` (N, 3). Each value is the one the
+    single-AGV functions give (:func:`select_points`, :func:`barrier_rows`):
+    the same element-wise operations in the same order, the two products with
+    the heading vectors taken per AGV (a matrix product's rounding depends on
+    its operands' shapes)."""
+    n = len(settings)
+    one = n == 1  # no index arrays: the one AGV's values broadcast
+    c = pose[:, :2]
+    radius, nb_r, reach, sectors, look, keep, gamma, decel = settings.T
+    # the scan returns: the nearest of each sector
+    raw = [np.zeros((0, 2)) if p is None else np.asarray(p, dtype=float).reshape(-1, 2) for p in points]
+    owner = None if one else np.repeat(np.arange(n), [r.shape[0] for r in raw])
+    sel, sel_owner = _select_many(c, raw[0] if one else np.concatenate(raw), owner, reach, sectors.astype(np.intp))
+    # the heard neighbours (rows with NaN skipped)
+    nbs = []
+    for nb in neighbours:
+        nb = np.zeros((0, 5)) if nb is None else np.asarray(nb, dtype=float).reshape(-1, 5)
+        finite = np.isfinite(nb).all(axis=1)
+        nbs.append(nb if finite.all() else nb[finite])
+    counts = [x.shape[0] for x in nbs]
+    nb = nbs[0] if one else np.concatenate(nbs)
+    nb_owner = None if one else np.repeat(np.arange(n), counts)
+    uj = np.column_stack([nb[:, 3] * np.cos(nb[:, 2]), nb[:, 3] * np.sin(nb[:, 2])])
+    sel_vel = np.zeros_like(sel)
+    heard = np.zeros(sel.shape[0], dtype=bool)
+    if max(counts, default=0) and sel.size:  # scan points on a heard neighbour's disc move with it
+        if one:
+            rel = sel[:, None, :] - nb[None, :, :2]
+            dd = np.hypot(rel[..., 0], rel[..., 1])
+            heard = dd.min(axis=1) <= nb_r[0] + 0.1
+            if heard.any():
+                sel_vel[heard] = uj[dd[heard].argmin(axis=1)]
+        else:  # every (selected point, neighbour of its AGV) pair
+            per = np.asarray(counts)[sel_owner]
+            pair_sel = np.repeat(np.arange(sel.shape[0]), per)
+            first_nb = (np.cumsum(counts) - counts)[sel_owner]
+            pair_nb = np.repeat(first_nb, per) + np.arange(pair_sel.size) - np.repeat(np.cumsum(per) - per, per)
+            rel = sel[pair_sel] - nb[pair_nb, :2]
+            dd = np.hypot(rel[:, 0], rel[:, 1])
+            # each point's nearest neighbour (the first of equals, as argmin)
+            order = np.lexsort((dd, pair_sel))
+            lead = np.ones(order.size, dtype=bool)
+            lead[1:] = pair_sel[order[1:]] != pair_sel[order[:-1]]
+            best = order[lead]
+            nearest = np.full(sel.shape[0], np.inf)
+            nearest[pair_sel[best]] = dd[best]
+            heard = nearest <= (nb_r + 0.1)[sel_owner]
+            if heard.any():
+                which = np.zeros(sel.shape[0], dtype=np.intp)
+                which[pair_sel[best]] = pair_nb[best]
+                sel_vel[heard] = uj[which[heard]]
+    # each heard neighbour's nearest surface point within range: an obstacle of its own
+    d = _rows_of(c, nb_owner) - nb[:, :2]
+    dist = np.maximum(np.hypot(d[:, 0], d[:, 1]), 1e-9)
+    near = dist - _rows_of(nb_r, nb_owner) <= _rows_of(reach, nb_owner)
+    r_near = nb_r[0] if one else nb_r[nb_owner[near], None]
+    surf = nb[near, :2] + r_near * d[near] / dist[near, None]
+    # every AGV's points together: its selected returns, then its neighbours' points
+    q = np.concatenate([sel, surf])
+    q_vel = np.concatenate([sel_vel, uj[near]])
+    q_own = np.concatenate([np.zeros(sel.shape[0], dtype=bool), np.ones(surf.shape[0], dtype=bool)])
+    q_owner = None
+    if not one:
+        q_owner = np.concatenate([sel_owner, nb_owner[near]])
+        order = np.argsort(q_owner, kind="stable")
+        q, q_vel, q_own, q_owner = q[order], q_vel[order], q_own[order], q_owner[order]
+    # the barrier rows (barrier_rows, _ahead)
+    e = np.array([[math.cos(y), math.sin(y)] for y in pose[:, 2].tolist()])
+    dq = _rows_of(c + look[:, None] * e, q_owner) - q
+    dist_q = np.hypot(dq[:, 0], dq[:, 1])
+    g = dq / np.maximum(dist_q, 1e-9)[:, None]
+    h = dist_q - _rows_of(keep, q_owner)
+    b = -_rate(h, _rows_of(gamma, q_owner), _rows_of(decel, q_owner))
+    b = b + np.sum(g * q_vel, axis=1)
+    cq = _rows_of(c, q_owner)
+    gap = np.hypot(q[:, 0] - cq[..., 0], q[:, 1] - cq[..., 1]) - _rows_of(radius, q_owner)
+    # a = [g . e, l (g . n)] with n = e turned by +90 degrees; the two products per AGV
+    nrm = np.column_stack([-e[:, 1], e[:, 0]])
+    unknown = sel[~heard]
+    if one:
+        a = np.column_stack([g @ e[0], look[0] * (g @ nrm[0])])
+        return [_Rows(q, q_vel, q_own, unknown if heard.any() else sel, a, b, gap)]
+    a = np.empty((q.shape[0], 2))
+    ends = np.cumsum(np.bincount(q_owner, minlength=n)).tolist()
+    bounds = list(zip([0, *ends[:-1]], ends, strict=True))
+    for i, (lo, hi) in enumerate(bounds):
+        if hi > lo:
+            a[lo:hi, 0] = g[lo:hi] @ e[i]
+            a[lo:hi, 1] = g[lo:hi] @ nrm[i]
+    a[:, 1] = look[q_owner] * a[:, 1]
+    u_ends = np.cumsum(np.bincount(sel_owner[~heard], minlength=n)).tolist()
+    return [_Rows(q[lo:hi], q_vel[lo:hi], q_own[lo:hi], unknown[ulo:uhi], a[lo:hi], b[lo:hi], gap[lo:hi])
+            for (lo, hi), ulo, uhi in zip(bounds, [0, *u_ends[:-1]], u_ends, strict=True)]

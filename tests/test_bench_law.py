@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import pytest
 
 from agv_fleet.bench_law import main, run_law
@@ -12,6 +14,9 @@ def test_the_law_bench_drives_the_generated_fleet_repeatably():
     again = run_law(4, steps=6, warmup=4, safety=True)
     off = run_law(4, steps=6, warmup=4, safety=False)
     assert on["digest"] == again["digest"]  # the same fleet, the same trajectory: a digest can check a change
+    together = run_law(4, steps=6, warmup=4, safety=True, together=True)  # as a host answers: answer_many
+    assert together["digest"] == on["digest"] and together["step_ms"] > 0.0
+    assert math.isnan(together["leader_us"]) and math.isnan(together["follower_us"])
     for r in (on, off):
         assert r["collisions"] == 0
         assert r["leader_x_m"] > 0.0  # the leader drives along its path

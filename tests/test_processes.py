@@ -95,6 +95,27 @@ def test_child_is_its_own_process_group_and_sigterm_stops_it():
         t0 = time.monotonic()
         assert p.stop(grace_s=10.0) == -signal.SIGTERM
         assert time.monotonic() - t0 < 5.0  # no wait for the grace period
+        # it had no handler: the default action, as for a node stopped while its interpreter starts
+        assert p.term_caught is False and p.stopped_cleanly()
+    finally:
+        p.stop(grace_s=0.0)
+
+
+@pytest.mark.parametrize(("exit_code", "clean"), [(0, True), (3, False)])
+def test_a_stop_handler_is_seen_and_its_exit_code_counts(exit_code, clean):
+    code = ("import signal, sys, time\n"
+            f"signal.signal(signal.SIGTERM, lambda *a: sys.exit({exit_code}))\n"
+            "print('up', flush=True)\n"
+            "time.sleep(60)\n")
+    lines = _Lines()
+    p = ChildProcess([PY, "-c", code], on_line=lines).start()
+    try:
+        assert lines.wait_for(lambda ls: "up" in ls, 20.0), p.describe()
+        assert processes.catches_signal(p.pid, signal.SIGTERM) is True
+        assert processes.catches_signal(p.pid, signal.SIGUSR2) is False
+        assert p.stop(grace_s=10.0) == exit_code
+        assert p.term_caught is True and p.stopped_cleanly() is clean
+        assert processes.catches_signal(p.pid, signal.SIGTERM) is None  # gone
     finally:
         p.stop(grace_s=0.0)
 
@@ -113,6 +134,7 @@ def test_child_ignoring_sigterm_is_killed_after_the_grace_with_its_grandchild():
         t0 = time.monotonic()
         assert p.stop(grace_s=0.5) == -signal.SIGKILL
         assert time.monotonic() - t0 >= 0.5
+        assert p.term_caught is False and not p.stopped_cleanly()  # ignored, not caught; a SIGKILL never is clean
         assert _gone(grandchild, 10.0)  # the whole group got the SIGKILL
     finally:
         p.stop(grace_s=0.0)

@@ -17,7 +17,9 @@ from formation_control.safety import (
     SafetySettings,
     barrier_gap,
     barrier_rows,
+    filter_many,
     scan_points,
+    scan_points_many,
     select_points,
     solve_qp_2d,
 )
@@ -375,3 +377,67 @@ def test_an_agv_facing_into_a_corner_turns_on_the_spot_out_of_it(monkeypatch):
     assert "turn" in relaxed
     assert pose[2] - math.pi / 4 > 0.3  # it turned left, as asked
     assert min(d - pose[0], d - pose[1]) >= d - 1e-9  # and the disc never moved toward a wall
+
+
+def _report_fields(rep) -> list:
+    return [rep.cmd, rep.nominal, rep.constraints, rep.active, rep.slowdown, rep.min_gap_m, rep.relaxed,
+            rep.stalled, rep.stall_started, rep.points, rep.active_points, rep.obstacle_points]
+
+
+def test_filter_many_gives_every_filters_own_report_bit_for_bit():
+    """Random scenes of several AGVs (walls of scan returns, heard neighbours,
+    some of them NaN, some AGVs without a scan or neighbours, settings that
+    differ per AGV, a disabled filter, close calls that take the QP and its
+    relaxations): one filter_many call per step gives each filter the report
+    its own filter() call gives, to the last bit, stall watches included."""
+    rng = np.random.default_rng(11)
+    paths = {"": 0, "acceleration": 0, "inside": 0, "turn": 0, "brake": 0}
+    for scene in range(40):
+        n = int(rng.integers(1, 7))
+        settings = [SafetySettings(range_m=float(rng.choice([1.5, 2.0, 3.0])), sectors=int(rng.choice([8, 24])),
+                                   margin_m=float(rng.choice([0.05, 0.1])), enabled=bool(scene % 9 or k))
+                    for k in range(n)]
+        alone = [SafetyFilter(s, LIM, DT) for s in settings]
+        together = [SafetyFilter(s, LIM, DT) for s in settings]
+        for k in range(25):
+            t = DT * k
+            args = []
+            for _ in range(n):
+                pose = np.r_[rng.uniform(-2, 2, 2), rng.uniform(-math.pi, math.pi)]
+                vel = np.array([rng.uniform(-0.2, 1.0), rng.uniform(-1, 1)])
+                nominal = np.array([rng.uniform(-0.3, 1.2), rng.uniform(-1.5, 1.5)])
+                pts = None if rng.random() < 0.2 else pose[:2] + rng.uniform(-2.5, 2.5, (int(rng.integers(0, 60)), 2))
+                m = int(rng.integers(0, 4))
+                nbs = None if rng.random() < 0.2 else np.column_stack(
+                    [pose[:2] + rng.uniform(-1.5, 1.5, (m, 2)), rng.uniform(-3, 3, (m, 1)), rng.uniform(-1, 1, (m, 2))])
+                if nbs is not None and m and rng.random() < 0.3:
+                    nbs[0, 2] = np.nan  # an invalid neighbour row: skipped
+                args.append((nominal, pose, vel, t, pts, nbs))
+            want = [f.filter(*a) for f, a in zip(alone, args, strict=True)]
+            got = filter_many(together, *[list(x) for x in zip(*args, strict=True)])
+            for w, g in zip(want, got, strict=True):
+                for x, y in zip(_report_fields(w), _report_fields(g), strict=True):
+                    np.testing.assert_array_equal(x, y)
+                paths[w.relaxed] += 1
+        assert [f.stalls for f in alone] == [f.stalls for f in together]
+        assert [f.modified_steps for f in alone] == [f.modified_steps for f in together]
+    assert paths[""] and paths["acceleration"] and paths["inside"] and paths["brake"], paths  # every branch taken
+
+
+def test_scan_points_many_places_every_scan_as_scan_points_does():
+    rng = np.random.default_rng(3)
+    poses = [np.r_[rng.uniform(-5, 5, 2), rng.uniform(-3, 3)] for _ in range(5)]
+    ranges = [np.where(rng.random(b) < 0.2, rng.choice([np.inf, -np.inf, np.nan], b), rng.uniform(0.0, 9.0, b))
+              for b in (180, 90, 0, 180, 7)]
+    lim = [(0.05, 8.0), (0.1, 2.0), (0.05, 8.0), (0.0, np.inf), (0.5, 1.0)]
+    got = scan_points_many(poses, ranges, [-math.pi] * 5, [2 * math.pi / max(len(r), 1) for r in ranges],
+                           [lo for lo, _ in lim], [hi for _, hi in lim])
+    for p, r, (lo, hi), g in zip(poses, ranges, lim, got, strict=True):
+        np.testing.assert_array_equal(g, scan_points(p, r, -math.pi, 2 * math.pi / max(len(r), 1), lo, hi))
+    assert scan_points_many([], [], [], [], [], []) == []
+
+
+def test_filter_many_refuses_arguments_of_other_lengths():
+    f = SafetyFilter(SafetySettings(), LIM, DT)
+    with pytest.raises(ValueError, match="one entry per filter"):
+        filter_many([f, f], [np.zeros(2)], [np.zeros(3)], [np.zeros(2)], [0.0], [None], [None])

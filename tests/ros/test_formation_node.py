@@ -261,3 +261,50 @@ def test_a_node_that_hears_no_own_odometry_exits_to_be_started_again(node_proces
         assert "no own odometry in the 1 s (wall) since this node started (path not heard either): exiting " \
                "with code 75" in proc.output(), proc.describe()
         assert "Traceback" not in proc.output()
+
+
+def test_hosted_nodes_answer_together_when_the_executor_has_no_more_input(ros_context):
+    """AnswerBatch (run_many's): ready nodes wait while inputs still arrive,
+    then one flush answers all of them with the commands each would have
+    given alone; a hold published meanwhile replaces the waiting answer."""
+    from agv_ros.conversions import MessageError
+    from agv_ros.formation_node import AnswerBatch
+
+    common = {"agents": ["agv1", "agv2", "agv3"], "edges": ["agv2<-agv1", "agv3<-agv1"],
+              "slots": [0.0, 0.0, -1.0, 1.0, -1.0, -1.0], "leader": "agv1", "role": "follower"}
+
+    def make(ns, batch=None):
+        return FormationNode(namespace=ns, context=ros_context, batch=batch, own_deadline_timer=False,
+                             parameter_overrides=[Parameter(k, value=v) for k, v in common.items()])
+
+    batch = AnswerBatch(idle_timeout_s=0.25)
+    hosted = [make("/agv2", batch), make("/agv3", batch)]
+    alone = [make("/agv2"), make("/agv3")]
+    leader = (np.array([5.0, 5.0, 0.0]), np.array([0.5, 0.0]))
+    own = [(np.array([2.0, 6.0, 0.1]), np.array([0.2, 0.0])), (np.array([2.5, 4.0, -0.2]), np.array([0.3, 0.1]))]
+    try:
+        for k in (1, 2):
+            t = 0.05 * k
+            for nodes in (hosted, alone):
+                for fn, (pose, vel) in zip(nodes, own, strict=True):
+                    fn.neighbour_odometry(0, *leader, t)
+                    fn.own_odometry(pose, vel, t)
+            assert [fn.n_answers for fn in hosted] == [k - 1, k - 1]  # ready, but waiting
+            assert list(batch.pending) == hosted
+            assert batch.after_spin() == 0.0 and batch.pending  # inputs came in this spin: look again at once
+            assert batch.after_spin() == 0.25 and not batch.pending  # none came: answered together
+            assert [fn.n_answers for fn in hosted] == [k, k] and batch.flushes == k and batch.answers == 2 * k
+            for a, b in zip(hosted, alone, strict=True):
+                np.testing.assert_array_equal(a.last_cmd, b.last_cmd)  # the same command as alone
+            assert all(fn.last_cmd[0] > 0.0 for fn in hosted)
+        # agv2 is ready; then its next odometry is invalid: the hold goes out at once, the waiting answer never
+        hosted[0].neighbour_odometry(0, *leader, 0.15)
+        hosted[0].own_odometry(*own[0], 0.15)
+        assert batch.pending
+        hosted[0].own_odometry(*own[0], 0.2, MessageError("not a unit quaternion"))
+        assert not batch.pending and hosted[0].n_answers == 3
+        np.testing.assert_array_equal(hosted[0].last_cmd, [0.0, 0.0])
+        assert batch.flush() == 0
+    finally:
+        for fn in hosted + alone:
+            fn.destroy_node()

@@ -327,25 +327,37 @@ def scan_points_many(pose: Sequence[ArrayLike], ranges: Sequence[ArrayLike], ang
     n = len(pose)
     if n == 0:
         return []
-    p = np.array([np.asarray(x, dtype=float)[:3] for x in pose]).reshape(n, 3)
     rs = [np.asarray(r, dtype=float).reshape(-1) for r in ranges]
-    sizes = [r.size for r in rs]
-    owner = None if n == 1 else np.repeat(np.arange(n), sizes)
-    r = rs[0] if n == 1 else np.concatenate(rs)
-    beam = np.arange(r.size) if owner is None else np.arange(r.size) - np.repeat(np.cumsum(sizes) - sizes, sizes)
-    lo = _rows_of(np.asarray(range_min, dtype=float), owner)
+    if n == 1:  # the one scan's numbers as they are (no index arrays)
+        p = np.asarray(pose[0], dtype=float)
+        x, y, yaw = p[0], p[1], p[2]
+        r, owner, beam = rs[0], None, None
+    else:
+        p = np.array([np.asarray(q, dtype=float)[:3] for q in pose])
+        x, y, yaw = p[:, 0], p[:, 1], p[:, 2]
+        sizes = [q.size for q in rs]
+        owner = np.repeat(np.arange(n), sizes)
+        r = np.concatenate(rs)
+        beam = np.arange(r.size) - np.repeat(np.cumsum(sizes) - sizes, sizes)
+    lo = _column(range_min, owner)
     r = np.where(r == -np.inf, lo, r)  # REP 117: -inf is a hit too close to measure
-    k = np.flatnonzero(np.isfinite(r) & (r >= lo) & (r <= _rows_of(np.asarray(range_max, dtype=float), owner)))
+    k = np.flatnonzero(np.isfinite(r) & (r >= lo) & (r <= _column(range_max, owner)))
     who = None if owner is None else owner[k]
     # the angles of the kept beams only: yaw + angle_min + angle_increment * beam
-    ang = (_rows_of(p[:, 2], who) + _rows_of(np.asarray(angle_min, dtype=float), who)) \
-        + _rows_of(np.asarray(angle_increment, dtype=float), who) * beam[k]
+    step = k if who is None else beam[k]
+    ang = (_rows_of(yaw, who) + _column(angle_min, who)) + _column(angle_increment, who) * step
     r = r[k]
-    pts = np.column_stack([_rows_of(p[:, 0], who) + r * np.cos(ang), _rows_of(p[:, 1], who) + r * np.sin(ang)])
+    pts = np.column_stack([_rows_of(x, who) + r * np.cos(ang), _rows_of(y, who) + r * np.sin(ang)])
     if who is None:
         return [pts]
     ends = np.cumsum(np.bincount(who, minlength=n)).tolist()
     return [pts[lo_:hi_] for lo_, hi_ in zip([0, *ends[:-1]], ends, strict=True)]
+
+
+def _column(values: Sequence[float], owner: np.ndarray | None):
+    """Per-scan ``values`` per row of scan ``owner``; None: the one scan's
+    value as a float (the same number, no array)."""
+    return float(values[0]) if owner is None else np.asarray(values, dtype=float)[owner]
 
 
 def select_points(centre: ArrayLike, points: ArrayLike, range_m: float, sectors: int) -> np.ndarray:
@@ -357,10 +369,13 @@ def select_points(centre: ArrayLike, points: ArrayLike, range_m: float, sectors:
     return sel
 
 
-def _rows_of(values: np.ndarray, owner: np.ndarray | None) -> np.ndarray:
+def _rows_of(values, owner: np.ndarray | None):
     """Per-AGV ``values`` (N, ...) per row of AGV ``owner``; ``owner`` None:
-    one AGV, whose values broadcast (the same numbers without an index array)."""
-    return values[0] if owner is None else values[owner]
+    one AGV, whose values broadcast (``values`` itself when it is a scalar:
+    the same numbers without an index array)."""
+    if owner is None:
+        return values if np.ndim(values) == 0 else values[0]
+    return values[owner]
 
 
 def _select_many(centres: np.ndarray, pts: np.ndarray, owner: np.ndarray | None, range_m: np.ndarray,
@@ -834,11 +849,11 @@ def _gather(settings: np.ndarray, pose: np.ndarray, points: Sequence[ArrayLike |
     cq = _rows_of(c, q_owner)
     gap = np.hypot(q[:, 0] - cq[..., 0], q[:, 1] - cq[..., 1]) - _rows_of(radius, q_owner)
     # a = [g . e, l (g . n)] with n = e turned by +90 degrees; the two products per AGV
+    if one:
+        a = np.column_stack([g @ e[0], look[0] * (g @ np.array([-e[0, 1], e[0, 0]]))])
+        return [_Rows(q, q_vel, q_own, sel[~heard] if heard.any() else sel, a, b, gap)]
     nrm = np.column_stack([-e[:, 1], e[:, 0]])
     unknown = sel[~heard]
-    if one:
-        a = np.column_stack([g @ e[0], look[0] * (g @ nrm[0])])
-        return [_Rows(q, q_vel, q_own, unknown if heard.any() else sel, a, b, gap)]
     a = np.empty((q.shape[0], 2))
     ends = np.cumsum(np.bincount(q_owner, minlength=n)).tolist()
     bounds = list(zip([0, *ends[:-1]], ends, strict=True))

@@ -123,7 +123,7 @@ from agv_ros.qos import LATCHED, STATE, STATUS
 from agv_ros.runtime import EXECUTORS, EXIT_RETRY, make_executor, run_node, shutdown_executor, spin
 from agv_ros.schemas import FORMATION, FormationConfig, parse_edges
 from agv_ros.signals import STOP_LIMIT_S, StopSignals, early
-from formation_control.controller import FormationController, answer_many
+from formation_control.controller import Answer, FormationController, answer_many
 
 __all__ = ["AnswerBatch", "FormationNode", "FormationNodeError", "OdomDispatch", "parse_edges", "read_odometry",
            "run_many", "main"]
@@ -225,7 +225,7 @@ class AnswerBatch:
         nodes = [node for node, _ in items]
         answers = answer_many([node.ctl for node in nodes], [x[0] for _, x in items], [x[1] for _, x in items],
                               [x[2] for _, x in items], [x[3] for _, x in items])
-        for node, (pose, _, t, _), ans in zip(nodes, [x for _, x in items], answers, strict=True):
+        for (node, (pose, _, t, _)), ans in zip(items, answers, strict=True):
             node._deliver(ans, pose, t)
         self.flushes += 1
         self.answers += len(items)
@@ -508,7 +508,7 @@ class FormationNode(Node):
             return
         self._deliver(self.ctl.answer(pose, vel, t, self.scan), pose, t)
 
-    def _deliver(self, ans, pose: np.ndarray, t: float) -> None:
+    def _deliver(self, ans: Answer, pose: np.ndarray, t: float) -> None:
         """Log, report and publish the answer ``ans`` to own odometry ``pose`` of step ``t``."""
         if ans.arrived_now:
             self.get_logger().info(f"goal reached at t={t:.2f} s ({self.ctl.distance_to_goal_m:.3f} m)")

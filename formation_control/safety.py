@@ -422,19 +422,42 @@ def _rate(h: np.ndarray, gamma, decel) -> np.ndarray:
 
 def _ahead(pose: ArrayLike, points: ArrayLike, settings: SafetySettings
            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """``e``, ``p - o`` (K, 2) and ``|p - o|`` (K,) for the controlled point
-    ``p = c + l e(yaw)``, and the points (K, 2)."""
+    """The centre ``c`` (2,), the controlled point ``p = c + l e(yaw)`` (2,),
+    ``e`` (2,) and the points (K, 2)."""
     x, y, yaw = (float(a) for a in np.asarray(pose, dtype=float)[:3])
     e = np.array([math.cos(yaw), math.sin(yaw)])
-    pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    d = np.array([x, y]) + settings.lookahead_m * e - pts
-    return e, d, np.hypot(d[:, 0], d[:, 1]), pts
+    c = np.array([x, y])
+    return c, c + settings.lookahead_m * e, e, np.asarray(points, dtype=float).reshape(-1, 2)
+
+
+def _row_terms(centre: np.ndarray, ahead: np.ndarray, pts: np.ndarray, point_vel: np.ndarray | None, keep,
+               gamma, decel, radius) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The unit vectors ``g`` (K, 2) from the points ``pts`` to the controlled
+    point, the barrier rows' ``b`` (K,) and the disc's gaps (K,)
+    (:func:`barrier_rows`); ``centre``, ``ahead`` and the settings either one
+    AGV's or one per point (:func:`filter_many`)."""
+    d = ahead - pts
+    dist = np.hypot(d[:, 0], d[:, 1])
+    g = d / np.maximum(dist, 1e-9)[:, None]
+    b = -_rate(dist - keep, gamma, decel)
+    if point_vel is not None:
+        b = b + np.sum(g * point_vel, axis=1)
+    gap = np.hypot(pts[:, 0] - centre[..., 0], pts[:, 1] - centre[..., 1]) - radius
+    return g, b, gap
+
+
+def _row_matrix(g: np.ndarray, e: np.ndarray, look) -> np.ndarray:
+    """The rows' ``A = [g . e, l (g . n)]`` (K, 2) of one AGV, ``n`` its
+    heading ``e`` turned by +90 degrees."""
+    return np.column_stack([g @ e, look * (g @ np.array([-e[1], e[0]]))])
 
 
 def barrier_gap(pose: ArrayLike, points: ArrayLike, settings: SafetySettings) -> np.ndarray:
     """``h = |p - o| - keep_out_m`` of every obstacle point (module docstring;
     negative: inside the margin)."""
-    return _ahead(pose, points, settings)[2] - settings.keep_out_m
+    _, ahead, _, pts = _ahead(pose, points, settings)
+    d = ahead - pts
+    return np.hypot(d[:, 0], d[:, 1]) - settings.keep_out_m
 
 
 def barrier_rows(pose: ArrayLike, points: ArrayLike, point_vel: ArrayLike | None,
@@ -451,18 +474,11 @@ def barrier_rows(pose: ArrayLike, points: ArrayLike, point_vel: ArrayLike | None
     gap : ndarray (K,)
         Distance from the disc (centre minus radius) to each point.
     """
-    e, d, dist, pts = _ahead(pose, points, settings)
-    l = settings.lookahead_m
-    n = np.array([-e[1], e[0]])
-    g = d / np.maximum(dist, 1e-9)[:, None]
-    h = dist - (settings.keep_out_m if keep_out_m is None else keep_out_m)
-    a = np.column_stack([g @ e, l * (g @ n)])
-    b = -barrier_rate(h, settings)
-    if point_vel is not None:
-        b = b + np.sum(g * np.asarray(point_vel, dtype=float).reshape(-1, 2), axis=1)
-    c = np.asarray(pose, dtype=float)[:2]
-    gap = np.hypot(pts[:, 0] - c[0], pts[:, 1] - c[1]) - settings.radius_m
-    return a, b, gap
+    c, ahead, e, pts = _ahead(pose, points, settings)
+    pv = None if point_vel is None else np.asarray(point_vel, dtype=float).reshape(-1, 2)
+    g, b, gap = _row_terms(c, ahead, pts, pv, settings.keep_out_m if keep_out_m is None else keep_out_m,
+                           settings.gamma_per_s, settings.decel_mps2, settings.radius_m)
+    return _row_matrix(g, e, settings.lookahead_m), b, gap
 
 
 def centre_rows(pose: ArrayLike, points: ArrayLike, point_vel: ArrayLike, gap: ArrayLike,
@@ -750,20 +766,19 @@ def filter_many(filters: Sequence[SafetyFilter], nominal: Sequence[ArrayLike], p
     if not all(len(x) == n for x in (nominal, pose, vel, t, points, neighbours)):
         raise ValueError("filter_many: every argument needs one entry per filter")
     out: list[SafetyReport | None] = [None] * n
+    u0 = [np.asarray(x, dtype=float).reshape(2) for x in nominal]
     live = []
     for i, f in enumerate(filters):
-        u0 = np.asarray(nominal[i], dtype=float).reshape(2)
         if f.settings.enabled:
             live.append(i)
         else:
-            out[i] = f.last = SafetyReport(u0.copy(), u0.copy())
+            out[i] = f.last = SafetyReport(u0[i].copy(), u0[i].copy())
     if live:
         poses = [np.asarray(pose[i], dtype=float) for i in live]
         rows = _gather(np.array([filters[i]._row for i in live]), np.array([p[:3] for p in poses]),
                        [points[i] for i in live], [neighbours[i] for i in live])
         for k, i in enumerate(live):
-            out[i] = filters[i]._decide(np.asarray(nominal[i], dtype=float).reshape(2), poses[k],
-                                        np.asarray(vel[i], dtype=float).reshape(2), t[i], rows[k])
+            out[i] = filters[i]._decide(u0[i], poses[k], np.asarray(vel[i], dtype=float).reshape(2), t[i], rows[k])
     return out
 
 
@@ -838,30 +853,18 @@ def _gather(settings: np.ndarray, pose: np.ndarray, points: Sequence[ArrayLike |
         q_owner = np.concatenate([sel_owner, nb_owner[near]])
         order = np.argsort(q_owner, kind="stable")
         q, q_vel, q_own, q_owner = q[order], q_vel[order], q_own[order], q_owner[order]
-    # the barrier rows (barrier_rows, _ahead)
+    # the barrier rows (barrier_rows)
     e = np.array([[math.cos(y), math.sin(y)] for y in pose[:, 2].tolist()])
-    dq = _rows_of(c + look[:, None] * e, q_owner) - q
-    dist_q = np.hypot(dq[:, 0], dq[:, 1])
-    g = dq / np.maximum(dist_q, 1e-9)[:, None]
-    h = dist_q - _rows_of(keep, q_owner)
-    b = -_rate(h, _rows_of(gamma, q_owner), _rows_of(decel, q_owner))
-    b = b + np.sum(g * q_vel, axis=1)
-    cq = _rows_of(c, q_owner)
-    gap = np.hypot(q[:, 0] - cq[..., 0], q[:, 1] - cq[..., 1]) - _rows_of(radius, q_owner)
-    # a = [g . e, l (g . n)] with n = e turned by +90 degrees; the two products per AGV
+    g, b, gap = _row_terms(_rows_of(c, q_owner), _rows_of(c + look[:, None] * e, q_owner), q, q_vel,
+                           _rows_of(keep, q_owner), _rows_of(gamma, q_owner), _rows_of(decel, q_owner),
+                           _rows_of(radius, q_owner))
+    unknown = sel[~heard] if heard.any() else sel
     if one:
-        a = np.column_stack([g @ e[0], look[0] * (g @ np.array([-e[0, 1], e[0, 0]]))])
-        return [_Rows(q, q_vel, q_own, sel[~heard] if heard.any() else sel, a, b, gap)]
-    nrm = np.column_stack([-e[:, 1], e[:, 0]])
-    unknown = sel[~heard]
-    a = np.empty((q.shape[0], 2))
+        return [_Rows(q, q_vel, q_own, unknown, _row_matrix(g, e[0], look[0]), b, gap)]
+    # each AGV's slices; the matrix products per AGV (their rounding depends on the operands' shapes)
     ends = np.cumsum(np.bincount(q_owner, minlength=n)).tolist()
-    bounds = list(zip([0, *ends[:-1]], ends, strict=True))
-    for i, (lo, hi) in enumerate(bounds):
-        if hi > lo:
-            a[lo:hi, 0] = g[lo:hi] @ e[i]
-            a[lo:hi, 1] = g[lo:hi] @ nrm[i]
-    a[:, 1] = look[q_owner] * a[:, 1]
     u_ends = np.cumsum(np.bincount(sel_owner[~heard], minlength=n)).tolist()
-    return [_Rows(q[lo:hi], q_vel[lo:hi], q_own[lo:hi], unknown[ulo:uhi], a[lo:hi], b[lo:hi], gap[lo:hi])
-            for (lo, hi), ulo, uhi in zip(bounds, [0, *u_ends[:-1]], u_ends, strict=True)]
+    return [_Rows(q[lo:hi], q_vel[lo:hi], q_own[lo:hi], unknown[ulo:uhi], _row_matrix(g[lo:hi], e[i], look[i]),
+                  b[lo:hi], gap[lo:hi])
+            for i, (lo, hi, ulo, uhi) in enumerate(zip([0, *ends[:-1]], ends, [0, *u_ends[:-1]], u_ends,
+                                                       strict=True))]

@@ -191,20 +191,20 @@ class _Monitor:
         self.safety_points: list[tuple[float, float]] = []  # active safety constraints seen in the markers
         self.safety: dict[str, dict] = {}  # the latest safety values of each formation node's diagnostics
         for i, name in enumerate(self.names):
-            node.create_subscription(Odometry, f"/{name}/odom", self._odom_cb(i), deep)
+            node.create_subscription(Odometry, f"/{name}/odom", self._odom_cb(i), deep, raw=True)
             node.create_subscription(MarkerArray, f"/{name}/safety_markers", self._on_safety, 10)
         for v in self.views:
             node.create_subscription(Path, v.topic, self._path_cb(v), LATCHED)
         node.create_subscription(DiagnosticArray, "/diagnostics", self._on_diag, STATUS)
 
     def _odom_cb(self, i: int):
-        from agv_ros.conversions import MessageError, odometry_to_arrays
+        from agv_ros.conversions import MessageError, odometry_wire_to_arrays
 
-        def cb(msg) -> None:
+        def cb(buf: bytes) -> None:  # bytes: read without rclpy's message objects (agv_ros.cdr)
             if self.frozen:
                 return
             try:
-                pose, vel, t = odometry_to_arrays(msg)
+                pose, vel, t = odometry_wire_to_arrays(buf)
             except MessageError:
                 return
             if self.first_wall is None:

@@ -4,7 +4,10 @@ Node modules call only these functions to turn messages into arrays and back,
 so the cores never see a message and the nodes never do arithmetic. Every
 ``*_to_*`` reader validates what it reads and raises :class:`MessageError`
 (a ValueError) for NaN/Inf, wrong frames or malformed content, so a node can
-drop, log and count a bad message in one ``except`` clause.
+drop, log and count a bad message in one ``except`` clause. The
+``*_wire_to_*`` readers take a serialized message (a ``raw=True``
+subscription's bytes) and apply the same checks to the fields
+:mod:`agv_ros.cdr` reads from it, without building the message.
 """
 
 from __future__ import annotations
@@ -18,11 +21,13 @@ from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from geometry_msgs.msg import Point, PointStamped, Pose, PoseArray, PoseStamped, Quaternion, Twist
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
+from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import LaserScan
 from std_msgs.msg import ColorRGBA, Header
 from visualization_msgs.msg import Marker, MarkerArray
 
+from agv_ros import cdr
 from formation_control.controller import ArcEstimate
 from formation_control.safety import Scan
 
@@ -43,13 +48,16 @@ __all__ = [
     "occupancy_to_values",
     "odometry_msg",
     "odometry_to_arrays",
+    "odometry_wire_to_arrays",
     "laser_scan_msg",
     "laser_scan_ranges",
     "twist_msg",
     "twist_to_array",
+    "twist_wire_to_array",
     "diagnostic_array",
     "formation_markers",
     "laser_scan_to_arrays",
+    "laser_scan_wire_to_arrays",
     "safety_markers",
     "points_to_pose_array",
     "pose_array_to_points",
@@ -72,7 +80,11 @@ class MessageError(ValueError):
 # ---------------------------------------------------------------- time
 def time_to_sec(stamp: Time) -> float:
     """Seconds of a ``builtin_interfaces/Time``."""
-    return float(stamp.sec) + 1e-9 * float(stamp.nanosec)
+    return _seconds(stamp.sec, stamp.nanosec)
+
+
+def _seconds(sec: int, nanosec: int) -> float:
+    return float(sec) + 1e-9 * float(nanosec)
 
 
 def sec_to_time(t_s: float) -> Time:
@@ -101,7 +113,10 @@ def yaw_to_quaternion(yaw: float) -> Quaternion:
 
 def quaternion_to_yaw(q: Quaternion, *, check: bool = True) -> float:
     """Yaw of a quaternion; refuses non-finite or non-unit ones when ``check``."""
-    x, y, z, w = float(q.x), float(q.y), float(q.z), float(q.w)  # floats: a message per AGV and step
+    return _yaw(float(q.x), float(q.y), float(q.z), float(q.w), check)
+
+
+def _yaw(x: float, y: float, z: float, w: float, check: bool) -> float:
     if check:
         if not (math.isfinite(x) and math.isfinite(y) and math.isfinite(z) and math.isfinite(w)):
             raise MessageError("orientation quaternion has non-finite components")
@@ -117,8 +132,20 @@ def _finite(name: str, *values: float) -> None:
 
 
 def _check_frame(header: Header, frame_id: str | None, what: str) -> None:
-    if frame_id is not None and header.frame_id != frame_id:
-        raise MessageError(f"{what} is in frame {header.frame_id!r}, expected {frame_id!r}")
+    _check_frame_id(header.frame_id, frame_id, what)
+
+
+def _check_frame_id(actual: str, frame_id: str | None, what: str) -> None:
+    if frame_id is not None and actual != frame_id:
+        raise MessageError(f"{what} is in frame {actual!r}, expected {frame_id!r}")
+
+
+def _deserialize(buf: bytes, msg_type):
+    """A serialized message that :mod:`agv_ros.cdr` does not read, through rclpy."""
+    try:
+        return deserialize_message(buf, msg_type)
+    except Exception as exc:  # rclpy raises RuntimeError/ValueError/... for bytes it cannot take
+        raise MessageError(f"undecodable {msg_type.__name__} ({len(buf)} bytes): {exc}") from None
 
 
 def pose_stamped_to_xy_yaw(msg: PoseStamped, frame_id: str | None = "map") -> tuple[float, float, float]:
@@ -244,14 +271,28 @@ def odometry_msg(x: float, y: float, yaw: float, v: float, omega: float, stamp: 
 def odometry_to_arrays(msg: Odometry, frame_id: str | None = "map") -> tuple[np.ndarray, np.ndarray, float]:
     """(pose [x, y, yaw], velocity [v, omega], stamp seconds) of an Odometry,
     checked for frame and finiteness."""
-    _check_frame(msg.header, frame_id, "odometry")
-    p = msg.pose.pose.position
-    _finite("odometry position", p.x, p.y)
-    yaw = quaternion_to_yaw(msg.pose.pose.orientation)
-    t = msg.twist.twist
-    _finite("odometry twist", t.linear.x, t.angular.z)
-    return (np.array([p.x, p.y, yaw]), np.array([t.linear.x, t.angular.z]),
-            time_to_sec(msg.header.stamp))
+    p, q, t, stamp = msg.pose.pose.position, msg.pose.pose.orientation, msg.twist.twist, msg.header.stamp
+    return _odometry(msg.header.frame_id, stamp.sec, stamp.nanosec, p.x, p.y, q.x, q.y, q.z, q.w,
+                     t.linear.x, t.angular.z, frame_id)
+
+
+def odometry_wire_to_arrays(buf: bytes, frame_id: str | None = "map") -> tuple[np.ndarray, np.ndarray, float]:
+    """:func:`odometry_to_arrays` of a serialized Odometry (a ``raw=True``
+    subscription's bytes), read without building the message
+    (:func:`agv_ros.cdr.odometry_fields`; rclpy deserializes what that does not read)."""
+    f = cdr.odometry_fields(buf)
+    if f is None:
+        return odometry_to_arrays(_deserialize(buf, Odometry), frame_id)
+    return _odometry(*f, frame_id)
+
+
+def _odometry(frame: str, sec: int, nanosec: int, x: float, y: float, qx: float, qy: float, qz: float,
+              qw: float, v: float, omega: float, frame_id: str | None) -> tuple[np.ndarray, np.ndarray, float]:
+    _check_frame_id(frame, frame_id, "odometry")
+    _finite("odometry position", x, y)
+    yaw = _yaw(float(qx), float(qy), float(qz), float(qw), True)
+    _finite("odometry twist", v, omega)
+    return np.array([x, y, yaw]), np.array([v, omega]), _seconds(sec, nanosec)
 
 
 # ---------------------------------------------------------------- range scans
@@ -313,9 +354,20 @@ def twist_to_array(msg: Twist) -> np.ndarray:
     """[v, omega] of a Twist; refuses non-finite fields. Components a
     unicycle cannot follow (linear.y, linear.z, angular.x, angular.y) are
     ignored, as diff_drive_controller does."""
-    _finite("twist", msg.linear.x, msg.linear.y, msg.linear.z,
-            msg.angular.x, msg.angular.y, msg.angular.z)
-    return np.array([msg.linear.x, msg.angular.z], dtype=float)
+    return _twist(msg.linear.x, msg.linear.y, msg.linear.z, msg.angular.x, msg.angular.y, msg.angular.z)
+
+
+def twist_wire_to_array(buf: bytes) -> np.ndarray:
+    """:func:`twist_to_array` of a serialized Twist (see :func:`odometry_wire_to_arrays`)."""
+    f = cdr.twist_fields(buf)
+    if f is None:
+        return twist_to_array(_deserialize(buf, Twist))
+    return _twist(*f)
+
+
+def _twist(vx: float, vy: float, vz: float, wx: float, wy: float, wz: float) -> np.ndarray:
+    _finite("twist", vx, vy, vz, wx, wy, wz)
+    return np.array([vx, wz], dtype=float)
 
 
 # ---------------------------------------------------------------- status
@@ -373,15 +425,31 @@ def laser_scan_to_arrays(msg, frame_id: str | None = None) -> Scan:
     MessageError
         Non-finite angles or limits, an empty scan, or the wrong frame.
     """
-    if frame_id is not None:
-        _check_frame(msg.header, frame_id, "scan")
-    _finite("scan angles and limits", msg.angle_min, msg.angle_increment, msg.range_min, msg.range_max)
-    ranges = np.asarray(msg.ranges, dtype=float)
+    m, stamp = msg, msg.header.stamp
+    return _scan(m.header.frame_id, stamp.sec, stamp.nanosec, m.angle_min, m.angle_max, m.angle_increment,
+                 m.time_increment, m.scan_time, m.range_min, m.range_max, m.ranges, frame_id)
+
+
+def laser_scan_wire_to_arrays(buf: bytes, frame_id: str | None = None) -> Scan:
+    """:func:`laser_scan_to_arrays` of a serialized LaserScan (see
+    :func:`odometry_wire_to_arrays`)."""
+    f = cdr.scan_fields(buf)
+    if f is None:
+        return laser_scan_to_arrays(_deserialize(buf, LaserScan), frame_id)
+    return _scan(*f, frame_id)
+
+
+def _scan(frame: str, sec: int, nanosec: int, angle_min: float, angle_max: float, angle_increment: float,
+          time_increment: float, scan_time: float, range_min: float, range_max: float, ranges,
+          frame_id: str | None) -> Scan:
+    _check_frame_id(frame, frame_id, "scan")
+    _finite("scan angles and limits", angle_min, angle_increment, range_min, range_max)
+    ranges = np.asarray(ranges, dtype=float)
     if ranges.size == 0:
         raise MessageError("scan has no ranges")
-    scan_time = float(msg.scan_time) if math.isfinite(msg.scan_time) and msg.scan_time > 0.0 else 0.0
-    return Scan(ranges, float(msg.angle_min), float(msg.angle_increment), float(msg.range_min),
-                      float(msg.range_max), time_to_sec(msg.header.stamp), scan_time)
+    scan_time = float(scan_time) if math.isfinite(scan_time) and scan_time > 0.0 else 0.0
+    return Scan(ranges, float(angle_min), float(angle_increment), float(range_min), float(range_max),
+                _seconds(sec, nanosec), scan_time)
 
 
 def safety_markers(position, constraint_points, active_points, stamp: Time, slowdown: float,

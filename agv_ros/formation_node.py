@@ -101,13 +101,14 @@ from sensor_msgs.msg import LaserScan
 from visualization_msgs.msg import MarkerArray
 
 from agv_common.errors import ParameterError
+from agv_ros.cdr import TwistWriter
 from agv_ros.conversions import (
     MessageError,
     arc_estimate_msg,
     diagnostic_array,
     formation_markers,
-    laser_scan_to_arrays,
-    odometry_to_arrays,
+    laser_scan_wire_to_arrays,
+    odometry_wire_to_arrays,
     path_end_yaw,
     path_start_yaw,
     path_to_array,
@@ -115,7 +116,6 @@ from agv_ros.conversions import (
     points_to_pose_array,
     safety_markers,
     sec_to_time,
-    twist_msg,
 )
 from agv_ros.host_specs import HostSpecError, load_host_specs
 from agv_ros.params import declare, on_set, overrides, values
@@ -132,13 +132,13 @@ class FormationNodeError(ParameterError):
     """The formation node's parameters are invalid (it refuses to start)."""
 
 
-def read_odometry(msg: Odometry) -> tuple:
-    """``(pose, vel, t, None)`` of a valid Odometry (see
-    :func:`agv_ros.conversions.odometry_to_arrays`), ``(None, None, nan,
-    exc)`` of an invalid one: the arguments of
+def read_odometry(buf: bytes) -> tuple:
+    """``(pose, vel, t, None)`` of a valid serialized Odometry (a ``raw=True``
+    subscription's bytes; see :func:`agv_ros.conversions.odometry_wire_to_arrays`),
+    ``(None, None, nan, exc)`` of an invalid one: the arguments of
     :meth:`FormationNode.own_odometry` / :meth:`FormationNode.neighbour_odometry`."""
     try:
-        pose, vel, t = odometry_to_arrays(msg)
+        pose, vel, t = odometry_wire_to_arrays(buf)
     except MessageError as exc:
         return None, None, math.nan, exc
     return pose, vel, t, None
@@ -165,13 +165,13 @@ class OdomDispatch:
     def subscribe(self, host: Node) -> int:
         """Create the subscriptions on ``host``; returns how many."""
         for topic, recv in self.receivers.items():
-            host.create_subscription(Odometry, topic, self._callback(recv), STATE)
+            host.create_subscription(Odometry, topic, self._callback(recv), STATE, raw=True)
         return len(self.receivers)
 
     @staticmethod
     def _callback(recv: list[tuple[FormationNode, int]]):
-        def cb(msg: Odometry) -> None:
-            data = read_odometry(msg)
+        def cb(buf: bytes) -> None:
+            data = read_odometry(buf)
             for node, j in recv:
                 if j < 0:
                     node.own_odometry(*data)
@@ -325,20 +325,20 @@ class FormationNode(Node):
 
         # subscriptions first, then the publisher the simulator waits for
         if self._odom_dispatch is None:
-            self.create_subscription(Odometry, "odom", self._on_own_odom, STATE)
-            self._nb_subs = [self.create_subscription(Odometry, f"/{n}/odom", self._nb_callback(j), STATE)
+            self.create_subscription(Odometry, "odom", self._on_own_odom, STATE, raw=True)
+            self._nb_subs = [self.create_subscription(Odometry, f"/{n}/odom", self._nb_callback(j), STATE, raw=True)
                              for j, n in enumerate(self.nbrs)]
         else:  # run_many: the host subscribes once per topic and hands the arrays to every receiver
             self._odom_dispatch.register(self.resolve_topic_name("odom"), self, -1)
             for j, n in enumerate(self.nbrs):
                 self._odom_dispatch.register(f"/{n}/odom", self, j)
             self._nb_subs = []
-        self._cmd_msg = twist_msg(0.0, 0.0)  # filled in place for every answer (no per-step allocation)
+        self._cmd_wire = TwistWriter()  # every answer sent as bytes (agv_ros.cdr: no message objects)
         if self.role == "leader" or s.frame == "path":  # path-frame followers lay their slots along it
             self.create_subscription(Path, self.path_topic, self._on_path, LATCHED)
         self._use_scan = s.safety.enabled and bool(cfg.scan_topic)
         if self._use_scan:
-            self.create_subscription(LaserScan, cfg.scan_topic, self._on_scan, STATE)
+            self.create_subscription(LaserScan, cfg.scan_topic, self._on_scan, STATE, raw=True)
         self._markers_pub = self.create_publisher(MarkerArray, "formation_markers", 1)
         self._safety_pub = self.create_publisher(MarkerArray, "safety_markers", 1)
         self._blocked_pub = self.create_publisher(PoseArray, "blocked", 10) if self.role == "leader" else None
@@ -383,8 +383,8 @@ class FormationNode(Node):
             self.get_logger().warning(text)
 
     # ------------------------------------------------------------ callbacks
-    def _on_own_odom(self, msg: Odometry) -> None:
-        self.own_odometry(*read_odometry(msg))
+    def _on_own_odom(self, buf: bytes) -> None:
+        self.own_odometry(*read_odometry(buf))
 
     def own_odometry(self, pose, vel, t: float, exc: MessageError | None = None) -> None:
         """Handle own odometry already converted by :func:`read_odometry`
@@ -414,10 +414,10 @@ class FormationNode(Node):
         if self._batch is not None:
             self._batch.heard = True
 
-    def _on_scan(self, msg: LaserScan) -> None:
+    def _on_scan(self, buf: bytes) -> None:
         self._heard()
         try:
-            self.scan = laser_scan_to_arrays(msg)
+            self.scan = laser_scan_wire_to_arrays(buf)
         except MessageError as exc:
             self.n_bad_scan += 1
             self._warn_once("scan", f"dropped scan: {exc} [{self.n_bad_scan} bad so far]")
@@ -426,8 +426,8 @@ class FormationNode(Node):
             self._answer()
 
     def _nb_callback(self, j: int):
-        def cb(msg: Odometry) -> None:
-            self.neighbour_odometry(j, *read_odometry(msg))
+        def cb(buf: bytes) -> None:
+            self.neighbour_odometry(j, *read_odometry(buf))
 
         return cb
 
@@ -545,10 +545,7 @@ class FormationNode(Node):
             self.get_logger().info(f"resuming at t={t:.2f} s")
         self.hold_reason = reason
         self.last_cmd = cmd
-        msg = self._cmd_msg
-        msg.linear.x = float(cmd[0])
-        msg.angular.z = float(cmd[1])
-        self._cmd_pub.publish(msg)
+        self._cmd_pub.publish(self._cmd_wire.write(float(cmd[0]), float(cmd[1])))
         self.n_answers += 1
 
     def _periodic(self, t: float, pose: np.ndarray) -> None:

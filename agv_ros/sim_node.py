@@ -82,14 +82,14 @@ from sensor_msgs.msg import LaserScan
 
 from agv_common.errors import MapError, ParameterError
 from agv_common.schema import ParamError
+from agv_ros.cdr import LaserScanWriter, OdometryWriter
 from agv_ros.conversions import (
     MessageError,
     diagnostic_array,
     laser_scan_msg,
-    laser_scan_ranges,
     odometry_msg,
     sec_to_time,
-    twist_to_array,
+    twist_wire_to_array,
 )
 from agv_ros.params import declare, on_set, values
 from agv_ros.qos import CLOCK, LATCHED, STATE, STATE_WRITER, STATUS
@@ -108,22 +108,6 @@ __all__ = ["SimNode", "SimNodeError", "main"]
 
 class SimNodeError(ParameterError):
     """The simulator's parameters are invalid (the node refuses to start)."""
-
-
-def _fill_odometry(msg: Odometry, stamp: Time, x: float, y: float, qz: float, qw: float,
-                   v: float, omega: float) -> None:
-    """Update a pre-built Odometry in place (pose in ``map``, body twist) from
-    one row of :func:`agv_sim.kinematics.odometry_arrays`, so that a step
-    allocates no messages (:func:`agv_ros.conversions.odometry_msg` builds
-    them once at start-up)."""
-    msg.header.stamp = stamp
-    p = msg.pose.pose
-    p.position.x = x
-    p.position.y = y
-    p.orientation.z = qz
-    p.orientation.w = qw
-    msg.twist.twist.linear.x = v
-    msg.twist.twist.angular.z = omega
 
 
 def _named_start_error(msg: str, agents: list[str], parked: list[str], resumed: bool = False) -> ParamError:
@@ -253,12 +237,13 @@ class SimNode(Node):
         self._clock_pub = self.create_publisher(ClockMsg, "/clock", CLOCK)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STATUS)
         self._odom_pubs = [self.create_publisher(Odometry, f"/{a}/odom", STATE_WRITER) for a in agents]
-        self._odom_msgs = [odometry_msg(0.0, 0.0, 0.0, 0.0, 0.0, sec_to_time(0.0), f"{a}/base_link")
+        # every odometry sent as bytes (agv_ros.cdr): a template per AGV, stamp, pose and twist filled
+        self._odom_wire = [OdometryWriter(odometry_msg(0.0, 0.0, 0.0, 0.0, 0.0, sec_to_time(0.0), f"{a}/base_link"))
                            for a in agents]
         self._clock_msg = ClockMsg()
         self._setup_scan(cfg)
         self._cmd_subs = [
-            self.create_subscription(Twist, f"/{a}/cmd_vel", self._cmd_callback(i), STATE)
+            self.create_subscription(Twist, f"/{a}/cmd_vel", self._cmd_callback(i), STATE, raw=True)
             for i, a in enumerate(agents)
         ]
         steady = Clock(clock_type=ClockType.STEADY_TIME)
@@ -298,11 +283,14 @@ class SimNode(Node):
         self._scan_schedule = ScanSchedule(sc.period_s, self.state.t_s)
         self._scan_self = np.arange(self.n)
         self._scan_pubs = [self.create_publisher(LaserScan, f"/{a}/scan", STATE) for a in self.agents]
-        self._scan_msgs = [
-            laser_scan_msg(np.full(sc.n_beams, np.inf), sec_to_time(0.0), f"{a}/base_link", sc.angle_min_rad,
-                           sc.angle_increment_rad, sc.range_min_m, sc.range_max_m,
-                           scan_time=sc.scan_time_s(self.cfg.dt_s))
+        # every scan sent as bytes (agv_ros.cdr): a template per AGV, its stamp and ranges filled
+        self._scan_writers = [
+            LaserScanWriter(laser_scan_msg(np.full(sc.n_beams, np.inf), sec_to_time(0.0), f"{a}/base_link",
+                                           sc.angle_min_rad, sc.angle_increment_rad, sc.range_min_m, sc.range_max_m,
+                                           scan_time=sc.scan_time_s(self.cfg.dt_s)))
             for a in self.agents]
+        self._scan_stamp: tuple[int, int] | None = None  # (sec, nanosec) of the scans in _scan_wire
+        self._scan_wire: list[bytes] = []
 
     def _scan_summary(self) -> str:
         if not self.scan_enabled:
@@ -319,13 +307,13 @@ class SimNode(Node):
             ranges = scan_ranges(st.pose[:self.n], st.pose[:, :2], self.cfg.radius_m, self.smap, self.scan_cfg,
                                  rng=self._scan_rng, self_index=self._scan_self)
             self.n_scans += 1
-            for msg, row in zip(self._scan_msgs, ranges, strict=True):
-                msg.header.stamp = stamp
-                msg.ranges = laser_scan_ranges(row)
-        elif self._scan_msgs[0].header.stamp != stamp:
+            self._scan_stamp = (stamp.sec, stamp.nanosec)
+            self._scan_wire = [w.write(stamp.sec, stamp.nanosec, row)
+                               for w, row in zip(self._scan_writers, ranges, strict=True)]
+        elif self._scan_stamp != (stamp.sec, stamp.nanosec):
             return  # not due, and not a re-publication of the last scanned step
-        for pub, msg in zip(self._scan_pubs, self._scan_msgs, strict=True):
-            pub.publish(msg)
+        for pub, buf in zip(self._scan_pubs, self._scan_wire, strict=True):
+            pub.publish(buf)
 
     def _apply(self, changes: dict) -> None:
         """Run-time changes of the settable parameters (already checked by the schema)."""
@@ -347,14 +335,14 @@ class SimNode(Node):
 
     # ------------------------------------------------------------ callbacks
     def _cmd_callback(self, i: int):
-        def cb(msg: Twist) -> None:
-            self._on_cmd(i, msg)
+        def cb(buf: bytes) -> None:
+            self._on_cmd(i, buf)
 
         return cb
 
-    def _on_cmd(self, i: int, msg: Twist) -> None:
+    def _on_cmd(self, i: int, buf: bytes) -> None:
         try:
-            self._cmd[i] = twist_to_array(msg)
+            self._cmd[i] = twist_wire_to_array(buf)
         except MessageError as exc:
             self._cmd[i] = math.nan  # kinematics.step brakes a non-finite command
             self.n_invalid_cmds += 1
@@ -466,10 +454,10 @@ class SimNode(Node):
         odo = kinematics.odometry_arrays(st)
         pos, quat = odo.position.tolist(), odo.orientation_xyzw.tolist()
         v, w = odo.linear_x_mps.tolist(), odo.angular_z_radps.tolist()
+        sec, nanosec = stamp.sec, stamp.nanosec
         for i in range(self.n):
-            msg = self._odom_msgs[i]
-            _fill_odometry(msg, stamp, pos[i][0], pos[i][1], quat[i][2], quat[i][3], v[i], w[i])
-            self._odom_pubs[i].publish(msg)
+            self._odom_pubs[i].publish(self._odom_wire[i].write(sec, nanosec, pos[i][0], pos[i][1], quat[i][2],
+                                                                quat[i][3], v[i], w[i]))
         self.barrier.open()
         self._published_wall = time.monotonic()
         if t >= self._next_diag_t - 1e-9:

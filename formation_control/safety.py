@@ -396,16 +396,28 @@ def _select_many(centres: np.ndarray, pts: np.ndarray, owner: np.ndarray | None,
     per = _rows_of(sectors, owner)
     sector = np.floor((np.arctan2(d[:, 1], d[:, 0]) + math.pi) / (2 * math.pi) * per).astype(int) % per
     if owner is None:
-        order = np.lexsort((dist, sector))  # by sector, nearest first
-        ranked = sector[order]
-        first = np.ones(order.size, dtype=bool)
-        first[1:] = ranked[1:] != ranked[:-1]
-        return pts[order[first]], None
-    order = np.lexsort((dist, sector, owner))  # by AGV, then sector, nearest first
-    ranked, whose = sector[order], owner[order]
-    first = np.ones(order.size, dtype=bool)
-    first[1:] = (ranked[1:] != ranked[:-1]) | (whose[1:] != whose[:-1])
-    return pts[order[first]], whose[first]
+        return pts[_nearest_of_each(sector, dist)], None
+    k = _nearest_of_each(owner * int(per.max(initial=1)) + sector, dist)  # by AGV, then sector
+    return pts[k], owner[k]
+
+
+def _nearest_of_each(key: np.ndarray, dist: np.ndarray) -> np.ndarray:
+    """Indices of the nearest point (``dist``) of each value of the integer
+    ``key``, ordered by key; of equals the first. The same as
+    ``np.lexsort((dist, key))`` cut to each key's first, in a third of the
+    time at 10,000 points: an integer sort (stable), then each group's
+    minimum."""
+    if key.size == 0:
+        return np.zeros(0, dtype=np.intp)
+    grp = np.argsort(key, kind="stable")
+    k, d = key[grp], dist[grp]
+    head = np.ones(grp.size, dtype=bool)
+    head[1:] = k[1:] != k[:-1]
+    gid = np.cumsum(head) - 1
+    cand = np.flatnonzero(d == np.minimum.reduceat(d, np.flatnonzero(head))[gid])  # each group's nearest
+    keep = np.ones(cand.size, dtype=bool)
+    keep[1:] = gid[cand[1:]] != gid[cand[:-1]]  # of equals the first (the sort is stable)
+    return grp[cand[keep]]
 
 
 def barrier_rate(h: ArrayLike, settings: SafetySettings) -> np.ndarray:
@@ -603,7 +615,7 @@ class SafetyFilter:
 
     def reset(self) -> None:
         """Forget the stall watch (a new path); the counters stay."""
-        self._anchor: np.ndarray | None = None
+        self._anchor: tuple[float, float] | None = None
         self._t_anchor = 0.0
         self._n = self._n_blocked = 0
         self._stalled = False
@@ -648,7 +660,10 @@ class SafetyFilter:
         hv, hw = min(vhi, v1 + dv), min(whi, w1 + dw)
         lv, lw = min(max(vlo, v1 - dv), hv), min(max(wlo, w1 - dw), hw)  # outside the box: its edge
         lo, hi = np.array([lv, lw]), np.array([hv, hw])
-        g0, g1 = (float(x) for x in self._give_way(u0, t))
+        if t >= self._yield_until:  # no give-way: the nominal itself (what _give_way returns)
+            g0, g1 = float(u0[0]), float(u0[1])
+        else:
+            g0, g1 = (float(x) for x in self._give_way(u0, t))
         nv, nw = min(max(g0, vlo), vhi), min(max(g1, wlo), whi)
         u_nom = np.array([nv, nw])
         asked = np.array([min(max(nv, lv), hv), min(max(nw, lw), hw)])  # u_nom within one step's change
@@ -717,7 +732,8 @@ class SafetyFilter:
         common case: nothing near), and the enumeration is skipped."""
         u_box = np.clip(u_nom, lo, hi) if u_box is None else u_box
         if a.size == 0 or bool((a @ u_box >= b - 1e-9).all()):
-            return np.clip(u_box, vbox_lo, vbox_hi), ""
+            (x, y), (xlo, ylo), (xhi, yhi) = u_box.tolist(), vbox_lo.tolist(), vbox_hi.tolist()
+            return np.array([_clip(x, xlo, xhi), _clip(y, ylo, yhi)]), ""
         ba, bb = _box_rows(lo, hi)
         u = solve_qp_2d(u_nom, weight, np.vstack([a, ba]), np.concatenate([b, bb]))
         if u is not None:
@@ -742,11 +758,21 @@ class SafetyFilter:
         s = self.settings
         blocked = abs(u0[0]) > s.stall_speed_mps and (abs(float(u[0]) - float(asked[0])) > 1e-6
                                                         or abs(float(u[1]) - float(asked[1])) > 1e-6)
-        if self._anchor is None or math.hypot(*(xy - self._anchor)) > STALL_DISTANCE_M:
-            self._anchor, self._t_anchor, self._n, self._n_blocked = xy.copy(), t, 0, 0
+        x, y = float(xy[0]), float(xy[1])
+        if self._anchor is None or math.hypot(x - self._anchor[0], y - self._anchor[1]) > STALL_DISTANCE_M:
+            self._anchor, self._t_anchor, self._n, self._n_blocked = (x, y), t, 0, 0
         self._n += 1
         self._n_blocked += blocked
         return t - self._t_anchor >= s.stall_s and 2 * self._n_blocked >= self._n
+
+
+def _clip(x: float, lo: float, hi: float) -> float:
+    """``np.clip`` of one float, the same value to the bit (NaN stays NaN; a
+    tie or a signed zero gives what numpy gives), at a fraction of its cost."""
+    if x != x:
+        return x
+    x = x if x > lo else lo
+    return x if x < hi else hi
 
 
 def filter_many(filters: Sequence[SafetyFilter], nominal: Sequence[ArrayLike], pose: Sequence[ArrayLike],
@@ -801,18 +827,18 @@ def _gather(settings: np.ndarray, pose: np.ndarray, points: Sequence[ArrayLike |
     owner = None if one else np.repeat(np.arange(n), [r.shape[0] for r in raw])
     sel, sel_owner = _select_many(c, raw[0] if one else np.concatenate(raw), owner, reach, sectors.astype(np.intp))
     # the heard neighbours (rows with NaN skipped)
-    nbs = []
-    for nb in neighbours:
-        nb = np.zeros((0, 5)) if nb is None else np.asarray(nb, dtype=float).reshape(-1, 5)
-        finite = np.isfinite(nb).all(axis=1)
-        nbs.append(nb if finite.all() else nb[finite])
-    counts = [x.shape[0] for x in nbs]
+    nbs = [np.zeros((0, 5)) if x is None else np.asarray(x, dtype=float).reshape(-1, 5) for x in neighbours]
     nb = nbs[0] if one else np.concatenate(nbs)
-    nb_owner = None if one else np.repeat(np.arange(n), counts)
+    nb_owner = None if one else np.repeat(np.arange(n), [x.shape[0] for x in nbs])
+    finite = np.isfinite(nb).all(axis=1)
+    if not finite.all():
+        nb = nb[finite]
+        nb_owner = None if one else nb_owner[finite]
+    counts = np.array([nb.shape[0]]) if one else np.bincount(nb_owner, minlength=n)
     uj = np.column_stack([nb[:, 3] * np.cos(nb[:, 2]), nb[:, 3] * np.sin(nb[:, 2])])
     sel_vel = np.zeros_like(sel)
     heard = np.zeros(sel.shape[0], dtype=bool)
-    if max(counts, default=0) and sel.size:  # scan points on a heard neighbour's disc move with it
+    if counts.max(initial=0) and sel.size:  # scan points on a heard neighbour's disc move with it
         if one:
             rel = sel[:, None, :] - nb[None, :, :2]
             dd = np.hypot(rel[..., 0], rel[..., 1])
@@ -820,17 +846,13 @@ def _gather(settings: np.ndarray, pose: np.ndarray, points: Sequence[ArrayLike |
             if heard.any():
                 sel_vel[heard] = uj[dd[heard].argmin(axis=1)]
         else:  # every (selected point, neighbour of its AGV) pair
-            per = np.asarray(counts)[sel_owner]
+            per = counts[sel_owner]
             pair_sel = np.repeat(np.arange(sel.shape[0]), per)
             first_nb = (np.cumsum(counts) - counts)[sel_owner]
             pair_nb = np.repeat(first_nb, per) + np.arange(pair_sel.size) - np.repeat(np.cumsum(per) - per, per)
             rel = sel[pair_sel] - nb[pair_nb, :2]
             dd = np.hypot(rel[:, 0], rel[:, 1])
-            # each point's nearest neighbour (the first of equals, as argmin)
-            order = np.lexsort((dd, pair_sel))
-            lead = np.ones(order.size, dtype=bool)
-            lead[1:] = pair_sel[order[1:]] != pair_sel[order[:-1]]
-            best = order[lead]
+            best = _nearest_of_each(pair_sel, dd)  # each point's nearest neighbour (the first of equals, as argmin)
             nearest = np.full(sel.shape[0], np.inf)
             nearest[pair_sel[best]] = dd[best]
             heard = nearest <= (nb_r + 0.1)[sel_owner]

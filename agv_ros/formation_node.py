@@ -38,8 +38,11 @@ before.
 
 Lock-step: the node answers exactly one ``cmd_vel`` per simulator step, when
 it holds its own odometry for ``t_k``, every neighbour's odometry for
-``t_k`` and (once a scan has arrived) its scan for ``t_k``, or after
-``neighbour_wait_s`` wall seconds with the latest it has.
+``t_k`` and its scan for ``t_k`` (when one is due, see :meth:`FormationNode.scan_ready`),
+or after ``neighbour_wait_s`` wall seconds with the latest it has. The
+formation law, which needs no scan, is computed as soon as the odometry is
+in, while the simulator still casts the scans (it publishes them after the
+odometry).
 A non-finite own odometry is answered with a zero command (the step is not
 held up).
 
@@ -185,13 +188,19 @@ class AnswerBatch:
     """The answers of the formation nodes of one process, computed together
     (:func:`run_many`).
 
-    A node ready to answer a step (:meth:`FormationNode._answer`) hands its
-    inputs to :meth:`defer` instead of answering; :meth:`after_spin`, called
-    by the spin loop after every ``spin_once``, answers every waiting node at
-    once (:meth:`flush`) as soon as a ``spin_once`` delivered no input (the
-    executor has nothing more for now), and otherwise asks for the next
-    ``spin_once`` without waiting. A node that publishes a hold meanwhile
-    (invalid own odometry, the simulator gone) drops its waiting answer.
+    A node whose neighbours' odometry of the step is in hands its inputs to
+    :meth:`defer` instead of answering; :meth:`after_spin`, called by the spin
+    loop after every ``spin_once``, runs :meth:`flush` as soon as a
+    ``spin_once`` delivered no input (the executor has nothing more for now),
+    and otherwise asks for the next ``spin_once`` without waiting. A flush
+    computes the formation law of every waiting node that has none yet
+    (:meth:`FormationController.law`, which needs no scan), then answers in
+    one ``answer_many`` the nodes whose scan of the step is in
+    (:meth:`FormationNode.scan_ready`) or whose wait ran out; the others keep
+    their law and wait for their scan. The simulator publishes the odometry
+    before the scans, so the laws are computed while it still computes the
+    scans. A node that publishes a hold meanwhile (invalid own odometry, the
+    simulator gone) drops its waiting answer.
 
     Attributes
     ----------
@@ -202,42 +211,62 @@ class AnswerBatch:
 
     def __init__(self, idle_timeout_s: float = 0.1) -> None:
         self.idle_timeout_s = float(idle_timeout_s)
-        self.pending: dict[FormationNode, tuple] = {}
+        #: node -> [pose, vel, t, its law (None: not computed yet), answer without waiting for the scan]
+        self.pending: dict[FormationNode, list] = {}
         self.heard = False  # an input arrived since the last after_spin
         self.flushes = self.answers = 0
 
-    def defer(self, node: FormationNode, pose: np.ndarray, vel: np.ndarray, t: float, scan) -> None:
-        """Queue ``node``'s answer for own odometry ``(pose, vel, t)`` and ``scan``."""
-        self.pending[node] = (pose, vel, t, scan)
+    def defer(self, node: FormationNode, pose: np.ndarray, vel: np.ndarray, t: float, force: bool = False) -> None:
+        """Queue ``node``'s answer for own odometry ``(pose, vel, t)`` (again
+        for the same step: its law is kept); ``force``: answer at the next
+        flush whether its scan is in or not (the neighbour wait ran out)."""
+        item = self.pending.get(node)
+        if item is not None and item[2] == t:
+            item[4] = item[4] or force
+        else:
+            self.pending[node] = [pose, vel, t, None, force]
         self.heard = True
 
     def discard(self, node: FormationNode) -> None:
         """Drop ``node``'s waiting answer (it published a hold instead)."""
         self.pending.pop(node, None)
 
+    def _due(self, node: FormationNode, item: list) -> bool:
+        return item[4] or node.scan_ready(item[2])
+
     def flush(self) -> int:
-        """Answer every waiting node (one ``answer_many``), publish the
-        answers in the order the nodes became ready; returns how many."""
+        """Compute the waiting nodes' laws, answer those whose scan is in (one
+        ``answer_many``) and publish the answers in the order the nodes became
+        ready; returns how many were answered."""
         if not self.pending:
             return 0
-        items = list(self.pending.items())
-        self.pending.clear()
-        nodes = [node for node, _ in items]
-        answers = answer_many([node.ctl for node in nodes], [x[0] for _, x in items], [x[1] for _, x in items],
-                              [x[2] for _, x in items], [x[3] for _, x in items])
-        for (node, (pose, _, t, _)), ans in zip(items, answers, strict=True):
+        for node, item in self.pending.items():
+            if item[3] is None:
+                item[3] = node.ctl.law(item[0], item[1], item[2])
+        due = [(node, item) for node, item in self.pending.items() if self._due(node, item)]
+        if not due:
+            return 0
+        for node, _ in due:
+            del self.pending[node]
+        answers = answer_many([node.ctl for node, _ in due], [x[0] for _, x in due], [x[1] for _, x in due],
+                              [x[2] for _, x in due], [node.scan for node, _ in due], [x[3] for _, x in due])
+        for (node, (pose, _, t, _, _)), ans in zip(due, answers, strict=True):
+            node.pending = False
             node._deliver(ans, pose, t)
         self.flushes += 1
-        self.answers += len(items)
-        return len(items)
+        self.answers += len(due)
+        return len(due)
 
     def after_spin(self) -> float:
         """Flush when the last ``spin_once`` delivered no input; returns the
-        timeout of the next ``spin_once`` (0 while answers wait)."""
+        timeout of the next ``spin_once``: 0 while a waiting node could be
+        answered or needs its law, else the idle timeout (the rest wait for
+        their scans, which wake the executor)."""
         if self.pending and not self.heard:
             self.flush()
         self.heard = False
-        return 0.0 if self.pending else self.idle_timeout_s
+        busy = any(item[3] is None or self._due(node, item) for node, item in self.pending.items())
+        return 0.0 if busy else self.idle_timeout_s
 
 
 class FormationNode(Node):
@@ -304,7 +333,8 @@ class FormationNode(Node):
         self.diag_period = cfg.diagnostics_period
         # wiring state (the control state lives in self.ctl)
         self.own = None  # (pose (3,), vel (2,), t)
-        self.pending = False
+        self.pending = False  # own odometry waits for its answer
+        self._law: tuple[float, Answer] | None = None  # (t, the law of step t) computed before its scan came
         self._pending_wall = 0.0
         self._own_wall = 0.0
         self.sim_stale = False
@@ -337,8 +367,9 @@ class FormationNode(Node):
         if self.role == "leader" or s.frame == "path":  # path-frame followers lay their slots along it
             self.create_subscription(Path, self.path_topic, self._on_path, LATCHED)
         self._use_scan = s.safety.enabled and bool(cfg.scan_topic)
+        self._scan_sub = None
         if self._use_scan:
-            self.create_subscription(LaserScan, cfg.scan_topic, self._on_scan, STATE, raw=True)
+            self._scan_sub = self.create_subscription(LaserScan, cfg.scan_topic, self._on_scan, STATE, raw=True)
         self._markers_pub = self.create_publisher(MarkerArray, "formation_markers", 1)
         self._safety_pub = self.create_publisher(MarkerArray, "safety_markers", 1)
         self._blocked_pub = self.create_publisher(PoseArray, "blocked", 10) if self.role == "leader" else None
@@ -400,14 +431,36 @@ class FormationNode(Node):
         self.pending = True
         self._pending_wall = self._own_wall = time.monotonic()
         self.sim_stale = False
-        if self._ready(t):
+        self._progress()
+
+    def _progress(self) -> None:
+        """Lock-step: go as far as the inputs of the waiting step allow. Once
+        every neighbour's odometry of step ``t`` is in, the formation law
+        (which needs no scan); once the scan is in too (:meth:`scan_ready`),
+        the answer. In a batch (:class:`AnswerBatch`) both happen at its next
+        flush."""
+        if not self.pending:
+            return
+        pose, vel, t = self.own
+        if not self.ctl.ready(t):
+            return
+        if self._batch is not None:
+            self._batch.defer(self, pose, vel, t)
+            return
+        if self._law is None or self._law[0] != t:
+            self._law = (t, self.ctl.law(pose, vel, t))
+        if self.scan_ready(t):
             self._answer()
 
-    def _ready(self, t: float) -> bool:
-        """Lock-step: every input of step ``t`` is here (the scan once one has
-        come, unless the next is not due yet: its ``scan_time`` after the last)."""
+    def scan_ready(self, t: float) -> bool:
+        """The scan of step ``t`` is in, or none is due: the next one comes
+        ``scan_time`` after the last. Before the first scan: ready unless a
+        simulator publishes scans (its publisher is matched), so a node whose
+        simulator sends none is not held up."""
         sc = self.scan
-        return self.ctl.ready(t) and (sc is None or sc.t >= t - 1e-6 or sc.t + sc.scan_time > t + 1e-6)
+        if sc is None:
+            return self._scan_sub is None or self._scan_sub.get_publisher_count() == 0
+        return sc.t >= t - 1e-6 or sc.t + sc.scan_time > t + 1e-6
 
     def _heard(self) -> None:
         """An input arrived: a batch waits for the executor's next one before answering."""
@@ -422,8 +475,7 @@ class FormationNode(Node):
             self.n_bad_scan += 1
             self._warn_once("scan", f"dropped scan: {exc} [{self.n_bad_scan} bad so far]")
             return
-        if self.pending and self._ready(self.own[2]):
-            self._answer()
+        self._progress()
 
     def _nb_callback(self, j: int):
         def cb(buf: bytes) -> None:
@@ -456,8 +508,7 @@ class FormationNode(Node):
             return
         self._heard()
         self.ctl.neighbour_odometry(j, pose, vel, t)
-        if self.pending and self._ready(self.own[2]):
-            self._answer()
+        self._progress()
 
     def _on_path(self, msg: Path) -> None:
         try:
@@ -483,7 +534,7 @@ class FormationNode(Node):
         """Answer with the latest neighbour data if a step waited longer than
         ``neighbour_wait_s`` wall seconds (called by a steady timer)."""
         if self.pending and now_wall - self._pending_wall > self.neighbour_wait_s:
-            self._answer()
+            self._answer(force=True)
         elif (self.own is None and self.startup_timeout > 0 and self.exit_code is None
               and now_wall - self._start_wall > self.startup_timeout):
             # never heard its own odometry: a process that hears nothing is started again by its supervisor
@@ -500,13 +551,17 @@ class FormationNode(Node):
                               "simulator gone or stalled")
 
     # ------------------------------------------------------------ the law
-    def _answer(self) -> None:
-        self.pending = False
+    def _answer(self, force: bool = False) -> None:
+        """Answer the waiting step now (``force``: in a batch, at its next
+        flush, whether the scan is in or not)."""
         pose, vel, t = self.own
         if self._batch is not None:
-            self._batch.defer(self, pose, vel, t, self.scan)  # answered with the others (AnswerBatch.flush)
+            self._batch.defer(self, pose, vel, t, force=force)  # answered with the others (AnswerBatch.flush)
             return
-        self._deliver(self.ctl.answer(pose, vel, t, self.scan), pose, t)
+        self.pending = False
+        law = self._law[1] if self._law is not None and self._law[0] == t else None
+        self._law = None
+        self._deliver(answer_many([self.ctl], [pose], [vel], [t], [self.scan], [law])[0], pose, t)
 
     def _deliver(self, ans: Answer, pose: np.ndarray, t: float) -> None:
         """Log, report and publish the answer ``ans`` to own odometry ``pose`` of step ``t``."""

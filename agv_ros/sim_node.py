@@ -21,12 +21,13 @@ sees them, and they have no topics and are never waited for.
 Modes
 -----
 ``lockstep`` (default)
-    At step k the node publishes ``/clock = t_k``, then (when a scan is due)
-    every AGV's scan, then every AGV's odometry, all stamped ``t_k``, then
-    waits for one ``cmd_vel`` from every live AGV. Publishing the scans
-    before the odometry means that a node holding step k's odometry
-    normally already has step k's scan (each topic is delivered in order;
-    across topics this is the publishing order, not a DDS guarantee). The
+    At step k the node publishes ``/clock = t_k``, then every AGV's
+    odometry, then (when a scan is due) it casts and publishes every AGV's
+    scan, all stamped ``t_k``, then waits for one ``cmd_vel`` from every live
+    AGV. The odometry goes first so that the formation nodes compute their
+    laws (which need their neighbours' odometry, not the scans) while the
+    scans are cast; a node answers once its scan of step k is in
+    (:meth:`agv_ros.formation_node.FormationNode.scan_ready`). The
     step is advanced *inside the callback of the last command that completes
     the step* (no thread, no sleep, no timer tick between the last answer
     and the next publish), so the fleet runs as fast as the nodes answer. A
@@ -449,8 +450,6 @@ class SimNode(Node):
         stamp = sec_to_time(t)
         self._clock_msg.clock = stamp
         self._clock_pub.publish(self._clock_msg)
-        if self.scan_enabled:
-            self._publish_scans(st, stamp)  # before the odometry: see the module docstring
         odo = kinematics.odometry_arrays(st)
         pos, quat = odo.position.tolist(), odo.orientation_xyzw.tolist()
         v, w = odo.linear_x_mps.tolist(), odo.angular_z_radps.tolist()
@@ -458,6 +457,8 @@ class SimNode(Node):
         for i in range(self.n):
             self._odom_pubs[i].publish(self._odom_wire[i].write(sec, nanosec, pos[i][0], pos[i][1], quat[i][2],
                                                                 quat[i][3], v[i], w[i]))
+        if self.scan_enabled:
+            self._publish_scans(st, stamp)  # after the odometry: see the module docstring
         self.barrier.open()
         self._published_wall = time.monotonic()
         if t >= self._next_diag_t - 1e-9:

@@ -562,6 +562,13 @@ class FormationController:
         ``odom_timeout_s``), and reused until the next scan."""
         return answer_many([self], [pose], [vel], [t], [scan])[0]
 
+    def law(self, pose: np.ndarray, vel: np.ndarray, t: float) -> Answer:
+        """The formation law's answer, before the safety layer: the first half
+        of :meth:`answer`, which needs no scan (a node computes it once its
+        neighbours' odometry of the step is in, while the scan may still be
+        on its way; :func:`answer_many`'s ``laws`` take it back)."""
+        return self._law(pose, vel, t)
+
     def _law(self, pose: np.ndarray, vel: np.ndarray, t: float) -> Answer:
         """The formation law's answer, before the safety layer."""
         return self._leader(pose, vel, t) if self.settings.role == "leader" else self._follower(pose, vel, t)
@@ -1020,17 +1027,22 @@ class FormationController:
 
 
 def answer_many(controllers: Sequence[FormationController], pose: Sequence[np.ndarray],
-                vel: Sequence[np.ndarray], t: Sequence[float], scan: Sequence[Scan | None]) -> list[Answer]:
+                vel: Sequence[np.ndarray], t: Sequence[float], scan: Sequence[Scan | None],
+                laws: Sequence[Answer | None] | None = None) -> list[Answer]:
     """:meth:`FormationController.answer` of several controllers (one entry per
     controller in every argument), the same answers, bit for bit, as one call
     each: every law first, then their safety layers together
     (:func:`formation_control.safety.filter_many`, the per-point work of all
     filters in one set of array operations). A host of many formation nodes
-    answers one step's ready nodes through this."""
+    answers one step's ready nodes through this. ``laws``: entries already
+    computed by :meth:`FormationController.law` for these very inputs (None:
+    computed here)."""
     n = len(controllers)
-    if not all(len(x) == n for x in (pose, vel, t, scan)):
+    if laws is None:
+        laws = [None] * n
+    if not all(len(x) == n for x in (pose, vel, t, scan, laws)):
         raise ValueError("answer_many: every argument needs one entry per controller")
-    laws = [c._law(pose[i], vel[i], t[i]) for i, c in enumerate(controllers)]
+    laws = [c._law(pose[i], vel[i], t[i]) if laws[i] is None else laws[i] for i, c in enumerate(controllers)]
     live = [i for i, c in enumerate(controllers) if c.settings.safety.enabled]
     if not live:
         return laws

@@ -308,3 +308,67 @@ def test_hosted_nodes_answer_together_when_the_executor_has_no_more_input(ros_co
     finally:
         for fn in hosted + alone:
             fn.destroy_node()
+
+
+def test_the_law_is_computed_before_the_scan_comes_and_the_answer_waits_for_it(ros_context, ros_node):
+    """The simulator publishes each step's odometry before its scans: once the
+    odometry is in, a node computes its law (alone: at once; hosted: at the
+    batch's next flush, without spinning while it waits), and it answers only
+    when its scan of the step is in, with the command a node that had every
+    input at once gives. Before the first scan it waits only because a scan
+    publisher is matched."""
+    from rclpy.serialization import serialize_message
+    from sensor_msgs.msg import LaserScan
+
+    from agv_ros.conversions import laser_scan_msg
+    from agv_ros.formation_node import AnswerBatch
+    from formation_control.controller import FormationController
+
+    common = {"agents": ["agv1", "agv2"], "edges": ["agv2<-agv1"], "slots": [0.0, 0.0, -1.0, 0.0],
+              "leader": "agv1", "role": "follower"}
+
+    def make(batch=None):
+        return FormationNode(namespace="/agv2", context=ros_context, batch=batch, own_deadline_timer=False,
+                             parameter_overrides=[Parameter(k, value=v) for k, v in common.items()])
+
+    leader = (np.array([5.0, 5.0, 0.0]), np.array([0.5, 0.0]))
+    own = (np.array([3.6, 5.0, 0.0]), np.array([0.4, 0.0]))
+    ranges = np.full(180, np.inf)
+    ranges[88:92] = 0.6  # something 0.6 m ahead: the layer must cut the command
+    node, ex = ros_node
+    scan_pub = node.create_publisher(LaserScan, "/agv2/scan", STATE)
+    batch = AnswerBatch(idle_timeout_s=0.25)
+    alone, hosted = make(), make(batch)
+    reference = FormationController(alone.ctl.settings)  # every input at once
+    try:
+        assert spin_until(ex, lambda: alone._scan_sub.get_publisher_count() == 1, 10.0)
+        t = 0.05
+        buf = serialize_message(laser_scan_msg(ranges, sec_to_time(t), "agv2/base_link", -np.pi, 2 * np.pi / 180,
+                                               0.05, 8.0, scan_time=0.05))
+        for fn in (alone, hosted):
+            fn.neighbour_odometry(0, *leader, t)
+            fn.own_odometry(*own, t)
+        assert alone._law is not None and alone._law[0] == t and alone.n_answers == 0  # the law, not the answer
+        assert batch.after_spin() == 0.0  # an input came: look again
+        assert batch.after_spin() == 0.25  # flushed: the law is computed, the answer waits, no busy spinning
+        assert batch.pending[hosted][3] is not None and hosted.n_answers == 0
+        for fn in (alone, hosted):
+            fn._on_scan(buf)
+        assert alone.n_answers == 1
+        assert batch.after_spin() == 0.0 and batch.after_spin() == 0.25 and hosted.n_answers == 1
+        reference.neighbour_odometry(0, *leader, t)
+        want = reference.answer(*own, t, alone.scan)
+        assert want.safety.active and want.cmd[0] < want.nominal[0]  # the scan did change the command
+        np.testing.assert_array_equal(alone.last_cmd, want.cmd)
+        np.testing.assert_array_equal(hosted.last_cmd, want.cmd)
+        # no scan publisher: nobody waits for a first scan
+        node.destroy_publisher(scan_pub)
+        assert spin_until(ex, lambda: alone._scan_sub.get_publisher_count() == 0, 10.0)
+        late = make()
+        late.neighbour_odometry(0, *leader, t)
+        late.own_odometry(*own, t)
+        assert late.n_answers == 1
+        late.destroy_node()
+    finally:
+        for fn in (alone, hosted):
+            fn.destroy_node()

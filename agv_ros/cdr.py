@@ -5,7 +5,7 @@ the encoding rmw_fastrtps sends: OMG XCDR version 1, what
 
 Why: every step the simulator sends each AGV an Odometry and a LaserScan and
 receives its Twist; a host of many formation nodes takes 100 of each. rclpy
-turns every received message into Python objects (an Odometry is 17 of
+turns every received message into Python objects (an Odometry is 15 of
 them) and every sent one back; measured here (``tools/wire_bench.py``)
 that conversion is most of a message's cost in the receiving process. The
 subscriptions that take these messages therefore ask rclpy for the bytes

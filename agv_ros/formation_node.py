@@ -259,14 +259,16 @@ class AnswerBatch:
 
     def after_spin(self) -> float:
         """Flush when the last ``spin_once`` delivered no input; returns the
-        timeout of the next ``spin_once``: 0 while a waiting node could be
-        answered or needs its law, else the idle timeout (the rest wait for
+        timeout of the next ``spin_once``: 0 while inputs arrive for waiting
+        nodes, else the idle timeout (after a flush the nodes left wait for
         their scans, which wake the executor)."""
-        if self.pending and not self.heard:
-            self.flush()
-        self.heard = False
-        busy = any(item[3] is None or self._due(node, item) for node, item in self.pending.items())
-        return 0.0 if busy else self.idle_timeout_s
+        heard, self.heard = self.heard, False
+        if not self.pending:
+            return self.idle_timeout_s
+        if heard:
+            return 0.0
+        self.flush()
+        return self.idle_timeout_s
 
 
 class FormationNode(Node):

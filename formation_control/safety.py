@@ -395,8 +395,11 @@ def _select_many(centres: np.ndarray, pts: np.ndarray, owner: np.ndarray | None,
         owner = None if owner is None else owner[near]
     per = _rows_of(sectors, owner)
     sector = np.floor((np.arctan2(d[:, 1], d[:, 0]) + math.pi) / (2 * math.pi) * per).astype(int) % per
-    if owner is None:
-        return pts[_nearest_of_each(sector, dist)], None
+    if owner is None:  # (small arrays: lexsort is the cheaper; the same choice as _nearest_of_each)
+        order = np.lexsort((dist, sector))  # by sector, nearest first
+        first = np.ones(order.size, dtype=bool)
+        first[1:] = sector[order[1:]] != sector[order[:-1]]
+        return pts[order[first]], None
     k = _nearest_of_each(owner * int(per.max(initial=1)) + sector, dist)  # by AGV, then sector
     return pts[k], owner[k]
 

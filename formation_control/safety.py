@@ -408,7 +408,7 @@ def _nearest_of_each(key: np.ndarray, dist: np.ndarray) -> np.ndarray:
     """Indices of the nearest point (``dist``) of each value of the integer
     ``key``, ordered by key; of equals the first. The same as
     ``np.lexsort((dist, key))`` cut to each key's first, in a third of the
-    time at 10,000 points: an integer sort (stable), then each group's
+    time at 8,000 points (100 AGVs): an integer sort (stable), then each group's
     minimum."""
     if key.size == 0:
         return np.zeros(0, dtype=np.intp)

@@ -231,9 +231,6 @@ class AnswerBatch:
         """Drop ``node``'s waiting answer (it published a hold instead)."""
         self.pending.pop(node, None)
 
-    def _due(self, node: FormationNode, item: list) -> bool:
-        return item[4] or node.scan_ready(item[2])
-
     def flush(self) -> int:
         """Compute the waiting nodes' laws, answer those whose scan is in (one
         ``answer_many``) and publish the answers in the order the nodes became
@@ -243,7 +240,7 @@ class AnswerBatch:
         for node, item in self.pending.items():
             if item[3] is None:
                 item[3] = node.ctl.law(item[0], item[1], item[2])
-        due = [(node, item) for node, item in self.pending.items() if self._due(node, item)]
+        due = [(node, item) for node, item in self.pending.items() if item[4] or node.scan_ready(item[2])]
         if not due:
             return 0
         for node, _ in due:
@@ -563,7 +560,7 @@ class FormationNode(Node):
         self.pending = False
         law = self._law[1] if self._law is not None and self._law[0] == t else None
         self._law = None
-        self._deliver(answer_many([self.ctl], [pose], [vel], [t], [self.scan], [law])[0], pose, t)
+        self._deliver(self.ctl.answer(pose, vel, t, self.scan, law), pose, t)
 
     def _deliver(self, ans: Answer, pose: np.ndarray, t: float) -> None:
         """Log, report and publish the answer ``ans`` to own odometry ``pose`` of step ``t``."""

@@ -549,7 +549,8 @@ class FormationController:
         return all(tj >= lo for tj in self.nb_t.tolist())  # plain Python: cheaper than np.all on 1-8 values
 
     # ------------------------------------------------------------ the law
-    def answer(self, pose: np.ndarray, vel: np.ndarray, t: float, scan: Scan | None = None) -> Answer:
+    def answer(self, pose: np.ndarray, vel: np.ndarray, t: float, scan: Scan | None = None,
+               law: Answer | None = None) -> Answer:
         """The command for own odometry ``pose`` (3,), ``vel`` (2,) at sim time
         ``t``; ``scan``: this AGV's latest scan, for the safety layer, which
         ignores a scan more than ``odom_timeout_s`` away from ``t`` (as it
@@ -559,8 +560,9 @@ class FormationController:
         of the scan's stamp (the scan of step ``t`` and the odometry of step
         ``t`` come from the same state; an older scan, with a scan period
         longer than a step, from the pose of its own step, kept for
-        ``odom_timeout_s``), and reused until the next scan."""
-        return answer_many([self], [pose], [vel], [t], [scan])[0]
+        ``odom_timeout_s``), and reused until the next scan. ``law``: this
+        step's :meth:`law`, when already computed for these inputs."""
+        return answer_many([self], [pose], [vel], [t], [scan], [law])[0]
 
     def law(self, pose: np.ndarray, vel: np.ndarray, t: float) -> Answer:
         """The formation law's answer, before the safety layer: the first half

@@ -663,10 +663,7 @@ class SafetyFilter:
         hv, hw = min(vhi, v1 + dv), min(whi, w1 + dw)
         lv, lw = min(max(vlo, v1 - dv), hv), min(max(wlo, w1 - dw), hw)  # outside the box: its edge
         lo, hi = np.array([lv, lw]), np.array([hv, hw])
-        if t >= self._yield_until:  # no give-way: the nominal itself (what _give_way returns)
-            g0, g1 = float(u0[0]), float(u0[1])
-        else:
-            g0, g1 = (float(x) for x in self._give_way(u0, t))
+        g0, g1 = self._give_way(u0, t)
         nv, nw = min(max(g0, vlo), vhi), min(max(g1, wlo), whi)
         u_nom = np.array([nv, nw])
         asked = np.array([min(max(nv, lv), hv), min(max(nw, lw), hw)])  # u_nom within one step's change
@@ -714,16 +711,18 @@ class SafetyFilter:
         self.modified_steps += self.last.modified
         return self.last
 
-    def _give_way(self, u0: np.ndarray, t: float) -> np.ndarray:
-        """The nominal command, turned while a stall's give-way holds: the
-        controlled point's body velocity ``(v, l omega)`` rotated by
-        ``yield_turn_rad``, clockwise or (every other ``yield_s``) counter-clockwise."""
-        s = self.settings
+    def _give_way(self, u0: np.ndarray, t: float) -> tuple[float, float]:
+        """The nominal command ``(v, omega)`` in floats, turned while a stall's
+        give-way holds: the controlled point's body velocity ``(v, l omega)``
+        rotated by ``yield_turn_rad``, clockwise or (every other ``yield_s``)
+        counter-clockwise."""
+        v, w = float(u0[0]), float(u0[1])
         if t >= self._yield_until:
-            return u0
+            return v, w
+        s = self.settings
         c, sn = math.cos(s.yield_turn_rad), -self._yield_side * math.sin(s.yield_turn_rad)
-        lat = s.lookahead_m * u0[1]
-        return np.array([c * u0[0] + sn * lat, (c * lat - sn * u0[0]) / s.lookahead_m])
+        lat = s.lookahead_m * w
+        return c * v + sn * lat, (c * lat - sn * v) / s.lookahead_m
 
     @staticmethod
     def _solve(u_nom, weight, a, b, lo, hi, vbox_lo, vbox_hi, u_box=None) -> tuple[np.ndarray, str]:

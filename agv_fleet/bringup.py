@@ -152,11 +152,13 @@ class _Recording:
 
         from agv_fleet.recording import fleet_recorder
         from agv_ros.runtime import make_executor
+        from agv_ros.shm_ports import guard_zombie_ports
 
         for key in ("ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_DISCOVERY_SERVER"):  # the nodes' discovery, here too
             if env.get(key):
                 os.environ[key] = env[key]
         self.ctx = Context()
+        self.ports = guard_zombie_ports()  # before the participant (agv_ros.shm_ports)
         rclpy.init(context=self.ctx, domain_id=int(env.get("ROS_DOMAIN_ID") or 0),
                    signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node("agv_fleet_recorder", context=self.ctx, start_parameter_services=False)
@@ -177,6 +179,7 @@ class _Recording:
         self.rec.close()
         shutdown_executor(self.ex, [self.node])
         self.ctx.try_shutdown()
+        self.ports.close()
         n = sum(self.rec.counts.values())
         sys.stderr.write(f"agv-fleet up: recorded {n} messages on {len(self.rec.counts)} topics to {self.rec.path}\n")
 

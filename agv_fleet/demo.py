@@ -512,6 +512,7 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
     from agv_fleet.shm import clean_zombie_segments
     from agv_fleet.supervision import Supervisor
     from agv_ros.runtime import make_executor, shutdown_executor
+    from agv_ros.shm_ports import guard_zombie_ports
     from agv_ros.signals import StopSignals
     from formation_control.metrics import error_figures
     from formation_planner.maps import load_map
@@ -544,11 +545,13 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
     before = os.environ.get("ROS_DISCOVERY_SERVER")
     if "ROS_DISCOVERY_SERVER" in env:  # read when the first node makes the participant, and only then
         os.environ["ROS_DISCOVERY_SERVER"] = env["ROS_DISCOVERY_SERVER"]
+    ports = guard_zombie_ports()  # before the participant (agv_ros.shm_ports)
     try:
         rclpy.init(context=ctx, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
         node = rclpy.create_node("demo_monitor", context=ctx,
                                  parameter_overrides=[Parameter("use_sim_time", value=True)])
     except BaseException:
+        ports.close()
         if server is not None:
             server.stop()
         raise
@@ -573,6 +576,8 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
             removed = clean_zombie_segments()
             if removed:
                 say(f"[demo] removed {removed} Fast DDS shared-memory segment(s) left by killed processes")
+            if ports.ports:
+                say(f"[demo] {ports.describe()}")
             group.start()
             next_print = 0.0
             lead_label = "leader to goal" if len(mon.views) == 1 else "farthest leader to goal"
@@ -623,6 +628,7 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
                 rec.close()
             shutdown_executor(ex, [node])
             ctx.try_shutdown()
+            ports.close()
             if server is not None:
                 server.stop()
             shutil.rmtree(workdir, ignore_errors=True)  # the nodes' parameter files and the simulator's state

@@ -19,7 +19,9 @@ zombie segments; over many restarts they fill the folder (Fast-DDS issue
 ``agv-fleet up`` and the demo call it at start-up and log the count;
 ``agv-fleet chaos`` reports the zombies a run left (:func:`zombie_segments`).
 Port files are counted, not judged or removed: a port is shared by the
-domain's participants, of other runs too.
+domain's participants, of other runs too. A port whose reader was killed
+can leave live writers deaf to the next reader on that number: every
+process of the project keeps off such ports (:mod:`agv_ros.shm_ports`).
 """
 
 from __future__ import annotations

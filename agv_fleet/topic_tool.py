@@ -362,9 +362,11 @@ def tool_node(kind: str):
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
+    from agv_ros.shm_ports import guard_zombie_ports
     from agv_ros.signals import StopSignals
 
     ctx = Context()
+    ports = guard_zombie_ports()  # before the participant: off the ports a killed node left deaf
     rclpy.init(args=[], context=ctx, signal_handler_options=SignalHandlerOptions.NO)
     node = rclpy.create_node(f"_agv_fleet_{kind}_{os.getpid()}", context=ctx, start_parameter_services=False)
     executor = SingleThreadedExecutor(context=ctx)
@@ -376,6 +378,7 @@ def tool_node(kind: str):
         executor.shutdown(timeout_sec=1.0)
         node.destroy_node()
         ctx.try_shutdown()
+        ports.close()
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -125,6 +125,7 @@ from agv_ros.params import declare, on_set, overrides, values
 from agv_ros.qos import LATCHED, STATE, STATUS
 from agv_ros.runtime import EXECUTORS, EXIT_RETRY, make_executor, run_node, shutdown_executor, spin
 from agv_ros.schemas import FORMATION, FormationConfig, parse_edges
+from agv_ros.shm_ports import guard_zombie_ports
 from agv_ros.signals import STOP_LIMIT_S, StopSignals, early
 from formation_control.controller import Answer, FormationController, answer_many
 
@@ -793,10 +794,12 @@ def main(args: list[str] | None = None) -> int:
         sys.stderr.write(f"agv-formation-node: {exc}\n")
         return 1
     # as run_node: a signal ends the loop between callbacks
-    with early() or StopSignals(STOP_LIMIT_S, label="formation") as signals:
+    with early() or StopSignals(STOP_LIMIT_S, label="formation") as signals, guard_zombie_ports() as ports:
         if signals.requested():
             return 0
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+        if ports.ports:
+            rclpy.logging.get_logger(opts.host_name).info(ports.describe())
         try:
             return run_many(specs, executor=opts.executor, shared_odom=opts.odom_dispatch == "shared",
                             stop=signals.requested, host_name=opts.host_name,

@@ -9,7 +9,8 @@ destroy the node and ``rclpy.try_shutdown()``.
 
 Signals: :func:`run_node` uses the handlers of :mod:`agv_ros.signals`
 instead of rclpy's, so a stop never interrupts a callback (no FATAL, no
-traceback, exit 0).
+traceback, exit 0). Before ``rclpy.init`` it guards the shared-memory ports
+a killed process left deaf (:mod:`agv_ros.shm_ports`).
 
 Its two parts are used by every other process that spins (several nodes in
 one process, the benches): :func:`spin`, the one spin loop (optionally until
@@ -30,6 +31,7 @@ from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _impl
 from rclpy.signals import SignalHandlerOptions
 
+from agv_ros.shm_ports import guard_zombie_ports
 from agv_ros.signals import STOP_LIMIT_S, StopSignals, early
 
 __all__ = ["EXECUTORS", "SHUTDOWN_TIMEOUT_S", "make_executor", "spin", "shutdown_executor", "run_node",
@@ -198,10 +200,13 @@ def run_node(argv: list[str], factory: Callable[[], object], *, logger_name: str
     """
     # our handlers, not rclpy's (agv_ros.signals): a signal asks the loop to stop
     # between callbacks; they stay installed until the context is shut down
-    with early() or StopSignals(STOP_LIMIT_S, label=logger_name) as stop:
+    # and off the shared-memory ports a killed process left deaf (agv_ros.shm_ports), before the participant
+    with early() or StopSignals(STOP_LIMIT_S, label=logger_name) as stop, guard_zombie_ports() as ports:
         if stop.requested():  # stopped while the program was still importing
             return 0
         rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+        if ports.ports:
+            rclpy.logging.get_logger(logger_name).info(ports.describe())
         node = None
         ex = None
         try:

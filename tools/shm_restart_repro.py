@@ -1,5 +1,5 @@
 """Does a process SIGKILLed and started again still talk to the live ones?
-(issue 14 item 4; Fast-DDS reports #5469 and #5053). Two patterns:
+(issue 14 item 4; Fast-DDS reports #5469 and #5053). Three patterns:
 
 ``--pattern publisher`` (default)
     A watcher node (this process) subscribes to ``/repro``
@@ -15,8 +15,20 @@
     when the new one has not heard the latched message and 50 of the stream
     within 10 s.
 
-Prints a line per failed round and the count at the end. Run with its own
-domain, e.g.::
+``--pattern between-messages``
+    As ``subscriber``, but the subscriber is killed at a chosen moment:
+    stopped by gdb at the entry of Fast DDS's
+    ``SharedMemGlobal::Port::wait_pop`` (its receive thread has handled a
+    message and is about to wait for the next) and SIGKILLed there, then
+    started again at once. Fails every round on Fast DDS 2.14 (the new
+    subscriber takes the killed one's port number and hears nothing: see
+    :mod:`agv_ros.shm_ports`); each line names the ports the publisher maps
+    that were removed. ``--guard``: the new subscriber calls
+    :func:`agv_ros.shm_ports.guard_zombie_ports` before ``rclpy.init``, as
+    this project's nodes do. Needs gdb.
+
+Prints a line per failed round (every round for ``between-messages``) and
+the count at the end. Run with its own domain, e.g.::
 
     ROS_DOMAIN_ID=77 ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST .venv/bin/python tools/shm_restart_repro.py --rounds 40
 """
@@ -24,10 +36,17 @@ domain, e.g.::
 from __future__ import annotations
 
 import argparse
+import os
+import re
 import signal
 import subprocess
 import sys
 import time
+
+#: gdb: stop at the entry of the shared-memory reader's wait (between two messages), kill there
+GDB_KILL_BETWEEN_MESSAGES = ("-batch", "-nx", "-ex", "set pagination off",
+                             "-ex", "break eprosima::fastdds::rtps::SharedMemGlobal::Port::wait_pop",
+                             "-ex", "continue", "-ex", "kill")
 
 
 def _round(ok: bool, failure: str) -> int:
@@ -59,8 +78,14 @@ def _latched():
     return QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
-def subscriber() -> int:
-    """Subscribe to the stream and the latched topic; print "heard" once both came."""
+def subscriber(guard: bool = False) -> int:
+    """Subscribe to the stream and the latched topic; print "heard" once both
+    came (``guard``: hold the zombie ports first, :mod:`agv_ros.shm_ports`)."""
+    if guard:
+        from agv_ros.shm_ports import guard_zombie_ports
+
+        held = guard_zombie_ports()
+        print(f"guarding ports {list(held.ports)}", flush=True)  # noqa: T201
     import rclpy
     from geometry_msgs.msg import Twist
     from rclpy.executors import SingleThreadedExecutor
@@ -82,8 +107,20 @@ def subscriber() -> int:
             print("heard", flush=True)  # noqa: T201
 
 
-def subscriber_rounds(rounds: int) -> int:
-    """The publisher side and the kill loop of ``--pattern subscriber``; returns the failed rounds."""
+def deleted_ports(pid: int) -> list[str]:
+    """Shared-memory ports process ``pid`` maps that were removed (the
+    orphans of :mod:`agv_ros.shm_ports`)."""
+    try:
+        with open(f"/proc/{pid}/maps", encoding="utf-8", errors="replace") as f:
+            return sorted({m.group(1) for line in f
+                           for m in [re.search(r"/dev/shm/(fastrtps_port\d+) \(deleted\)", line)] if m})
+    except OSError:
+        return []
+
+
+def subscriber_rounds(rounds: int, *, between_messages: bool = False, guard: bool = False) -> int:
+    """The publisher side and the kill loop of ``--pattern subscriber`` and
+    ``between-messages``; returns the failed rounds."""
     import queue
     import threading
 
@@ -102,20 +139,25 @@ def subscriber_rounds(rounds: int) -> int:
     ex.add_node(node)
 
     def start():
-        p = subprocess.Popen([sys.executable, __file__, "--run-subscriber"], stdout=subprocess.PIPE, text=True)
+        cmd = [sys.executable, __file__, "--run-subscriber"] + (["--guard"] if guard else [])
+        p = subprocess.Popen(cmd, stdout=subprocess.PIPE, text=True)
         lines: queue.Queue = queue.Queue()
         threading.Thread(target=lambda: [lines.put(x.strip()) for x in p.stdout], daemon=True).start()
         return p, lines
+
+    said: list[str] = []  # the subscriber's other lines ("guarding ports [...]")
 
     def heard(lines, seconds: float) -> bool:
         end = time.monotonic() + seconds
         while time.monotonic() < end:
             ex.spin_once(timeout_sec=0.005)
             try:
-                if lines.get_nowait() == "heard":
-                    return True
+                line = lines.get_nowait()
             except queue.Empty:
-                pass
+                continue
+            if line == "heard":
+                return True
+            said.append(line)
         return False
 
     fails = 0
@@ -123,15 +165,26 @@ def subscriber_rounds(rounds: int) -> int:
     try:
         heard(lines, 20.0)
         for k in range(rounds):
-            wait = (k % 5) * 2.0
+            wait = 0.0 if between_messages else (k % 5) * 2.0
+            if between_messages:  # the publisher keeps publishing while gdb waits for the moment
+                gdb = subprocess.Popen(["gdb", "-p", str(proc.pid), *GDB_KILL_BETWEEN_MESSAGES],
+                                       stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                end = time.monotonic() + 30.0
+                while gdb.poll() is None and time.monotonic() < end:
+                    ex.spin_once(timeout_sec=0.005)
+                _end(gdb)
             proc.send_signal(signal.SIGKILL)
             proc.wait()
             end = time.monotonic() + wait
             while time.monotonic() < end:
                 ex.spin_once(timeout_sec=0.005)
             proc, lines = start()
-            fails += _round(heard(lines, 10.0), f"round {k} (restarted after {wait:g} s): the new subscriber "
-                            "heard nothing")
+            ok = heard(lines, 10.0)
+            fails += _round(ok, f"round {k} (restarted after {wait:g} s): the new subscriber heard nothing; "
+                            f"the publisher maps removed ports {deleted_ports(os.getpid())}")
+            if ok and between_messages:
+                print(f"round {k}: heard; the publisher maps removed ports {deleted_ports(os.getpid())}; "  # noqa: T201
+                      f"the new subscriber said {[x for x in said if x.startswith('guarding')][-1:]}", flush=True)
     finally:
         _end(proc)
     return _summary(fails, rounds, "the restarted subscriber heard nothing")
@@ -207,15 +260,19 @@ def watcher(rounds: int) -> int:
 def main() -> int:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     p.add_argument("--rounds", type=int, default=40)
-    p.add_argument("--pattern", choices=("publisher", "subscriber"), default="publisher")
+    p.add_argument("--pattern", choices=("publisher", "subscriber", "between-messages"), default="publisher")
+    p.add_argument("--guard", action="store_true", help="the restarted subscriber guards the zombie ports first")
     p.add_argument("--publisher", type=int, default=None, help=argparse.SUPPRESS)
     p.add_argument("--run-subscriber", action="store_true", help=argparse.SUPPRESS)
     args = p.parse_args()
     if args.publisher is not None:
         return publisher(args.publisher)
     if args.run_subscriber:
-        return subscriber()
-    fails = subscriber_rounds(args.rounds) if args.pattern == "subscriber" else watcher(args.rounds)
+        return subscriber(args.guard)
+    if args.pattern == "publisher":
+        fails = watcher(args.rounds)
+    else:
+        fails = subscriber_rounds(args.rounds, between_messages=args.pattern == "between-messages", guard=args.guard)
     return 1 if fails else 0
 
 

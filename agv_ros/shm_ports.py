@@ -50,7 +50,8 @@ import fcntl
 import os
 import re
 
-__all__ = ["PROC_DIR", "SHM_DIR", "PortGuard", "guard_zombie_ports", "mapped_ports"]
+__all__ = ["PROC_DIR", "SHM_DIR", "PortGuard", "between_messages_gdb_script", "guard_zombie_ports",
+           "mapped_ports"]
 
 SHM_DIR = "/dev/shm"
 PROC_DIR = "/proc"
@@ -177,3 +178,27 @@ def guard_zombie_ports(shm_dir: str = SHM_DIR, proc_dir: str = PROC_DIR) -> Port
         for port in [p for p in held if p not in mapped]:
             os.close(held.pop(port))
     return PortGuard(held)
+
+
+def between_messages_gdb_script(domain_id: int) -> str:
+    """The reproduction's gdb script (``gdb -p PID -batch -nx -x FILE``):
+    stop the process when the receive thread of one of its user-data
+    unicast shared-memory ports (RTPS port mapping: 7400 + 250 domain + 11
+    + 2 participant) enters ``SharedMemGlobal::Port::wait_pop`` - it has
+    handled a message and is about to wait for the next - and kill it
+    there. Used by ``tools/shm_restart_repro.py`` and
+    ``tests/ros/test_shm_ports.py``.
+    """
+    base = 7400 + 250 * int(domain_id)
+    return f"""python
+import gdb
+class _BetweenMessages(gdb.Breakpoint):
+    def stop(self):
+        name = gdb.selected_thread().name or ""
+        offset = int(name[8:] or 0) - {base} if name.startswith("dds.shm.") else -1
+        return 11 <= offset < 250 and offset % 2 == 1
+_BetweenMessages("eprosima::fastdds::rtps::SharedMemGlobal::Port::wait_pop")
+end
+continue
+kill
+"""

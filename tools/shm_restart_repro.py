@@ -17,10 +17,11 @@
 
 ``--pattern between-messages``
     As ``subscriber``, but the subscriber is killed at a chosen moment:
-    stopped by gdb at the entry of Fast DDS's
-    ``SharedMemGlobal::Port::wait_pop`` (its receive thread has handled a
-    message and is about to wait for the next) and SIGKILLed there, then
-    started again at once. Fails every round on Fast DDS 2.14 (the new
+    stopped by gdb when the receive thread of its user-data port enters
+    Fast DDS's ``SharedMemGlobal::Port::wait_pop`` (it has handled a
+    message and is about to wait for the next;
+    :func:`agv_ros.shm_ports.between_messages_gdb_script`) and SIGKILLed
+    there, then started again at once. Fails every round on Fast DDS 2.14 (the new
     subscriber takes the killed one's port number and hears nothing: see
     :mod:`agv_ros.shm_ports`); each line names the ports the publisher maps
     that were removed. ``--guard``: the new subscriber calls
@@ -41,12 +42,8 @@ import re
 import signal
 import subprocess
 import sys
+import tempfile
 import time
-
-#: gdb: stop at the entry of the shared-memory reader's wait (between two messages), kill there
-GDB_KILL_BETWEEN_MESSAGES = ("-batch", "-nx", "-ex", "set pagination off",
-                             "-ex", "break eprosima::fastdds::rtps::SharedMemGlobal::Port::wait_pop",
-                             "-ex", "continue", "-ex", "kill")
 
 
 def _round(ok: bool, failure: str) -> int:
@@ -161,13 +158,19 @@ def subscriber_rounds(rounds: int, *, between_messages: bool = False, guard: boo
         return False
 
     fails = 0
+    script = tempfile.NamedTemporaryFile("w", suffix=".gdb")  # noqa: SIM115 (closed in finally)
+    if between_messages:
+        from agv_ros.shm_ports import between_messages_gdb_script
+
+        script.write(between_messages_gdb_script(int(os.environ.get("ROS_DOMAIN_ID") or 0)))
+        script.flush()
     proc, lines = start()
     try:
         heard(lines, 20.0)
         for k in range(rounds):
             wait = 0.0 if between_messages else (k % 5) * 2.0
             if between_messages:  # the publisher keeps publishing while gdb waits for the moment
-                gdb = subprocess.Popen(["gdb", "-p", str(proc.pid), *GDB_KILL_BETWEEN_MESSAGES],
+                gdb = subprocess.Popen(["gdb", "-p", str(proc.pid), "-batch", "-nx", "-x", script.name],
                                        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
                 end = time.monotonic() + 30.0
                 while gdb.poll() is None and time.monotonic() < end:
@@ -187,6 +190,7 @@ def subscriber_rounds(rounds: int, *, between_messages: bool = False, guard: boo
                       f"the new subscriber said {[x for x in said if x.startswith('guarding')][-1:]}", flush=True)
     finally:
         _end(proc)
+        script.close()
     return _summary(fails, rounds, "the restarted subscriber heard nothing")
 
 

@@ -31,24 +31,10 @@ import pytest
 from geometry_msgs.msg import Twist
 from std_msgs.msg import String
 
+from agv_ros.shm_ports import between_messages_gdb_script
+
 from .helpers import spin_until
 from .shm_listener import HEARD, LATCHED, LISTENING, STREAM
-
-#: a gdb script: stop at the wait of the first shared-memory thread on a user-data unicast port of
-#: the domain (RTPS port mapping: 7400 + 250 domain + 11 + 2 participant), then kill the process there
-GDB_SCRIPT = """
-python
-import gdb
-class _Between(gdb.Breakpoint):
-    def stop(self):
-        name = gdb.selected_thread().name or ""
-        offset = int(name[8:] or 0) - {base} if name.startswith("dds.shm.") else -1
-        return 11 <= offset < 250 and offset % 2 == 1
-_Between("eprosima::fastdds::rtps::SharedMemGlobal::Port::wait_pop")
-end
-continue
-kill
-"""
 
 
 def _deleted_ports(pid: int) -> set[int]:
@@ -73,7 +59,7 @@ def _kill_between_messages(ex, proc, tmp_path) -> str:
     """SIGKILL ``proc`` with gdb at its data port's wait; the stream goes on meanwhile."""
     domain = int(os.environ["ROS_DOMAIN_ID"])
     script = tmp_path / "between.gdb"
-    script.write_text(GDB_SCRIPT.format(base=7400 + 250 * domain))
+    script.write_text(between_messages_gdb_script(domain))
     gdb = subprocess.Popen(["gdb", "-p", str(proc.proc.pid), "-batch", "-nx", "-x", str(script)],
                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:

@@ -395,23 +395,28 @@ def _select_many(centres: np.ndarray, pts: np.ndarray, owner: np.ndarray | None,
         owner = None if owner is None else owner[near]
     per = _rows_of(sectors, owner)
     sector = np.floor((np.arctan2(d[:, 1], d[:, 0]) + math.pi) / (2 * math.pi) * per).astype(int) % per
-    if owner is None:  # (small arrays: lexsort is the cheaper; the same choice as _nearest_of_each)
-        order = np.lexsort((dist, sector))  # by sector, nearest first
-        first = np.ones(order.size, dtype=bool)
-        first[1:] = sector[order[1:]] != sector[order[:-1]]
-        return pts[order[first]], None
+    if owner is None:
+        return pts[_nearest_of_each(sector, dist)], None  # by sector, nearest first
     k = _nearest_of_each(owner * int(per.max(initial=1)) + sector, dist)  # by AGV, then sector
     return pts[k], owner[k]
 
 
+#: Below this many points :func:`_nearest_of_each` uses one ``lexsort`` (cheaper on small arrays; the
+#: crossover measured here with timeit on random keys, 2026-12-21: about 1,000 points)
+_GROUPED_FROM = 1000
+
+
 def _nearest_of_each(key: np.ndarray, dist: np.ndarray) -> np.ndarray:
     """Indices of the nearest point (``dist``) of each value of the integer
-    ``key``, ordered by key; of equals the first. The same as
-    ``np.lexsort((dist, key))`` cut to each key's first, in a third of the
-    time at 8,000 points (100 AGVs): an integer sort (stable), then each group's
-    minimum."""
-    if key.size == 0:
-        return np.zeros(0, dtype=np.intp)
+    ``key``, ordered by key; of equals the first: ``np.lexsort((dist,
+    key))`` cut to each key's first. From :data:`_GROUPED_FROM` points an
+    integer sort (stable) and each group's minimum give the same indices in
+    a fraction of the time (a third at 8,000 points, 100 AGVs)."""
+    if key.size < _GROUPED_FROM:
+        order = np.lexsort((dist, key))
+        first = np.ones(order.size, dtype=bool)
+        first[1:] = key[order[1:]] != key[order[:-1]]
+        return order[first]
     grp = np.argsort(key, kind="stable")
     k, d = key[grp], dist[grp]
     head = np.ones(grp.size, dtype=bool)

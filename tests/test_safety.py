@@ -441,3 +441,22 @@ def test_filter_many_refuses_arguments_of_other_lengths():
     f = SafetyFilter(SafetySettings(), LIM, DT)
     with pytest.raises(ValueError, match="one entry per filter"):
         filter_many([f, f], [np.zeros(2)], [np.zeros(3)], [np.zeros(2)], [0.0], [None], [None])
+
+
+def test_the_nearest_of_each_group_is_the_first_of_a_lexsort_on_both_paths(monkeypatch):
+    """``_nearest_of_each``: its small-array path (one lexsort) and its
+    grouped path (integer sort and each group's minimum) give the same
+    indices, ties included (of equal distances the first point)."""
+    from formation_control import safety
+
+    rng = np.random.default_rng(3)
+    for n in (0, 1, 7, 300, 2500):
+        key = rng.integers(0, max(1, n // 4), n)
+        dist = rng.integers(0, 5, n).astype(float) / 4.0  # many ties
+        order = np.lexsort((dist, key))
+        first = np.ones(order.size, dtype=bool)
+        first[1:] = key[order[1:]] != key[order[:-1]]
+        expect = order[first]
+        for grouped_from in (0, 10**9):  # every size grouped, then none
+            monkeypatch.setattr(safety, "_GROUPED_FROM", grouped_from)
+            np.testing.assert_array_equal(safety._nearest_of_each(key, dist), expect)

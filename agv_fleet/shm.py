@@ -26,10 +26,11 @@ process of the project keeps off such ports (:mod:`agv_ros.shm_ports`).
 
 from __future__ import annotations
 
-import fcntl
 import os
 import re
 from dataclasses import dataclass
+
+from agv_ros.shm_ports import take_lock
 
 __all__ = ["SHM_DIR", "ShmReport", "clean_zombie_segments", "segments_of", "shm_report", "zombie_segments"]
 
@@ -52,19 +53,11 @@ class ShmReport:
 def _locked(path: str) -> bool:
     """Whether a live process holds ``path``'s flock (a file that cannot be
     opened is treated as held: never judged a zombie)."""
-    try:
-        fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC)
-    except OSError:
+    fd = take_lock(path)
+    if fd is None:
         return True
-    try:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-    except OSError:
-        return True
-    else:
-        fcntl.flock(fd, fcntl.LOCK_UN)
-        return False
-    finally:
-        os.close(fd)
+    os.close(fd)
+    return False
 
 
 def _names(shm_dir: str) -> list[str]:

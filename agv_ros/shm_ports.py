@@ -51,7 +51,7 @@ import os
 import re
 
 __all__ = ["PROC_DIR", "SHM_DIR", "PortGuard", "between_messages_gdb_script", "guard_zombie_ports",
-           "mapped_ports"]
+           "mapped_ports", "take_lock"]
 
 SHM_DIR = "/dev/shm"
 PROC_DIR = "/proc"
@@ -96,9 +96,10 @@ class PortGuard:
         self.close()
 
 
-def _take(path: str) -> int | None:
-    """An fd holding ``path``'s flock, or None when a live process holds it
-    (or the file cannot be opened or vanished while it was taken)."""
+def take_lock(path: str) -> int | None:
+    """An fd holding ``path``'s exclusive ``flock`` (the lock Fast DDS's
+    owners hold), or None when a live process holds it, the file cannot be
+    opened, or it was replaced while the lock was taken."""
     try:
         fd = os.open(path, os.O_RDONLY | os.O_CLOEXEC)
     except OSError:
@@ -170,7 +171,7 @@ def guard_zombie_ports(shm_dir: str = SHM_DIR, proc_dir: str = PROC_DIR) -> Port
     for name in names:
         m = _PORT_LOCK.match(name)
         if m:
-            fd = _take(os.path.join(shm_dir, name))
+            fd = take_lock(os.path.join(shm_dir, name))
             if fd is not None:
                 held[int(m.group(1))] = fd
     if held:  # locked first, then judged: no participant can take one meanwhile

@@ -366,19 +366,18 @@ def tool_node(kind: str):
     from agv_ros.signals import StopSignals
 
     ctx = Context()
-    ports = guard_zombie_ports()  # before the participant: off the ports a killed node left deaf
-    rclpy.init(args=[], context=ctx, signal_handler_options=SignalHandlerOptions.NO)
-    node = rclpy.create_node(f"_agv_fleet_{kind}_{os.getpid()}", context=ctx, start_parameter_services=False)
-    executor = SingleThreadedExecutor(context=ctx)
-    executor.add_node(node)
-    try:
-        with StopSignals() as stop:
-            yield node, executor, stop
-    finally:
-        executor.shutdown(timeout_sec=1.0)
-        node.destroy_node()
-        ctx.try_shutdown()
-        ports.close()
+    with guard_zombie_ports():  # before the participant: off the ports a killed node left deaf
+        rclpy.init(args=[], context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+        node = rclpy.create_node(f"_agv_fleet_{kind}_{os.getpid()}", context=ctx, start_parameter_services=False)
+        executor = SingleThreadedExecutor(context=ctx)
+        executor.add_node(node)
+        try:
+            with StopSignals() as stop:
+                yield node, executor, stop
+        finally:
+            executor.shutdown(timeout_sec=1.0)
+            node.destroy_node()
+            ctx.try_shutdown()
 
 
 if __name__ == "__main__":  # pragma: no cover

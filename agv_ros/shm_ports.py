@@ -18,9 +18,11 @@ reader on that port hears none of them - for ever, through any number of
 restarts, as each takes the same number again.
 
 Reproduced every time by ``tools/shm_restart_repro.py --pattern
-between-messages``: it stops the subscriber with gdb at the entry of
-``SharedMemGlobal::Port::wait_pop`` (after one message, before it waits for
-the next), SIGKILLs it there and starts it again. The publisher then maps
+between-messages``: it stops the subscriber with gdb when the receive
+thread of its user-data port enters ``SharedMemGlobal::Port::wait_pop``
+(after one message, before it waits for the next;
+:func:`between_messages_gdb_script`), SIGKILLs it there and starts it
+again (5 of 5 rounds deaf, msgs_doc/faults.md). The publisher then maps
 ``/dev/shm/fastrtps_port<N> (deleted)`` while the new subscriber, on port
 ``<N>``, hears nothing (Fast DDS source: ``SharedMemGlobal.hpp``,
 ``Port::WatchTask::update_status_all_listeners`` and

@@ -212,7 +212,7 @@ class AnswerBatch:
 
     def __init__(self, idle_timeout_s: float = 0.1) -> None:
         self.idle_timeout_s = float(idle_timeout_s)
-        #: node -> [pose, vel, t, its law (None: not computed yet), answer without waiting for the scan]
+        #: node -> [pose, vel, t, answer without waiting for the scan] (its law: FormationNode.law_of)
         self.pending: dict[FormationNode, list] = {}
         self.heard = False  # an input arrived since the last after_spin
         self.flushes = self.answers = 0
@@ -223,9 +223,9 @@ class AnswerBatch:
         flush whether its scan is in or not (the neighbour wait ran out)."""
         item = self.pending.get(node)
         if item is not None and item[2] == t:
-            item[4] = item[4] or force
+            item[3] = item[3] or force
         else:
-            self.pending[node] = [pose, vel, t, None, force]
+            self.pending[node] = [pose, vel, t, force]
         self.heard = True
 
     def discard(self, node: FormationNode) -> None:
@@ -238,18 +238,16 @@ class AnswerBatch:
         ready; returns how many were answered."""
         if not self.pending:
             return 0
-        for node, item in self.pending.items():
-            if item[3] is None:
-                item[3] = node.ctl.law(item[0], item[1], item[2])
-        due = [(node, item) for node, item in self.pending.items() if item[4] or node.scan_ready(item[2])]
+        laws = {node: node.law_of(*item[:3]) for node, item in self.pending.items()}
+        due = [(node, item) for node, item in self.pending.items() if item[3] or node.scan_ready(item[2])]
         if not due:
             return 0
         for node, _ in due:
             del self.pending[node]
         answers = answer_many([node.ctl for node, _ in due], [x[0] for _, x in due], [x[1] for _, x in due],
-                              [x[2] for _, x in due], [node.scan for node, _ in due], [x[3] for _, x in due])
-        for (node, (pose, _, t, _, _)), ans in zip(due, answers, strict=True):
-            node.pending = False
+                              [x[2] for _, x in due], [node.scan for node, _ in due], [laws[node] for node, _ in due])
+        for (node, (pose, _, t, _)), ans in zip(due, answers, strict=True):
+            node._answered()
             node._deliver(ans, pose, t)
         self.flushes += 1
         self.answers += len(due)
@@ -447,10 +445,21 @@ class FormationNode(Node):
         if self._batch is not None:
             self._batch.defer(self, pose, vel, t)
             return
-        if self._law is None or self._law[0] != t:
-            self._law = (t, self.ctl.law(pose, vel, t))
+        self.law_of(pose, vel, t)
         if self.scan_ready(t):
             self._answer()
+
+    def law_of(self, pose: np.ndarray, vel: np.ndarray, t: float) -> Answer:
+        """The formation law of the waiting step ``t``, computed once
+        (:meth:`FormationController.law`) and kept until the step is answered."""
+        if self._law is None or self._law[0] != t:
+            self._law = (t, self.ctl.law(pose, vel, t))
+        return self._law[1]
+
+    def _answered(self) -> None:
+        """The waiting step is answered: nothing waits, no law is kept."""
+        self.pending = False
+        self._law = None
 
     def scan_ready(self, t: float) -> bool:
         """The scan of step ``t`` is in, or none is due: the next one comes
@@ -558,9 +567,8 @@ class FormationNode(Node):
         if self._batch is not None:
             self._batch.defer(self, pose, vel, t, force=force)  # answered with the others (AnswerBatch.flush)
             return
-        self.pending = False
-        law = self._law[1] if self._law is not None and self._law[0] == t else None
-        self._law = None
+        law = self.law_of(pose, vel, t)
+        self._answered()
         self._deliver(self.ctl.answer(pose, vel, t, self.scan, law), pose, t)
 
     def _deliver(self, ans: Answer, pose: np.ndarray, t: float) -> None:

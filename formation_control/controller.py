@@ -569,10 +569,6 @@ class FormationController:
         of :meth:`answer`, which needs no scan (a node computes it once its
         neighbours' odometry of the step is in, while the scan may still be
         on its way; :func:`answer_many`'s ``laws`` take it back)."""
-        return self._law(pose, vel, t)
-
-    def _law(self, pose: np.ndarray, vel: np.ndarray, t: float) -> Answer:
-        """The formation law's answer, before the safety layer."""
         return self._leader(pose, vel, t) if self.settings.role == "leader" else self._follower(pose, vel, t)
 
     def _finish(self, law: Answer, rep: SafetyReport, t: float) -> Answer:
@@ -1044,7 +1040,7 @@ def answer_many(controllers: Sequence[FormationController], pose: Sequence[np.nd
         laws = [None] * n
     if not all(len(x) == n for x in (pose, vel, t, scan, laws)):
         raise ValueError("answer_many: every argument needs one entry per controller")
-    laws = [c._law(pose[i], vel[i], t[i]) if laws[i] is None else laws[i] for i, c in enumerate(controllers)]
+    laws = [c.law(pose[i], vel[i], t[i]) if laws[i] is None else laws[i] for i, c in enumerate(controllers)]
     live = [i for i, c in enumerate(controllers) if c.settings.safety.enabled]
     if not live:
         return laws

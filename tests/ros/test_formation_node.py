@@ -351,7 +351,7 @@ def test_the_law_is_computed_before_the_scan_comes_and_the_answer_waits_for_it(r
         assert alone._law is not None and alone._law[0] == t and alone.n_answers == 0  # the law, not the answer
         assert batch.after_spin() == 0.0  # an input came: look again
         assert batch.after_spin() == 0.25  # flushed: the law is computed, the answer waits, no busy spinning
-        assert batch.pending[hosted][3] is not None and hosted.n_answers == 0
+        assert hosted._law is not None and hosted._law[0] == t and hosted.n_answers == 0
         for fn in (alone, hosted):
             fn._on_scan(buf)
         assert alone.n_answers == 1

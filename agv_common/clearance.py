@@ -35,7 +35,7 @@ from scipy.spatial import cKDTree
 from agv_common.errors import MapError, check_nonnegative
 from agv_common.grid import GridMap
 
-__all__ = ["clearance", "planning_grid"]
+__all__ = ["MapClearance", "clearance", "planning_grid"]
 
 #: grid -> (tree of boundary-cell centres or None, centres (n, 2)); weak so a
 #: dropped grid frees its tree.
@@ -70,6 +70,22 @@ def _square_distance(p: np.ndarray, c: np.ndarray, half: float) -> np.ndarray:
     half-side ``half`` centred at ``c`` (n, 2), pairwise by row."""
     gap = np.maximum(np.abs(p - c) - half, 0.0)
     return np.hypot(gap[:, 0], gap[:, 1])
+
+
+def _checked(grid: GridMap, points: ArrayLike) -> np.ndarray:
+    """``points`` as a finite float array (K, 2), or a MapError."""
+    if not isinstance(grid, GridMap):
+        raise MapError(f"grid must be a GridMap, got {type(grid).__name__}")
+    try:
+        pts = np.asarray(points, dtype=float)
+    except (TypeError, ValueError) as exc:
+        raise MapError(f"points must be a numeric array of shape (K, 2): {exc}") from None
+    if pts.ndim != 2 or pts.shape[1] != 2:
+        raise MapError(f"points must have shape (K, 2), got {pts.shape}")
+    if not np.isfinite(pts).all():
+        bad = int(np.argmax(~np.isfinite(pts).all(axis=1)))
+        raise MapError(f"points must be finite; point {bad} is {pts[bad].tolist()}")
+    return pts
 
 
 def clearance(grid: GridMap, points: ArrayLike, *, border_is_wall: bool = True) -> np.ndarray:
@@ -114,18 +130,7 @@ def clearance(grid: GridMap, points: ArrayLike, *, border_is_wall: bool = True) 
     >>> clearance(g, [[0.5, 0.5], [1.5, 1.5], [0.0, 1.5]], border_is_wall=False).round(4).tolist()
     [0.7071, 0.0, 1.0]
     """
-    if not isinstance(grid, GridMap):
-        raise MapError(f"grid must be a GridMap, got {type(grid).__name__}")
-    try:
-        pts = np.asarray(points, dtype=float)
-    except (TypeError, ValueError) as exc:
-        raise MapError(f"points must be a numeric array of shape (K, 2): {exc}") from None
-    if pts.ndim != 2 or pts.shape[1] != 2:
-        raise MapError(f"points must have shape (K, 2), got {pts.shape}")
-    if not np.isfinite(pts).all():
-        bad = int(np.argmax(~np.isfinite(pts).all(axis=1)))
-        raise MapError(f"points must be finite; point {bad} is {pts[bad].tolist()}")
-
+    pts = _checked(grid, points)
     k = len(pts)
     out = np.zeros(k, dtype=float)
     if k == 0:
@@ -171,6 +176,88 @@ def clearance(grid: GridMap, points: ArrayLike, *, border_is_wall: bool = True) 
         best = np.minimum(best, edge)
     out[todo] = best
     return out
+
+
+class MapClearance:
+    """The clearance of one grid as a function of points, with a fast test.
+
+    ``MapClearance(grid)(points)`` is ``clearance(grid, points)``;
+    :meth:`at_least` answers ``clearance(grid, points) >= distance`` with
+    the same booleans, mostly from a cache.
+
+    Parameters
+    ----------
+    grid : GridMap
+        The map.
+    border_is_wall : bool, optional
+        As in :func:`clearance` (default True).
+
+    Notes
+    -----
+    The clearance is 1-Lipschitz (a point moved by ``e`` is at most ``e``
+    nearer an obstacle). Each cell is cut into ``k x k`` sub-cells of side
+    ``s = resolution / k`` (``k = min(4, round(resolution / 0.1))``, at least
+    1: sub-cells of 0.1 m or more), and the exact clearance of a sub-cell's
+    centre, computed the first time a point falls in it, bounds that of
+    every point of the sub-cell within ``s / sqrt 2``. Only the points whose
+    bounds straddle ``distance`` go through :func:`clearance` themselves. The
+    cache (8 bytes per sub-cell) is made at the first call.
+    """
+
+    def __init__(self, grid: GridMap, *, border_is_wall: bool = True) -> None:
+        if not isinstance(grid, GridMap):
+            raise MapError(f"grid must be a GridMap, got {type(grid).__name__}")
+        self.grid = grid
+        self.border_is_wall = bool(border_is_wall)
+        self.k = int(min(4, max(1, round(grid.resolution / 0.1))))
+        self.side = grid.resolution / self.k
+        # a point's distance to its sub-cell's centre, and the rounding of the exact distances
+        self._reach = self.side * np.sqrt(0.5) * (1.0 + 1e-12) + 1e-9 * max(1.0, grid.resolution)
+        self._cache: np.ndarray | None = None  # (k * height, k * width) centre clearances, NaN: not yet
+
+    def __call__(self, points: ArrayLike) -> np.ndarray:
+        """:func:`clearance` of the grid at ``points`` (K, 2)."""
+        return clearance(self.grid, points, border_is_wall=self.border_is_wall)
+
+    def at_least(self, points: ArrayLike, distance: float) -> np.ndarray:
+        """``self(points) >= distance``, element by element (bool, (K,)).
+
+        Raises
+        ------
+        MapError
+            As :func:`clearance`, or if ``distance`` is not finite.
+        """
+        g = self.grid
+        pts = _checked(g, points)
+        need = float(distance)
+        if not np.isfinite(need):
+            raise MapError(f"distance must be finite, got {distance!r}")
+        if need <= 0.0:
+            return np.ones(len(pts), dtype=bool)  # every clearance is >= 0
+        x0, x1, y0, y1 = g.extent
+        x, y = pts[:, 0], pts[:, 1]
+        on_map = (x >= x0) & (x < x1) & (y >= y0) & (y < y1)
+        k = self.k
+        sx = np.clip(np.floor((x - x0) / self.side).astype(np.int64), 0, k * g.width - 1)
+        sy = np.clip(np.floor((y - y0) / self.side).astype(np.int64), 0, k * g.height - 1)
+        ix = np.clip(np.floor((x - x0) / g.resolution).astype(np.int64), 0, g.width - 1)  # as clearance() does
+        iy = np.clip(np.floor((y - y0) / g.resolution).astype(np.int64), 0, g.height - 1)
+        free = on_map & ~g.occupied[iy, ix]  # else the clearance is 0 < need
+        if self._cache is None:
+            self._cache = np.full((k * g.height, k * g.width), np.nan)
+        c = self._cache[sy, sx]
+        todo = free & np.isnan(c)
+        if todo.any():
+            cells = np.unique(sy[todo] * (k * g.width) + sx[todo])
+            cy, cx = np.divmod(cells, k * g.width)
+            centres = np.column_stack([x0 + (cx + 0.5) * self.side, y0 + (cy + 0.5) * self.side])
+            self._cache[cy, cx] = self(centres)
+            c = self._cache[sy, sx]
+        out = free & (c - self._reach >= need)
+        unsure = free & ~out & (c + self._reach >= need)
+        if unsure.any():
+            out[unsure] = self(pts[unsure]) >= need
+        return out
 
 
 def planning_grid(grid: GridMap, radius_m: float, obstacles: ArrayLike | None = None) -> GridMap:

@@ -25,7 +25,7 @@ from typing import Any
 
 import numpy as np
 
-from agv_common.clearance import clearance
+from agv_common.clearance import MapClearance
 from agv_common.errors import MapError, ParameterError
 from agv_common.limits import AgvLimits
 from agv_common.schema import Param, ParamError, Schema, core_default
@@ -245,8 +245,7 @@ class FormationConfig:
 
 @functools.lru_cache(maxsize=8)
 def _clearance_of(path: str) -> Callable[[np.ndarray], np.ndarray]:
-    grid = load_map(path).grid()
-    return functools.partial(clearance, grid)
+    return MapClearance(load_map(path).grid())
 
 
 def _map_clearance(map_yaml: str) -> Callable[[np.ndarray], np.ndarray] | None:

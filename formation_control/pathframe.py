@@ -157,7 +157,10 @@ class PathFrame:
     shape : FormationShape
     clearance : callable, optional
         ``points (M, 2) -> (M,)`` distance to the nearest obstacle in metres;
-        None: no obstacle (the formation never contracts for width).
+        None: no obstacle (the formation never contracts for width). One
+        with a method ``at_least(points, d)`` (``clearance(points) >= d``,
+        e.g. :class:`agv_common.clearance.MapClearance`) answers the
+        slots' clearance tests through it.
     heading : float, optional
         Heading of a one-point path (default 0).
     start_heading : float, optional
@@ -526,16 +529,26 @@ class PathFrame:
         if self._clearance_fn is None:
             return out
         need = self.shape.settings.sight_clearance_m
-        ends = np.asarray(self._clearance_fn(np.vstack([out, base])), dtype=float).reshape(2, -1)
-        rows = np.flatnonzero((ends[0] < need) & (ends[1] >= need))
+        clear = self._clear_of
+        ends = clear(np.vstack([out, base]), need).reshape(2, -1)
+        rows = np.flatnonzero(~ends[0] & ends[1])
         if rows.size == 0:
             return out
         f = np.linspace(0.0, 1.0, SHIFT_SAMPLES)
         pts = base[rows, None, :] + f[None, :, None] * d[rows, None, :]  # (R, F, 2)
-        ok = np.asarray(self._clearance_fn(pts.reshape(-1, 2)), dtype=float).reshape(rows.size, f.size) >= need
+        ok = clear(pts.reshape(-1, 2), need).reshape(rows.size, f.size)
         last = np.argmin(ok, axis=1) - 1  # the last fraction before the first one too close (f = 0 is clear)
         out[rows] = base[rows] + f[last][:, None] * d[rows]
         return out
+
+    def _clear_of(self, points: np.ndarray, need: float) -> np.ndarray:
+        """``clearance(points) >= need`` (bool (K,)): by the clearance's own
+        ``at_least`` when it has one (:class:`agv_common.clearance.MapClearance`:
+        the same booleans, cheaper)."""
+        at_least = getattr(self._clearance_fn, "at_least", None)
+        if at_least is not None:
+            return np.asarray(at_least(points, need), dtype=bool)
+        return np.asarray(self._clearance_fn(points), dtype=float).reshape(-1) >= need
 
     def _on_curve(self, sk_y: np.ndarray) -> np.ndarray:
         """Points ``P(s) + y N(s)`` for rows ``[s, y]``."""

@@ -3,7 +3,8 @@
 import numpy as np
 import pytest
 
-from agv_common.clearance import clearance, planning_grid
+import agv_common.clearance as clearance_module
+from agv_common.clearance import MapClearance, clearance, planning_grid
 from agv_common.errors import MapError
 from agv_common.grid import GridMap
 
@@ -202,3 +203,42 @@ def test_the_nearest_centres_shortcut_and_the_ball_query_agree(monkeypatch):
             got[k] = mod.clearance(grid, pts)
         np.testing.assert_array_equal(got[1], got[10_000])
         np.testing.assert_array_equal(got[8], got[10_000])
+
+
+@pytest.mark.parametrize("wall", [True, False])
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_at_least_gives_the_exact_test_s_booleans(seed, wall, monkeypatch):
+    """MapClearance.at_least against ``clearance >= d``: random points (off the
+    map and in shelves too) and thresholds, among them each point's own
+    clearance (a tie is clear) and the values one ulp either side; and the
+    bounds decide most points (else the shortcut would buy nothing)."""
+    rng = np.random.default_rng(seed)
+    occ = rng.random((30, 40)) < 0.15
+    grid = GridMap(occ, resolution=0.25, origin=(-2.0, 1.0))
+    x0, x1, y0, y1 = grid.extent
+    pts = np.column_stack([rng.uniform(x0 - 0.5, x1 + 0.5, 400), rng.uniform(y0 - 0.5, y1 + 0.5, 400)])
+    fn = MapClearance(grid, border_is_wall=wall)
+    exact = clearance(grid, pts, border_is_wall=wall)
+    np.testing.assert_array_equal(fn(pts), exact)
+    for need in (0.0, -1.0, 0.1, 0.3, 0.6, 1.5):
+        np.testing.assert_array_equal(fn.at_least(pts, need), exact >= need)
+    finite = exact[np.isfinite(exact) & (exact > 0)]
+    for e in finite[:60]:
+        for need in (np.nextafter(e, -np.inf), e, np.nextafter(e, np.inf)):
+            np.testing.assert_array_equal(fn.at_least(pts, need), exact >= need)
+    # once the sub-cells' centres are known, the bounds decide most points
+    calls = []
+    monkeypatch.setattr(clearance_module, "clearance", lambda g, p, **kw: calls.append(len(p)) or clearance(g, p, **kw))
+    np.testing.assert_array_equal(fn.at_least(pts, 0.6), exact >= 0.6)
+    assert 0 < sum(calls) < 0.25 * len(pts)
+
+
+def test_at_least_refuses_bad_input(single):
+    fn = MapClearance(single)
+    with pytest.raises(MapError, match="finite"):
+        fn.at_least([[0.0, 3.0]], float("nan"))
+    with pytest.raises(MapError, match="shape"):
+        fn.at_least([0.0, 3.0], 0.5)
+    with pytest.raises(MapError, match="GridMap"):
+        MapClearance(np.zeros((3, 3)))
+    assert fn.at_least(np.zeros((0, 2)), 0.5).shape == (0,)

@@ -44,7 +44,9 @@ formation law, which needs no scan, is computed as soon as the odometry is
 in, while the simulator still casts the scans (it publishes them after the
 odometry).
 A non-finite own odometry is answered with a zero command (the step is not
-held up).
+held up). One exception: a leader that has had no path leaves step 0 (t = 0)
+unanswered until its path arrives (:meth:`FormationNode.waits_for_path`), so
+that a simulator holding time for the paths starts the clock with it.
 
 Hold (zero command, the AGV brakes; reported on /diagnostics, WARN logged
 once per episode):
@@ -440,7 +442,7 @@ class FormationNode(Node):
         if not self.pending:
             return
         pose, vel, t = self.own
-        if not self.ctl.ready(t):
+        if not self.ctl.ready(t) or self.waits_for_path(t):
             return
         if self._batch is not None:
             self._batch.defer(self, pose, vel, t)
@@ -448,6 +450,14 @@ class FormationNode(Node):
         self.law_of(pose, vel, t)
         if self.scan_ready(t):
             self._answer()
+
+    def waits_for_path(self, t: float) -> bool:
+        """A leader that has had no path leaves step 0 (``t = 0``) unanswered
+        until its path is in: a lock-step simulator holding time for the paths
+        (``hold_until_path``) starts the clock only once every AGV answered
+        step 0, so no sim time passes while this leader's path is still on
+        its way (its planner's publisher matched late, say)."""
+        return self.role == "leader" and self.ctl.path is None and t <= 0.0
 
     def law_of(self, pose: np.ndarray, vel: np.ndarray, t: float) -> Answer:
         """The formation law of the waiting step ``t``, computed once
@@ -538,12 +548,14 @@ class FormationNode(Node):
         self.get_logger().info(f"new path: {len(pts)} points to ({pts[-1, 0]:.2f}, {pts[-1, 1]:.2f}); "
                                f"formation shape from {fr.sigma_allowed.min():.2f} to 2 along it"
                                + ("; the formation turns round the leader first" if fr.rigid_start else ""))
+        self._progress()  # a step 0 left waiting for the path (waits_for_path) is answered now
 
     def check_deadline(self, now_wall: float) -> None:
         """Answer with the latest neighbour data if a step waited longer than
         ``neighbour_wait_s`` wall seconds (called by a steady timer)."""
         if self.pending and now_wall - self._pending_wall > self.neighbour_wait_s:
-            self._answer(force=True)
+            if not self.waits_for_path(self.own[2]):
+                self._answer(force=True)
         elif (self.own is None and self.startup_timeout > 0 and self.exit_code is None
               and now_wall - self._start_wall > self.startup_timeout):
             # never heard its own odometry: a process that hears nothing is started again by its supervisor

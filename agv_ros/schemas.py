@@ -590,7 +590,8 @@ SIM = Schema("agv_sim", [
     Param("odom_subscribers", "int[]", None, "per AGV, how many odom subscribers to wait for at start "
           "(empty: 1 each)"),
     Param("hold_until_path", "string[]", None, "latched nav_msgs/Path topics; if set, time stands still at "
-          "t = 0 until a path has arrived on each (empty = off; a fleet file may give one topic as a string)",
+          "t = 0 until a path has arrived on each and (lock-step) every AGV has answered step 0, at most "
+          "wait_for_agents after the last path (empty = off; a fleet file may give one topic as a string)",
           fleet="sim"),
     Param("hold_republish", "double", 0.5, "wall seconds between re-publications of step 0 while holding", "s",
           min=0.01, max=60.0, fleet="sim"),

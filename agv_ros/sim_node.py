@@ -52,9 +52,12 @@ publish, so that no node misses step 0. With ``hold_until_path`` naming
 latched nav_msgs/Path topics (the demo uses ``/leader_path``; a fleet of
 several formations one per leader), time then stands still at t = 0 (step 0
 re-published every ``hold_republish`` wall seconds, so the planners can read
-the leaders' starts) until a path has arrived on each: a lock-step
-run is much faster than real time, and the planner's wall time would
-otherwise pass as tens of seconds of sim time with the leader waiting.
+the leaders' starts) until a path has arrived on each and, in lock-step,
+every AGV has answered step 0 (a leader answers it only once it has its own
+path, which may come later than the simulator's copy; after
+``wait_for_agents`` wall seconds time runs without the missing answers): a
+lock-step run is much faster than real time, and the planner's wall time
+would otherwise pass as tens of seconds of sim time with the leader waiting.
 """
 
 from __future__ import annotations
@@ -256,6 +259,7 @@ class SimNode(Node):
         self._init_wall = time.monotonic()
         self._waiting_paths = set(cfg.hold_until_path)  # topics with no path yet
         self._holding = bool(self._waiting_paths)
+        self._paths_in_wall = math.inf  # when the last of them came in (wall)
         self._hold_republish = cfg.hold_republish
         self._path_subs = [self.create_subscription(Path, topic, self._on_hold_path(topic), LATCHED)
                            for topic in cfg.hold_until_path]
@@ -359,9 +363,12 @@ class SimNode(Node):
             self.get_logger().info(f"{self.agents[i]} answers again: waiting for it from the next step")
             self._publish_diag("agv_sim: agent", "OK", f"{self.agents[i]} answers again",
                                {"agent": self.agents[i]})
-        if (ans.completes and self._running and self.mode == "lockstep" and not self._stepping
-                and not self._holding):
-            self._advance()
+        if ans.completes and self._running and self.mode == "lockstep" and not self._stepping:
+            if not self._holding:
+                self._advance()
+            elif not self._waiting_paths:  # the paths were in; this was the last answer to step 0
+                self._end_hold(f"every AGV answered step 0 {time.monotonic() - self._paths_in_wall:.2f} s after "
+                               "the last path")
 
     def _on_hold_path(self, topic: str):
         def cb(msg: Path) -> None:
@@ -372,13 +379,22 @@ class SimNode(Node):
                 self.get_logger().info(f"path on {topic} received ({len(msg.poses)} poses); still waiting for "
                                        f"{', '.join(sorted(self._waiting_paths))}")
                 return
-            self._holding = False
-            self.get_logger().info(f"path on {topic} received ({len(msg.poses)} poses) after "
-                                   f"{time.monotonic() - self._init_wall:.2f} s wall: time runs from t = 0")
-            if self._running and self.mode == "lockstep" and self.barrier.complete and not self._stepping:
-                self._advance()
+            self._paths_in_wall = time.monotonic()
+            got = (f"path on {topic} received ({len(msg.poses)} poses) after "
+                   f"{self._paths_in_wall - self._init_wall:.2f} s wall")
+            if self.mode != "lockstep" or (self._running and self.barrier.complete):
+                self._end_hold(got)
+            else:  # a leader answers step 0 once it has its own path (FormationNode.waits_for_path)
+                self.get_logger().info(f"{got}; time stands still until every AGV has answered step 0")
 
         return cb
+
+    def _end_hold(self, why: str) -> None:
+        """Let time run from t = 0 (a lock-step simulator steps at once)."""
+        self._holding = False
+        self.get_logger().info(f"{why}: time runs from t = 0")
+        if self._running and self.mode == "lockstep" and not self._stepping:
+            self._advance()
 
     def _on_timer(self) -> None:
         now = time.monotonic()
@@ -386,7 +402,12 @@ class SimNode(Node):
             self._try_start(now)
             return
         if self._holding:
-            if now - self._published_wall > self._hold_republish:
+            if not self._waiting_paths and now - max(self._paths_in_wall, self._wall_start) > self.wait_for_agents:
+                missing = [self.agents[i] for i in self.barrier.missing()]
+                self.get_logger().warning(f"{missing} did not answer step 0 in the {self.wait_for_agents:g} s "
+                                          "(wall, wait_for_agents) since the last path")
+                self._end_hold(f"not waiting for {missing} any longer")
+            elif now - self._published_wall > self._hold_republish:
                 self._publish_state()  # step 0 again, for late subscribers (the planner)
             return
         if self.mode == "realtime":

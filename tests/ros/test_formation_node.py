@@ -99,6 +99,34 @@ def test_leader_follows_latched_path_and_stops_at_goal(ros_context, ros_node):
         fn.destroy_node()
 
 
+def test_a_leader_without_a_path_leaves_step_0_unanswered_until_its_path_comes(ros_context, ros_node):
+    """Lock-step start: a simulator holding time for the paths starts the
+    clock once every AGV answered step 0; the leader answers it only with its
+    path, so its path coming late costs no sim time. A later step is answered
+    with or without a path (it holds)."""
+    node, _ = ros_node
+    fn, ex, cmds, pubs = _setup(ros_context, ros_node, "/agv1", "leader")
+    path_pub = node.create_publisher(Path, "/leader_path", LATCHED)
+    try:
+        pubs["agv1"].publish(_odom(0.0, 0.0, 0.0, 0.0, agv="agv1"))
+        assert spin_until(ex, lambda: fn.pending, 5.0)
+        assert not spin_until(ex, lambda: len(cmds) > 0, 0.5)  # 10 x neighbour_wait_s: still no answer
+        path_pub.publish(array_to_path([[0.0, 0.0], [5.0, 0.0], [10.0, 0.0]], sec_to_time(0.0)))
+        assert spin_until(ex, lambda: len(cmds) >= 1, 5.0)  # step 0 answered as the path came in
+        assert cmds[0][0] > 0.0 and not fn.pending
+    finally:
+        ex.remove_node(fn)
+        fn.destroy_node()
+    fn, ex, cmds, pubs = _setup(ros_context, ros_node, "/agv1", "leader", path_topic="/no_path_here")
+    try:
+        pubs["agv1"].publish(_odom(0.0, 0.0, 0.0, 0.05, agv="agv1"))
+        assert spin_until(ex, lambda: len(cmds) >= 1, 5.0)
+        np.testing.assert_array_equal(cmds[0], [0.0, 0.0])
+    finally:
+        ex.remove_node(fn)
+        fn.destroy_node()
+
+
 def test_bad_graph_refuses_to_start(ros_context):
     import pytest
 

@@ -101,6 +101,44 @@ def test_time_stands_still_until_the_path_arrives(ros_node, node_processes):
     assert "path received" in proc.output()
 
 
+def test_after_the_paths_time_waits_for_every_answer_to_step_0(ros_node, node_processes):
+    """The simulator has the path, the leader (a0) not yet: it leaves step 0
+    unanswered (FormationNode.waits_for_path) and time stands still, step 0
+    re-published, until it answers."""
+    from nav_msgs.msg import Path
+
+    from agv_ros.conversions import array_to_path, sec_to_time
+    from agv_ros.qos import LATCHED
+
+    node, ex = ros_node
+    stamps: dict[str, list[float]] = {"a0": [], "a1": []}
+    leader_has_path = [False]
+    pubs = {a: node.create_publisher(Twist, f"/{a}/cmd_vel", STATE) for a in stamps}
+
+    def answer(a):
+        def cb(msg):
+            stamps[a].append(time_to_sec(msg.header.stamp))
+            if a == "a1" or leader_has_path[0] or stamps[a][-1] > 0.0:
+                pubs[a].publish(twist_msg(0.0, 0.0))
+        return cb
+
+    for a in stamps:
+        node.create_subscription(Odometry, f"/{a}/odom", answer(a), STATE)
+    proc = node_processes("agv_ros.sim_node", *_sim_args(
+        agents="[a0, a1]", start_poses="[1.0, 2.0, 0.0, 3.0, 2.0, 0.0]", hold_until_path="[/test_path]",
+        hold_republish="0.05"))
+    path_pub = node.create_publisher(Path, "/test_path", LATCHED)
+    path_pub.publish(array_to_path([[1.0, 2.0], [5.0, 2.0]], sec_to_time(0.0)))
+    assert spin_until(ex, lambda: "until every AGV has answered step 0" in proc.output(), 30.0), proc.describe()
+    n0 = len(stamps["a0"])
+    assert spin_until(ex, lambda: len(stamps["a0"]) >= n0 + 5, 10.0), proc.describe()  # step 0 again and again
+    assert max(stamps["a0"] + stamps["a1"]) == 0.0
+    leader_has_path[0] = True
+    assert spin_until(ex, lambda: min(max(stamps["a0"]), max(stamps["a1"])) >= 10 * DT - 1e-9, 30.0), \
+        proc.describe()
+    assert "every AGV answered step 0" in proc.output() and "did not answer step 0" not in proc.output()
+
+
 def test_realtime_mode_advances_without_waiting_for_commands(ros_node, node_processes):
     node, ex = ros_node
     clocks: list[float] = []

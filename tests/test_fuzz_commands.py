@@ -21,6 +21,7 @@ The ROS half (a few hundred Twists through the real simulator node) is in
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from geometry_msgs.msg import Twist
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -30,6 +31,9 @@ from agv_common.limits import AgvLimits
 from agv_ros.conversions import MessageError, twist_to_array
 from agv_sim.collisions import collision_map_for
 from agv_sim.kinematics import SimConfig, make_state, step
+
+# test_fuzz_volume counts what the tests before it fed: all on one xdist worker
+pytestmark = pytest.mark.xdist_group("test_fuzz_commands")
 
 LIM = AgvLimits(max_v_mps=1.0, min_v_mps=-0.3, max_omega_radps=1.5, max_accel_mps2=1.0, max_alpha_radps2=3.0)
 CFG = SimConfig(dt_s=0.05, radius_m=0.3, cmd_timeout_s=0.5, limits=LIM)

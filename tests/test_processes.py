@@ -61,6 +61,8 @@ def test_child_env_repo_first_deduplicated_unbuffered_localhost():
     assert env["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
     assert "ROS_DOMAIN_ID" not in env
     assert "PYTHONUNBUFFERED" not in base  # the base is not modified
+    assert env["OPENBLAS_NUM_THREADS"] == "1"
+    assert child_env({"OPENBLAS_NUM_THREADS": "4"})["OPENBLAS_NUM_THREADS"] == "4"  # the user's choice wins
 
 
 def test_child_env_domain_discovery_and_extra():

@@ -100,7 +100,6 @@ from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.signals import SignalHandlerOptions
 from rclpy.type_description_service import START_TYPE_DESCRIPTION_SERVICE_PARAM
 from sensor_msgs.msg import LaserScan
 from visualization_msgs.msg import MarkerArray
@@ -125,10 +124,8 @@ from agv_ros.conversions import (
 from agv_ros.host_specs import HostSpecError, load_host_specs
 from agv_ros.params import declare, on_set, overrides, values
 from agv_ros.qos import LATCHED, STATE, STATUS
-from agv_ros.runtime import EXECUTORS, EXIT_RETRY, make_executor, run_node, shutdown_executor, spin
+from agv_ros.runtime import EXECUTORS, EXIT_RETRY, make_executor, ros_process, run_node, shutdown_executor, spin
 from agv_ros.schemas import FORMATION, FormationConfig, parse_edges
-from agv_ros.shm_ports import guard_zombie_ports
-from agv_ros.signals import STOP_LIMIT_S, StopSignals, early
 from formation_control.controller import Answer, FormationController, answer_many
 
 __all__ = ["AnswerBatch", "FormationNode", "FormationNodeError", "OdomDispatch", "parse_edges", "read_odometry",
@@ -813,19 +810,12 @@ def main(args: list[str] | None = None) -> int:
     except (OSError, HostSpecError) as exc:
         sys.stderr.write(f"agv-formation-node: {exc}\n")
         return 1
-    # as run_node: a signal ends the loop between callbacks
-    with early() or StopSignals(STOP_LIMIT_S, label="formation") as signals, guard_zombie_ports() as ports:
-        if signals.requested():
+    with ros_process(argv, label="formation", logger_name=opts.host_name) as signals:  # as run_node
+        if signals is None:
             return 0
-        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-        if ports.ports:
-            rclpy.logging.get_logger(opts.host_name).info(ports.describe())
-        try:
-            return run_many(specs, executor=opts.executor, shared_odom=opts.odom_dispatch == "shared",
-                            stop=signals.requested, host_name=opts.host_name,
-                            parameter_services=opts.parameter_services == "on")
-        finally:
-            rclpy.try_shutdown()
+        return run_many(specs, executor=opts.executor, shared_odom=opts.odom_dispatch == "shared",
+                        stop=signals.requested, host_name=opts.host_name,
+                        parameter_services=opts.parameter_services == "on")
 
 
 if __name__ == "__main__":

@@ -21,7 +21,8 @@ nodes).
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
+import contextlib
+from collections.abc import Callable, Iterable, Iterator
 
 import rclpy
 import rclpy.logging
@@ -34,7 +35,7 @@ from rclpy.signals import SignalHandlerOptions
 from agv_ros.shm_ports import guard_zombie_ports
 from agv_ros.signals import STOP_LIMIT_S, StopSignals, early
 
-__all__ = ["EXECUTORS", "SHUTDOWN_TIMEOUT_S", "make_executor", "spin", "shutdown_executor", "run_node",
+__all__ = ["EXECUTORS", "SHUTDOWN_TIMEOUT_S", "make_executor", "spin", "shutdown_executor", "ros_process", "run_node",
            "param_descriptor", "param_value"]
 
 EXECUTORS = ("events", "single")
@@ -173,6 +174,37 @@ def shutdown_executor(executor, nodes: Iterable[object] = (), timeout_sec: float
 EXIT_RETRY = 75
 
 
+@contextlib.contextmanager
+def ros_process(argv: list[str], *, label: str, logger_name: str) -> Iterator[StopSignals | None]:
+    """The start and end of a node process's ROS side, around its loop.
+
+    Our stop handlers, not rclpy's (:mod:`agv_ros.signals`: a signal asks
+    the loop to stop between callbacks; installed until the context is shut
+    down); off the shared-memory ports a killed process left deaf
+    (:func:`agv_ros.shm_ports.guard_zombie_ports`, before the participant,
+    logged to ``logger_name``); ``rclpy.init`` with ``argv``; ``rclpy``
+    shut down at the end, whatever happens.
+
+    Yields
+    ------
+    StopSignals or None
+        The stop handlers (``requested()``: the loop should end), or None
+        when a stop came while the program was still importing (then rclpy
+        is not initialised).
+    """
+    with early() or StopSignals(STOP_LIMIT_S, label=label) as stop, guard_zombie_ports() as ports:
+        if stop.requested():
+            yield None
+            return
+        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+        try:
+            if ports.ports:
+                rclpy.logging.get_logger(logger_name).info(ports.describe())
+            yield stop
+        finally:
+            rclpy.try_shutdown()
+
+
 def run_node(argv: list[str], factory: Callable[[], object], *, logger_name: str,
              refuse: tuple[type[BaseException], ...] = (), logged: tuple[type[BaseException], ...] = (),
              executor: str = "events", describe: Callable[[BaseException], str] | None = None) -> int:
@@ -198,15 +230,9 @@ def run_node(argv: list[str], factory: Callable[[], object], *, logger_name: str
     describe : callable, optional
         Text of a refusal (default ``str(exc)``).
     """
-    # our handlers, not rclpy's (agv_ros.signals): a signal asks the loop to stop
-    # between callbacks; they stay installed until the context is shut down
-    # and off the shared-memory ports a killed process left deaf (agv_ros.shm_ports), before the participant
-    with early() or StopSignals(STOP_LIMIT_S, label=logger_name) as stop, guard_zombie_ports() as ports:
-        if stop.requested():  # stopped while the program was still importing
+    with ros_process(argv, label=logger_name, logger_name=logger_name) as stop:
+        if stop is None:  # stopped while the program was still importing
             return 0
-        rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-        if ports.ports:
-            rclpy.logging.get_logger(logger_name).info(ports.describe())
         node = None
         ex = None
         try:
@@ -226,12 +252,9 @@ def run_node(argv: list[str], factory: Callable[[], object], *, logger_name: str
         finally:
             # after a stop signal the whole stop, teardown included, is bounded by
             # agv_ros.signals.STOP_LIMIT_S (a deadline armed by the signal itself)
-            try:
-                if stop.requested():
-                    # the teardown order of rclpy's own handlers (context first, then the
-                    # executor and the node), now at a moment no callback runs
-                    rclpy.try_shutdown()
-                shutdown_executor(ex, [node])
-            finally:
+            if stop.requested():
+                # the teardown order of rclpy's own handlers (context first, then the
+                # executor and the node), now at a moment no callback runs
                 rclpy.try_shutdown()
+            shutdown_executor(ex, [node])
     return getattr(node, "exit_code", None) or 0

@@ -21,8 +21,9 @@ it (:data:`ERROR_DEFINITION`); its oscillation figure in
 :mod:`formation_control.metrics`.
 
 Arrival: :func:`formation_control.arrival.formation_arrived` (the leader
-within ``xy_goal_tolerance`` of its goal, every follower within the same
-tolerance of its slot, every AGV stopped), the rule the leader's node and
+within ``xy_goal_tolerance`` of its goal and ``yaw_goal_tolerance`` of a
+goal's yaw, every follower within the same tolerance of its slot, every AGV
+stopped), the rule the leader's node and
 every benchmark use. Exit status 0 only if the formation arrived with no
 collision; 1 otherwise; 2 for a bad fleet file; 130 when stopped by Ctrl-C
 or SIGTERM (the nodes are stopped and what was recorded is written, with
@@ -55,7 +56,8 @@ DRAIN_S = 10.0
 #: What each key of summary.json means.
 SUMMARY_KEYS = {
     "goal_reached": "formation_control.arrival.formation_arrived held for every formation: each leader at its goal "
-                    "and every follower at its slot (within xy_goal_tolerance), all stopped",
+                    "(and its yaw, when the goal gives one) and every follower at its slot (within "
+                    "xy_goal_tolerance), all stopped",
     "collisions": "collisions reported by the simulator on /diagnostics (one report per AGV that hit something)",
     "formations": "per formation, by leader: agvs, goal_reached, arrived_s, collisions (reports naming its AGVs), "
                   "planner, path_topic, path_length_m, planning_time_s, path_received_sim_s, "
@@ -135,6 +137,7 @@ class _View:
         self.leader = names.index(self.leader_name)  # index among every AGV
         self.li = int(np.flatnonzero(self.members == self.leader)[0])  # within members
         self.goal = np.array(form.leader.goal[:2], dtype=float)
+        self.goal_pose = np.array(form.leader.goal, dtype=float)  # with the goal's yaw, when it gives one
         self.topic = form.path_topic
         self.frame = self.shape = None
         self.mode = "path"
@@ -177,7 +180,10 @@ class _Monitor:
         self.views = [_View(f, self.names) for f in fleet.formations]
         self.view_of = {n: v for v in self.views for n in v.fleet.names}
         self.leaders = [v.leader for v in self.views]
-        self.tol = float(fleet.control.get("xy_goal_tolerance", 0.25))
+        from agv_ros.schemas import FORMATION
+
+        self.tol = float(fleet.control.get("xy_goal_tolerance", FORMATION["xy_goal_tolerance"].default))
+        self.yaw_tol = float(fleet.control.get("yaw_goal_tolerance", FORMATION["yaw_goal_tolerance"].default))
         self._partial: dict[int, np.ndarray] = {}
         self.t_rows: list[float] = []
         self.rows: list[np.ndarray] = []  # (n, 5) per complete step
@@ -293,15 +299,16 @@ class _Monitor:
                 v.before_path.append(len(self.rows) - 1)
         err = self.errors(row, desired)
         for v in self.views:
-            if self.arrival[v.leader_name] is None and leader_arrived(row[v.leader, :2], v.goal, self.tol):
+            if self.arrival[v.leader_name] is None and leader_arrived(row[v.leader, :3], v.goal_pose, self.tol,
+                                                                      self.yaw_tol):
                 self.arrival[v.leader_name] = t
             if self.arrival[v.leader_name] is not None:
                 for i in v.members:
                     if i != v.leader and self.arrival[self.names[i]] is None and err[i] <= self.tol:
                         self.arrival[self.names[i]] = t
             m = v.members
-            if v.arrived_t is None and formation_arrived(row[m, :2], row[m, 3:], desired[m], v.li, v.goal,
-                                                         self.tol):
+            if v.arrived_t is None and formation_arrived(row[m, :3], row[m, 3:], desired[m], v.li, v.goal_pose,
+                                                         self.tol, self.yaw_tol):
                 v.arrived_t = t
 
     def status(self) -> tuple[float, float, float, bool]:

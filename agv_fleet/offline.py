@@ -211,8 +211,9 @@ class _Formation:
 
     def arrived(self, pose: np.ndarray, vel: np.ndarray, d: np.ndarray) -> bool:
         m = self.members
-        return formation_arrived(pose[m], vel[m], d[m], self.li, np.asarray(self.goal[:2], dtype=float),
-                                 self.lead.settings.leader.xy_goal_tolerance)
+        lg = self.lead.settings.leader
+        return formation_arrived(pose[m], vel[m], d[m], self.li, np.asarray(self.goal, dtype=float),
+                                 lg.xy_goal_tolerance, lg.yaw_goal_tolerance)
 
 
 def run_offline(fleet: Fleet, *, t_max_s: float = 600.0, settle_s: float = 30.0,

@@ -3,7 +3,10 @@ demo's summary, the offline runner and every benchmark.
 
 * The **leader** has arrived when it is within ``xy_goal_tolerance`` of the
   goal (the path ends at the goal the user named, so the end of the path and
-  the goal are the same point).
+  the goal are the same point) and, when the goal gives a yaw, within
+  ``yaw_goal_tolerance`` of it (the leader turns to it at the goal, as
+  Nav2's last step does: a leader creeping into the tolerance at the end of
+  its path has not arrived before it has turned).
 * The **formation** has arrived when the leader has, every follower is
   within the same tolerance of its slot (where the slot is at the end: see
   :meth:`formation_control.pathframe.PathFrame.desired`), and every AGV
@@ -11,6 +14,8 @@ demo's summary, the offline runner and every benchmark.
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -22,10 +27,28 @@ STOP_V_MPS = 0.02
 STOP_OMEGA_RADPS = 0.05
 
 
-def leader_arrived(xy: ArrayLike, goal_xy: ArrayLike, tolerance_m: float) -> bool:
-    """The leader at ``xy`` is within ``tolerance_m`` of ``goal_xy``."""
-    d = np.asarray(xy, dtype=float)[:2] - np.asarray(goal_xy, dtype=float)[:2]
-    return bool(np.hypot(d[0], d[1]) <= tolerance_m)
+def leader_arrived(pose: ArrayLike, goal: ArrayLike, tolerance_m: float,
+                   yaw_tolerance_rad: float | None = None) -> bool:
+    """The leader at ``pose`` ``(x, y)`` or ``(x, y, yaw)`` is within
+    ``tolerance_m`` of ``goal`` ``(x, y)`` or ``(x, y, yaw)`` and, when the
+    goal gives a yaw and ``yaw_tolerance_rad`` is given, its yaw within
+    ``yaw_tolerance_rad`` of the goal's.
+
+    Raises
+    ------
+    ValueError
+        If the yaw is to be checked and ``pose`` gives none.
+    """
+    p = np.asarray(pose, dtype=float).reshape(-1)
+    g = np.asarray(goal, dtype=float).reshape(-1)
+    d = p[:2] - g[:2]
+    if not np.hypot(d[0], d[1]) <= tolerance_m:
+        return False
+    if yaw_tolerance_rad is None or g.size < 3:
+        return True
+    if p.size < 3:
+        raise ValueError("the goal gives a yaw: the leader's pose must give one too")
+    return bool(abs(math.remainder(float(p[2] - g[2]), 2.0 * math.pi)) <= yaw_tolerance_rad)
 
 
 def slot_errors(positions: ArrayLike, desired: ArrayLike) -> np.ndarray:
@@ -37,25 +60,29 @@ def slot_errors(positions: ArrayLike, desired: ArrayLike) -> np.ndarray:
 
 
 def formation_arrived(positions: ArrayLike, velocities: ArrayLike, desired: ArrayLike, leader_index: int,
-                      goal_xy: ArrayLike, tolerance_m: float) -> bool:
+                      goal: ArrayLike, tolerance_m: float, yaw_tolerance_rad: float | None = None) -> bool:
     """The whole formation has arrived (see the module docstring).
 
     Parameters
     ----------
     positions : array_like, shape (N, 2) or (N, 3)
-        Every AGV's position (a yaw column is ignored).
+        Every AGV's position (and yaw: needed when the goal's yaw is checked).
     velocities : array_like, shape (N, 2)
         ``[v, omega]`` of every AGV.
     desired : array_like, shape (N, 2)
         Every AGV's slot position at the goal (the leader's row is ignored).
     leader_index : int
-    goal_xy : array_like, shape (2,)
+    goal : array_like, shape (2,) or (3,)
+        The leader's goal ``(x, y)`` or ``(x, y, yaw)``.
     tolerance_m : float
         ``xy_goal_tolerance``.
+    yaw_tolerance_rad : float, optional
+        ``yaw_goal_tolerance``: the leader's yaw is checked against a goal's
+        yaw (:func:`leader_arrived`); None: not checked.
     """
     pos = np.asarray(positions, dtype=float)
     vel = np.asarray(velocities, dtype=float)
-    if not leader_arrived(pos[leader_index], goal_xy, tolerance_m):
+    if not leader_arrived(pos[leader_index], goal, tolerance_m, yaw_tolerance_rad):
         return False
     err = slot_errors(pos, desired)
     err[leader_index] = 0.0

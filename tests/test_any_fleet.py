@@ -5,6 +5,7 @@ regression fleets kept under tests/fleets/."""
 
 from __future__ import annotations
 
+import math
 import pathlib
 
 import numpy as np
@@ -14,6 +15,7 @@ import yaml
 from agv_common.grid import GridMap
 from agv_fleet.fleet import FleetError, load_fleet, parse_fleet
 from agv_fleet.offline import agv_distance, run_offline, wall_clearance
+from agv_ros.schemas import FORMATION
 from formation_control.metrics import error_figures
 from formation_planner.maps import write_nav2_map
 
@@ -78,6 +80,27 @@ def test_goal_yaw_is_the_leaders_last_turn(tmp_path):
     _check(run, m)
     assert abs(np.angle(np.exp(1j * (run.pose[-1, 0, 2] - goal[2])))) <= 0.25
     assert np.hypot(*(run.pose[-1, 0, :2] - goal[:2])) <= 0.25
+
+
+def test_a_goal_yaw_across_the_last_leg_is_turned_to_before_arrival(tmp_path):
+    """The path runs north up the west aisle and the goal asks for west: the
+    leader creeps into the goal's tolerance (Eq. 28 slows it in proportion to
+    the distance left), turns in place, and only then has the formation
+    arrived. The arrival rule without the goal's yaw called it arrived at
+    72.15 s, standing within the tolerance still facing north."""
+    path = tmp_path / "yaw.yaml"
+    path.write_text("""map: warehouse
+agvs:
+  - {name: north, role: leader, start: [3.0, 22.0, 1.5708], goal: [3.0, 40.0, 3.1416]}
+  - {name: n_left, role: follower, start: [2.0, 21.6, 1.5708], slot: [-0.4, 1.0]}
+  - {name: n_right, role: follower, start: [4.0, 21.6, 1.5708], slot: [-0.4, -1.0]}
+graph: {n_left: [north], n_right: [north, n_left]}
+""")
+    run = run_offline(load_fleet(path))
+    assert run.reached and run.collisions == []
+    tol = FORMATION["yaw_goal_tolerance"].default
+    assert abs(math.remainder(run.pose[-1, 0, 2] - math.pi, 2 * math.pi)) <= tol
+    assert np.hypot(run.pose[-1, 0, 0] - 3.0, run.pose[-1, 0, 1] - 40.0) <= FORMATION["xy_goal_tolerance"].default
 
 
 def test_formation_wider_than_the_aisle_passes_it(tmp_path):

@@ -122,6 +122,21 @@ def test_arrival_rule():
     assert not formation_arrived(pos + [[0.0, 0.0], [0.0, 0.3]], still, des, 0, [0.1, 0.0], 0.25)
 
 
+def test_arrival_rule_with_the_goal_s_yaw():
+    goal = [1.2, 1.0, math.pi]
+    assert not leader_arrived([1.0, 1.0, math.pi / 2], goal, 0.25, 0.25)  # at the goal, not yet turned
+    assert leader_arrived([1.0, 1.0, -math.pi + 0.2], goal, 0.25, 0.25)  # the yaw wraps round
+    assert leader_arrived([1.0, 1.0, math.pi / 2], goal, 0.25)  # no yaw tolerance given: not checked
+    assert leader_arrived([1.0, 1.0, math.pi / 2], goal[:2], 0.25, 0.25)  # no yaw in the goal: not checked
+    with pytest.raises(ValueError, match="yaw"):
+        leader_arrived([1.0, 1.0], goal, 0.25, 0.25)
+    pos = np.array([[1.0, 1.0, math.pi / 2], [1.0, 0.0, math.pi / 2]])
+    des = np.array([[0.0, 0.0], [1.0, 0.0]])
+    still = np.zeros((2, 2))
+    assert not formation_arrived(pos, still, des, 0, goal, 0.25, 0.25)
+    assert formation_arrived(pos + [[0.0, 0.0, math.pi / 2], [0.0, 0.0, 0.0]], still, des, 0, goal, 0.25, 0.25)
+
+
 def test_oscillation_figure_reads_a_weave_and_ignores_a_slow_drift():
     t = np.arange(0.0, 60.0, 0.05)
     weave = np.zeros((t.size, 1, 2))

@@ -1,15 +1,16 @@
 """Scheduling of the whole suite over pytest-xdist workers.
 
-``./run test`` runs every test in one pytest session with ``--dist loadgroup``
-and one worker more than the machine has cores. Two kinds of tests must not
-be spread over workers, and this hook groups them (``xdist_group``; without
-xdist the marks do nothing):
+``./run test`` runs the tests without ROS with ``--dist loadgroup``, one
+worker per core, and then the ROS tests in one process of their own. Tests
+that must not be spread over workers are grouped here (``xdist_group``;
+without xdist the marks do nothing):
 
 ``ros``
-    Every test under ``tests/ros``: they start node processes of their own,
-    and one at a time they share neither CPU nor discovery traffic with each
-    other. One worker runs them all in order (it mostly waits for its node
-    processes) while the others run the tests without ROS.
+    Every test under ``tests/ros``, should they run under xdist: they start
+    node processes of their own and run one at a time. (Beside the other
+    tests, on a 2-core machine, CPU-starved node processes missed their stop
+    deadline and the demo's recorder missed odometry steps: ``./run test``
+    runs them alone.)
 ``<module>::<fixture>``
     The tests of one module-scoped fixture (a set of offline closed-loop
     runs, up to a minute each): on one worker the fixture is computed once,

@@ -26,6 +26,7 @@ numpy and scipy only.
 
 from __future__ import annotations
 
+import math
 import weakref
 
 import numpy as np
@@ -196,12 +197,13 @@ class MapClearance:
     -----
     The clearance is 1-Lipschitz (a point moved by ``e`` is at most ``e``
     nearer an obstacle). Each cell is cut into ``k x k`` sub-cells of side
-    ``s = resolution / k`` (``k = min(4, round(resolution / 0.1))``, at least
-    1: sub-cells of 0.1 m or more), and the exact clearance of a sub-cell's
+    ``s = resolution / k`` (``k`` the largest of 1..4 that keeps ``s`` at
+    0.1 m or more; 1 for cells smaller than that), and the exact clearance of a sub-cell's
     centre, computed the first time a point falls in it, bounds that of
     every point of the sub-cell within ``s / sqrt 2``. Only the points whose
     bounds straddle ``distance`` go through :func:`clearance` themselves. The
-    cache (8 bytes per sub-cell) is made at the first call.
+    cache (8 bytes per sub-cell: 8 MB for a 1000 x 1000 map) is made at
+    the first call.
     """
 
     def __init__(self, grid: GridMap, *, border_is_wall: bool = True) -> None:
@@ -209,7 +211,7 @@ class MapClearance:
             raise MapError(f"grid must be a GridMap, got {type(grid).__name__}")
         self.grid = grid
         self.border_is_wall = bool(border_is_wall)
-        self.k = int(min(4, max(1, round(grid.resolution / 0.1))))
+        self.k = int(min(4, max(1, math.floor(grid.resolution / 0.1 + 1e-9))))
         self.side = grid.resolution / self.k
         # a point's distance to its sub-cell's centre, and the rounding of the exact distances
         self._reach = self.side * np.sqrt(0.5) * (1.0 + 1e-12) + 1e-9 * max(1.0, grid.resolution)

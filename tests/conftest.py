@@ -13,8 +13,9 @@ without xdist the marks do nothing):
     runs them alone.)
 ``<module>::<fixture>``
     The tests of one module-scoped fixture (a set of offline closed-loop
-    runs, up to a minute each): on one worker the fixture is computed once,
-    on two it would be computed twice.
+    runs, up to a minute each): on one worker the fixture is computed once;
+    spread one by one (pytest-xdist's default) over two workers it may be
+    computed on both.
 """
 
 from __future__ import annotations

@@ -89,6 +89,17 @@ def _checked(grid: GridMap, points: ArrayLike) -> np.ndarray:
     return pts
 
 
+def _in_free_cell(grid: GridMap, pts: np.ndarray) -> np.ndarray:
+    """Per point (K, 2): on the map (``x0 <= x < x1``, ``y0 <= y < y1``) and
+    in a free cell; :func:`clearance` is 0 for every other point."""
+    x0, x1, y0, y1 = grid.extent
+    x, y = pts[:, 0], pts[:, 1]
+    on_map = (x >= x0) & (x < x1) & (y >= y0) & (y < y1)
+    ix = np.clip(np.floor((x - x0) / grid.resolution).astype(np.int64), 0, grid.width - 1)
+    iy = np.clip(np.floor((y - y0) / grid.resolution).astype(np.int64), 0, grid.height - 1)
+    return on_map & ~grid.occupied[iy, ix]
+
+
 def clearance(grid: GridMap, points: ArrayLike, *, border_is_wall: bool = True) -> np.ndarray:
     """Exact distance from world points to the nearest obstacle of a grid.
 
@@ -138,11 +149,7 @@ def clearance(grid: GridMap, points: ArrayLike, *, border_is_wall: bool = True) 
         return out
     res = grid.resolution
     x0, x1, y0, y1 = grid.extent
-    x, y = pts[:, 0], pts[:, 1]
-    on_map = (x >= x0) & (x < x1) & (y >= y0) & (y < y1)
-    ix = np.clip(np.floor((x - x0) / res).astype(np.int64), 0, grid.width - 1)
-    iy = np.clip(np.floor((y - y0) / res).astype(np.int64), 0, grid.height - 1)
-    todo = on_map & ~grid.occupied[iy, ix]
+    todo = _in_free_cell(grid, pts)
     if not todo.any():
         return out
     p = pts[todo]
@@ -236,15 +243,12 @@ class MapClearance:
             raise MapError(f"distance must be finite, got {distance!r}")
         if need <= 0.0:
             return np.ones(len(pts), dtype=bool)  # every clearance is >= 0
-        x0, x1, y0, y1 = g.extent
+        x0, _, y0, _ = g.extent
         x, y = pts[:, 0], pts[:, 1]
-        on_map = (x >= x0) & (x < x1) & (y >= y0) & (y < y1)
         k = self.k
         sx = np.clip(np.floor((x - x0) / self.side).astype(np.int64), 0, k * g.width - 1)
         sy = np.clip(np.floor((y - y0) / self.side).astype(np.int64), 0, k * g.height - 1)
-        ix = np.clip(np.floor((x - x0) / g.resolution).astype(np.int64), 0, g.width - 1)  # as clearance() does
-        iy = np.clip(np.floor((y - y0) / g.resolution).astype(np.int64), 0, g.height - 1)
-        free = on_map & ~g.occupied[iy, ix]  # else the clearance is 0 < need
+        free = _in_free_cell(g, pts)  # else the clearance is 0 < need
         if self._cache is None:
             self._cache = np.full((k * g.height, k * g.width), np.nan)
         c = self._cache[sy, sx]

@@ -136,8 +136,8 @@ class _View:
         self.members = np.array([names.index(n) for n in form.names], dtype=int)
         self.leader = names.index(self.leader_name)  # index among every AGV
         self.li = int(np.flatnonzero(self.members == self.leader)[0])  # within members
-        self.goal = np.array(form.leader.goal[:2], dtype=float)
         self.goal_pose = np.array(form.leader.goal, dtype=float)  # with the goal's yaw, when it gives one
+        self.goal = self.goal_pose[:2]
         self.topic = form.path_topic
         self.frame = self.shape = None
         self.mode = "path"

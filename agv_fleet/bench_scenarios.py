@@ -538,7 +538,6 @@ def run_scenario(seed: int, index: int, map_name: str, turn_slowdown: float = DE
     """
     from agv_fleet.fleet import parse_fleet
     from agv_fleet.offline import agv_distance, run_offline, wall_clearance
-    from agv_ros.schemas import FORMATION
     from formation_control.metrics import error_figures
 
     t0 = time.perf_counter()
@@ -564,8 +563,8 @@ def run_scenario(seed: int, index: int, map_name: str, turn_slowdown: float = DE
     li = run.leader_index
     names = run.names
     plan = run.plan
-    speed = float(fleet.control.get("desired_speed", FORMATION["desired_speed"].default))
-    tol = float(fleet.control.get("xy_goal_tolerance", FORMATION["xy_goal_tolerance"].default))
+    speed = float(fleet.setting("control", "desired_speed"))
+    tol = float(fleet.setting("control", "xy_goal_tolerance"))
     goal = np.asarray(fleet.leader.goal[:2], dtype=float)
     row["goal_connected"] = _connected(fleet.map_yaml, fleet.leader.start[:2], goal)
     row.update(plan_ok=bool(plan.ok), plan_error=plan.error, plan_message=plan.message,

@@ -180,10 +180,9 @@ class _Monitor:
         self.views = [_View(f, self.names) for f in fleet.formations]
         self.view_of = {n: v for v in self.views for n in v.fleet.names}
         self.leaders = [v.leader for v in self.views]
-        from agv_ros.schemas import FORMATION
 
-        self.tol = float(fleet.control.get("xy_goal_tolerance", FORMATION["xy_goal_tolerance"].default))
-        self.yaw_tol = float(fleet.control.get("yaw_goal_tolerance", FORMATION["yaw_goal_tolerance"].default))
+        self.tol = float(fleet.setting("control", "xy_goal_tolerance"))
+        self.yaw_tol = float(fleet.setting("control", "yaw_goal_tolerance"))
         self._partial: dict[int, np.ndarray] = {}
         self.t_rows: list[float] = []
         self.rows: list[np.ndarray] = []  # (n, 5) per complete step
@@ -428,7 +427,7 @@ def _plots(out: pathlib.Path, grid, mon: _Monitor, times: np.ndarray, traj: np.n
         ax.plot(*v.goal, "k*", ms=12, label="goal" if j == 0 else None)
         if several:
             ax.annotate(v.leader_name, v.goal, textcoords="offset points", xytext=(6, 6), fontsize=8)
-    radius = float(mon.fleet.sim.get("radius", 0.3))
+    radius = float(mon.fleet.setting("sim", "radius"))
     for k, (x, y) in enumerate(mon.parked):
         ax.add_patch(plt.Circle((x, y), radius, facecolor="gold", edgecolor="k", lw=1.0, zorder=5,
                                 label="parked AGV (not in the map)" if k == 0 else None))
@@ -650,7 +649,7 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
     ef = err[:, foll]
     late = ef[times > 10.0] if len(times) else ef
     grid = load_map(fleet.map_yaml).grid()
-    radius = float(fleet.sim.get("radius", 0.3))
+    radius = float(fleet.setting("sim", "radius"))
     wall_c, agv_c = _clearances(grid, rows[:, :, :2], radius, mon.parked) if len(rows) else (math.nan, math.nan)
     t_end = float(times[-1]) if len(times) else 0.0
     run_s = wall_end_run - mon.first_wall if mon.first_wall is not None else math.nan

@@ -111,6 +111,7 @@ __all__ = [
 PLANNER_PARAMS: dict[str, Param] = {r.name: r for r in PLANNER.fleet_rows("planner")}
 CONTROL_PARAMS: dict[str, Param] = {r.name: r for r in FORMATION.fleet_rows("control")}
 SIM_PARAMS: dict[str, Param] = {r.name: r for r in SIM.fleet_rows("sim")}
+_SECTION_PARAMS = {"planner": PLANNER_PARAMS, "control": CONTROL_PARAMS, "sim": SIM_PARAMS}
 
 _TOP_KEYS = ("map", "planner", "control", "sim", "agvs", "graph", "supervision", "hosting")
 _AGV_KEYS = ("name", "role", "start", "goal", "slot")
@@ -229,6 +230,23 @@ class Fleet:
     def names(self) -> list[str]:
         """AGV names in file order."""
         return [a.name for a in self.agvs]
+
+    def setting(self, section: str, name: str) -> object:
+        """Parameter ``name`` of section ``section`` (``"planner"``,
+        ``"control"`` or ``"sim"``) as the nodes run it: the fleet file's
+        value, else the node schema's default (:mod:`agv_ros.schemas`, the
+        one place a default is written).
+
+        Raises
+        ------
+        KeyError
+            If the section has no such parameter (a fleet file cannot set it).
+        """
+        rows = _SECTION_PARAMS[section]
+        if name not in rows:
+            raise KeyError(f"{section}.{name}: not a parameter a fleet file sets")
+        values = {"planner": self.planner, "control": self.control, "sim": self.sim}[section]
+        return values[name] if name in values else rows[name].default
 
     @cached_property
     def formations(self) -> tuple[Fleet, ...]:
@@ -777,8 +795,8 @@ def clearances(fleet: Fleet) -> tuple[float, float]:
     """
     if len(fleet.formations) > 1:
         raise ValueError("clearances are per formation: pass one of Fleet.formations")
-    radius = float(fleet.sim.get("radius", SIM["radius"].default))
-    margin = float(fleet.control.get("margin", FORMATION["margin"].default))
+    radius = float(fleet.setting("sim", "radius"))
+    margin = float(fleet.setting("control", "margin"))
     preferred = footprint_radius([a.slot for a in fleet.agvs], radius, margin)
     inflation = float(fleet.planner.get("inflation_radius", preferred))
     fallback = float(fleet.planner.get("min_inflation_radius", min(radius + margin, inflation)))
@@ -816,7 +834,7 @@ def formation_parameters(fleet: Fleet, name: str) -> dict[str, object]:
         "leader": form.leader.name,
         "path_topic": form.path_topic,
         "map_yaml": fleet.map_yaml,
-        "radius": float(fleet.sim.get("radius", SIM["radius"].default)),
+        "radius": float(fleet.setting("sim", "radius")),
     }
     params.update(fleet.control)
     return params
@@ -837,8 +855,8 @@ def startup_timeout(fleet: Fleet) -> float:
     simulator's wait for its subscribers (``wait_for_agents``) plus the
     first plan's budget (``max_planning_time``) plus 20 s, and at least
     :data:`FORMATION_STARTUP_TIMEOUT_S`."""
-    wait = float(fleet.sim.get("wait_for_agents", SIM["wait_for_agents"].default))
-    budget = float(fleet.planner.get("max_planning_time", PLANNER["max_planning_time"].default))
+    wait = float(fleet.setting("sim", "wait_for_agents"))
+    budget = float(fleet.setting("planner", "max_planning_time"))
     return max(FORMATION_STARTUP_TIMEOUT_S, wait + (budget or FORMATION_STARTUP_TIMEOUT_S) + 20.0)
 
 

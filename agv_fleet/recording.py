@@ -255,7 +255,7 @@ def fleet_recorder(node, fleet, path) -> Recorder:
     for a in fleet.agvs:
         rec.subscribe(f"/{a.name}/odom", "nav_msgs/msg/Odometry", deep(STATE), stamped=True)
         rec.subscribe(f"/{a.name}/cmd_vel", "geometry_msgs/msg/Twist", deep(STATE))
-        if fleet.sim.get("scan_enabled", True):
+        if fleet.setting("sim", "scan_enabled"):
             rec.subscribe(f"/{a.name}/scan", "sensor_msgs/msg/LaserScan", deep(STATE), stamped=True)
     return rec
 

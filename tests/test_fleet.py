@@ -252,3 +252,22 @@ def test_a_bad_hosting_section_is_refused(example_doc, value, text):
     else:
         with pytest.raises(FleetError, match=text):
             parse_fleet(doc)
+
+
+def test_setting_is_the_file_value_else_the_value_the_node_resolves(example_doc):
+    from agv_fleet.fleet import formation_parameters, sim_parameters
+    from agv_ros.schemas import FORMATION, SIM
+
+    doc = copy.deepcopy(example_doc)
+    doc["control"] = {"yaw_goal_tolerance": 0.1}
+    doc.setdefault("sim", {}).pop("radius", None)
+    fleet = parse_fleet(doc, base_dir=EXAMPLE.parent)
+    node = FORMATION.resolve({**formation_parameters(fleet, "agv1"), "agent": "agv1"})
+    sim = SIM.resolve(sim_parameters(fleet))
+    assert fleet.setting("control", "yaw_goal_tolerance") == 0.1 == node["yaw_goal_tolerance"]
+    # not in the file: the schema's default, as the nodes run it
+    assert fleet.setting("control", "xy_goal_tolerance") == node["xy_goal_tolerance"] \
+        == FORMATION["xy_goal_tolerance"].default
+    assert fleet.setting("sim", "radius") == sim["radius"] == SIM["radius"].default
+    with pytest.raises(KeyError, match="sim.no_such"):
+        fleet.setting("sim", "no_such")

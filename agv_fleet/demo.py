@@ -233,15 +233,15 @@ class _Monitor:
 
     def _path_cb(self, view: _View):
         from agv_fleet.offline import reference_frame
-        from agv_ros.conversions import MessageError, path_start_yaw, path_to_array
+        from agv_ros.conversions import MessageError, path_end_yaw, path_start_yaw, path_to_array
 
         def cb(msg) -> None:
             try:
                 view.path = path_to_array(msg)
-                start_yaw = path_start_yaw(msg)
+                start_yaw, end_yaw = path_start_yaw(msg), path_end_yaw(msg)
             except MessageError:
                 return
-            view.frame, view.shape, view.mode = reference_frame(view.fleet, view.path, start_yaw)
+            view.frame, view.shape, view.mode = reference_frame(view.fleet, view.path, start_yaw, end_yaw)
             if view.path_t is None:
                 view.path_t = self.t_rows[-1] if self.t_rows else 0.0
                 for k in view.before_path:  # the followers aim at the first path's slots from the start

@@ -153,16 +153,17 @@ class OfflineRun:
         return e
 
 
-def reference_frame(fleet: Fleet, path: np.ndarray, start_yaw: float | None):
+def reference_frame(fleet: Fleet, path: np.ndarray, start_yaw: float | None, end_yaw: float | None = None):
     """The path frame, shape and slot mode every follower of a formation
     (``fleet`` of one formation, e.g. one of :attr:`Fleet.formations`) builds
-    for ``path`` (the leader's node's own configuration: shape settings, map
-    clearance), for monitors that measure formation errors as the followers
-    see them: ``(PathFrame, FormationShape, mode)``."""
+    for ``path`` and its first and last poses' yaws (the leader's node's own
+    configuration: shape settings, map clearance), for monitors that
+    measure formation errors as the followers see them: ``(PathFrame,
+    FormationShape, mode)``."""
     lead = fleet.leader.name
     settings = FORMATION.configure({**formation_parameters(fleet, lead), "agent": lead}).controller
     ctl = FormationController(settings)
-    ctl.set_path(path, start_yaw)
+    ctl.set_path(path, start_yaw, end_yaw)
     return ctl.frame, ctl.shape, settings.frame
 
 

@@ -19,7 +19,7 @@ from collections.abc import Sequence
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from geometry_msgs.msg import Point, PointStamped, Pose, PoseArray, PoseStamped, Quaternion, Twist
+from geometry_msgs.msg import Point, Pose, PoseArray, PoseStamped, Quaternion, Twist
 from nav_msgs.msg import OccupancyGrid, Odometry, Path
 from rclpy.serialization import deserialize_message
 from rosgraph_msgs.msg import Clock
@@ -63,7 +63,7 @@ __all__ = [
     "pose_array_to_points",
     "ARC_FRAME",
     "arc_estimate_msg",
-    "point_to_arc_estimate",
+    "msg_to_arc_estimate",
 ]
 
 #: frame_id of ``/<agv>/leader_arc``: the coordinates are along the leader's path, not in ``map``.
@@ -501,27 +501,36 @@ def pose_array_to_points(msg: PoseArray, frame_id: str | None = "map") -> np.nda
     return pts
 
 
-def arc_estimate_msg(est: ArcEstimate) -> PointStamped:
-    """geometry_msgs/PointStamped of an AGV's estimate of the leader's
+def arc_estimate_msg(est: ArcEstimate) -> PoseStamped:
+    """geometry_msgs/PoseStamped of an AGV's estimate of the leader's
     progress (``/<agv>/leader_arc``): frame ``leader_path``, stamp the sim
-    time of the estimate, ``point.x`` the leader's arc length on its path
-    (m), ``point.y`` its rate along it (m/s), ``point.z`` the path's key
-    (:func:`formation_control.controller.path_key`, an integer below 2^32)."""
-    return PointStamped(header=Header(stamp=sec_to_time(est.t), frame_id=ARC_FRAME),
-                        point=Point(x=float(est.s_m), y=float(est.rate_mps), z=float(est.path_key)))
+    time of the estimate, ``pose.position.x`` the leader's arc length on its
+    path (m), ``position.y`` its rate along it (m/s), ``position.z`` the
+    path's key (:func:`formation_control.controller.path_key`, an integer
+    below 2^32), ``pose.orientation`` the formation's turn round the leader
+    at the goal so far (a rotation about z by ``turn_rad``; identity before
+    that turn)."""
+    return PoseStamped(header=Header(stamp=sec_to_time(est.t), frame_id=ARC_FRAME),
+                       pose=Pose(position=Point(x=float(est.s_m), y=float(est.rate_mps), z=float(est.path_key)),
+                                 orientation=yaw_to_quaternion(est.turn_rad)))
 
 
-def point_to_arc_estimate(msg: PointStamped) -> ArcEstimate:
+def msg_to_arc_estimate(msg: PoseStamped) -> ArcEstimate:
     """The :class:`~formation_control.controller.ArcEstimate` of a ``/<agv>/leader_arc`` message.
 
     Raises
     ------
     MessageError
-        Wrong frame, a non-finite value, or a path key that is not an integer in [0, 2^32).
+        Wrong frame, a non-finite value, a path key that is not an integer
+        in [0, 2^32), or an orientation that is not a unit quaternion.
     """
     _check_frame(msg.header, ARC_FRAME, "leader arc estimate")
-    p = msg.point
+    p = msg.pose.position
     _finite("leader arc estimate", p.x, p.y, p.z)
     if p.z != math.floor(p.z) or not 0.0 <= p.z < 2.0 ** 32:
         raise MessageError(f"leader arc estimate: path key {p.z!r} is not an integer in [0, 2^32)")
-    return ArcEstimate(float(p.x), float(p.y), time_to_sec(msg.header.stamp), int(p.z))
+    try:
+        turn = quaternion_to_yaw(msg.pose.orientation)
+    except MessageError as exc:
+        raise MessageError(f"leader arc estimate: {exc}") from None
+    return ArcEstimate(float(p.x), float(p.y), time_to_sec(msg.header.stamp), int(p.z), turn)

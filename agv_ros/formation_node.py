@@ -29,9 +29,10 @@ publishes the scan returns it does not know on ``/<agv>/blocked``
 The leader's progress, relayed (beyond the paper): every AGV that a
 follower two or more hops from the leader reads publishes its estimate of
 the leader's arc length on the path on ``/<agv>/leader_arc``
-(geometry_msgs/PointStamped, frame ``leader_path``) just before its
-command; such a follower subscribes to its reference neighbours' and uses
-their estimate, carried forward to its own step
+(geometry_msgs/PoseStamped, frame ``leader_path``; the orientation: the
+formation's turn round the leader at a goal with a yaw, so far) just before
+its command; such a follower subscribes to its reference neighbours' and
+uses their estimate, carried forward to its own step
 (:meth:`FormationController.neighbour_arc`). Without one (none yet, or
 stale, or on another path) it reads the progress from their places as
 before.
@@ -94,7 +95,7 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray
-from geometry_msgs.msg import PointStamped, PoseArray, Twist
+from geometry_msgs.msg import PoseArray, PoseStamped, Twist
 from nav_msgs.msg import Odometry, Path
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
@@ -112,11 +113,11 @@ from agv_ros.conversions import (
     diagnostic_array,
     formation_markers,
     laser_scan_wire_to_arrays,
+    msg_to_arc_estimate,
     odometry_wire_to_arrays,
     path_end_yaw,
     path_start_yaw,
     path_to_array,
-    point_to_arc_estimate,
     points_to_pose_array,
     safety_markers,
     sec_to_time,
@@ -374,8 +375,8 @@ class FormationNode(Node):
         # the leader's progress, relayed hop by hop (FormationController.arc): read from the
         # references by a follower that does not hear the leader, published by the AGVs read
         for j in self.ctl.arc_sources:
-            self.create_subscription(PointStamped, f"/{self.nbrs[j]}/leader_arc", self._arc_callback(j), STATE)
-        self._arc_pub = self.create_publisher(PointStamped, "leader_arc", STATE) if self.ctl.arc_wanted else None
+            self.create_subscription(PoseStamped, f"/{self.nbrs[j]}/leader_arc", self._arc_callback(j), STATE)
+        self._arc_pub = self.create_publisher(PoseStamped, "leader_arc", STATE) if self.ctl.arc_wanted else None
         self.n_bad_arc = 0
         self._cmd_pub = self.create_publisher(Twist, "cmd_vel", STATE)
         self.get_logger().info(
@@ -500,10 +501,10 @@ class FormationNode(Node):
         return cb
 
     def _arc_callback(self, j: int):
-        def cb(msg: PointStamped) -> None:
+        def cb(msg: PoseStamped) -> None:
             self._heard()
             try:
-                est = point_to_arc_estimate(msg)
+                est = msg_to_arc_estimate(msg)
             except MessageError as exc:
                 self.n_bad_arc += 1
                 self._warn_once(f"arc{j}", f"dropped leader_arc of {self.nbrs[j]}: {exc} "
@@ -544,7 +545,13 @@ class FormationNode(Node):
         fr = self.ctl.frame
         self.get_logger().info(f"new path: {len(pts)} points to ({pts[-1, 0]:.2f}, {pts[-1, 1]:.2f}); "
                                f"formation shape from {fr.sigma_allowed.min():.2f} to 2 along it"
-                               + ("; the formation turns round the leader first" if fr.rigid_start else ""))
+                               + ("; the formation turns round the leader first" if fr.rigid_start else "")
+                               + (f"; at the goal the formation turns {math.degrees(fr.end_turn_rad):.0f} deg "
+                                  "round the leader to the goal's yaw" if fr.end_turn_rad else ""))
+        if fr.end_turn_blocked and self.role == "leader":
+            self.get_logger().warn("the goal's yaw cannot be turned to by the whole formation there (a slot's "
+                                   "sweep round the goal is not clear of the map by radius + margin): only the "
+                                   "leader turns, the followers keep the last leg's slots")
         self._progress()  # a step 0 left waiting for the path (waits_for_path) is answered now
 
     def check_deadline(self, now_wall: float) -> None:

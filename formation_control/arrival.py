@@ -98,7 +98,10 @@ def desired_positions(frame, shape, leader_pose: ArrayLike, mode: str = "path") 
     position) or turned rigidly with the
     leader's yaw (``mode="leader"``, the paper's Eq. 27 slots, and while the
     formation turns round the leader at the start,
-    :meth:`~formation_control.pathframe.PathFrame.rigid_now`).
+    :meth:`~formation_control.pathframe.PathFrame.rigid_now`). While the
+    leader turns to a goal's yaw, the path frame's slots turned round the
+    leader as far as it has turned
+    (:meth:`~formation_control.pathframe.PathFrame.end_slots`).
 
     Parameters
     ----------
@@ -112,6 +115,11 @@ def desired_positions(frame, shape, leader_pose: ArrayLike, mode: str = "path") 
     s_l = frame.project(lp[:2])
     sigma = frame.sigma(s_l)
     rigid = frame.rigid_now(s_l, float(lp[2]))
+    end = frame.end_angle(s_l, float(lp[2])) if mode == "path" and not rigid else 0.0
+    if end:
+        # the leader turns to the goal's yaw and the slots round it (PathFrame.end_slots),
+        # moved by its offset from its own slot as below
+        return lp[:2] + frame.end_slots(s_l, end, sigma) - frame.curve(s_l)[0]
     if mode == "path" and not rigid:
         # the slots round where the leader is: its offset from its own slot on
         # the path (a corner's rounding, its tracking error) moves them all, as

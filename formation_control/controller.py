@@ -23,6 +23,9 @@ of one step, in order:
    end (the path ends at the user's goal) it turns in place to the last
    pose's yaw (within ``yaw_goal_tolerance``) and stops for good:
    :func:`formation_control.arrival.leader_arrived`, the one arrival rule.
+   A goal yaw of the goal's own turns the slots round it too
+   (:meth:`PathFrame.end_slots`), where their sweep is clear: the leader
+   then turns the frame's way round, slowed by the formation feedback.
 3. **Follower** (Eqs. 26-27): the consensus law on the slot errors ``e_k =
    x_k - D_k`` of itself and its graph neighbours, ``u_i = eps sum_j a_ij
    (e_j - e_i)``, as a velocity ``u_i / dt`` plus the feed-forward (the
@@ -30,7 +33,9 @@ of one step, in order:
    leader's odometry when the follower hears the leader, else from its
    reference neighbours' positions on the path minus their slots. While the
    leader turns round at the start, and while the follower has no path, the
-   slots turn rigidly with the leader's yaw (Eq. 27 as the paper writes it).
+   slots turn rigidly with the leader's yaw (Eq. 27 as the paper writes it);
+   while the leader turns to a goal's yaw, they turn round the leader's
+   slot as far as the leader has turned (:meth:`PathFrame.end_angle`).
    **Line of sight**: when the straight way to where the law pulls it
    crosses a shelf (a follower lagging round a corner), it drives toward
    the farthest point of the path it can reach straight instead ("straight"
@@ -157,12 +162,18 @@ class ArcEstimate:
         Sim time (s) the estimate is for.
     path_key : int
         :func:`path_key` of the path it is on (estimates on another path are ignored).
+    turn_rad : float
+        How far the formation has turned round the leader at the goal
+        (:meth:`~formation_control.pathframe.PathFrame.end_angle`; 0 before
+        that turn or without one): the leader's yaw tells it, so it is
+        relayed with the progress to the followers that do not hear the leader.
     """
 
     s_m: float
     rate_mps: float
     t: float
     path_key: int
+    turn_rad: float = 0.0
 
 
 def path_key(points: np.ndarray) -> int:
@@ -515,7 +526,8 @@ class FormationController:
         turns to at the end (the last pose's orientation, the goal's yaw)."""
         self.path = np.asarray(points, dtype=float)
         self.end_yaw = None if end_yaw is None else float(end_yaw)
-        self.frame = shared_frame(self.path, self.shape, self.settings.clearance, start_heading=start_yaw)
+        self.frame = shared_frame(self.path, self.shape, self.settings.clearance, start_heading=start_yaw,
+                                  end_yaw=self.end_yaw, end_within_m=self.settings.leader.xy_goal_tolerance)
         self.path_key = path_key(self.path)
         self.arc = None
         self.progress = 0
@@ -625,7 +637,8 @@ class FormationController:
         fr = self.frame
         s_l = fr.project(pose[:2], *self._window())
         self._s_leader = s_l
-        self.arc = ArcEstimate(s_l, float(vel[0]) * math.cos(pose[2] - fr.heading(s_l)), t, self.path_key)
+        self.arc = ArcEstimate(s_l, float(vel[0]) * math.cos(pose[2] - fr.heading(s_l)), t, self.path_key,
+                               fr.end_angle(s_l, float(pose[2])))
         self.sigma = fr.sigma(s_l)
         if not self._rotation_checked:  # a new path: turn in place first if it points elsewhere
             self._rotation_checked = True
@@ -653,8 +666,11 @@ class FormationController:
         if lc.done:
             err = 0.0 if self.end_yaw is None else float(wrap_angle(self.end_yaw - pose[2]))
             if abs(err) > s.leader.yaw_goal_tolerance:  # at the goal: turn to its yaw (Nav2's last step)
+                if fr.end_turn_rad:  # the slots turn round it too: the frame's way round, waiting for them
+                    err = fr.end_turn_rad - fr.end_turned(float(pose[2]))
                 w = float(np.clip(s.extras.rotate_gain_per_s * err, -self._rotate_omega, self._rotate_omega))
-                return Answer(limit_command(np.array([0.0, w]), vel, s.dt_s, s.limits))
+                return Answer(limit_command(np.array([0.0, w * factor if fr.end_turn_rad else w]), vel, s.dt_s,
+                                            s.limits))
             self.arrived = True
             return Answer(np.zeros(2), "", True)
         if inside:  # the last centimetres straight on: turning onto a goal beside it would swing the yaw round
@@ -687,6 +703,9 @@ class FormationController:
         """Every agent's desired position for the leader's pose (leader's view)."""
         rigid = self.frame.rigid_now(s_l, float(leader_pose[2]))
         if self.settings.frame == "path" and not rigid:
+            end = self.frame.end_angle(s_l, float(leader_pose[2]))
+            if end:  # turning round the leader at the goal (as arrival.desired_positions)
+                return leader_pose[:2] + self.frame.end_slots(s_l, end, self.sigma) - self.frame.curve(s_l)[0]
             return self.frame.desired_round(s_l, leader_pose, self.leader_i, self.sigma)  # as arrival.desired_positions
         slots = self.shape.slots_at(self.frame.rotate_sigma if rigid else self.sigma)
         return leader_pose[:2] + slots @ consensus.rotation(leader_pose[2]).T
@@ -721,6 +740,7 @@ class FormationController:
                     s_turn = math.inf if self._references_left_start() else 0.0
                 turning = self.frame.rigid_now(s_turn, heading)
                 self._turned = not turning
+        ending = self._end_angle(s_l) if not rigid and not turning and self.frame.end_turn_rad else 0.0
         if rigid:
             slots = self.shape.slots_at(self.sigma)
             fc = consensus.follower_command(pose[:2], slots[self.me], self.nb_odom, slots[self.nb_index],
@@ -731,6 +751,9 @@ class FormationController:
             slots = self.shape.slots_at(self.sigma)
             around = self.frame.points[0] + slots @ consensus.rotation(heading).T  # round the leader's start
             desired, error = self._consensus(pose, around[self._own_rows], np.zeros(2))
+        elif ending:  # the leader turns to the goal's yaw: the slots turn round it (PathFrame.end_slots)
+            desired, error = self._consensus(pose, self.frame.end_slots(s_l, ending, self.sigma, self._own_rows),
+                                             np.zeros(2))
         else:
             desired, error = self._path_law(pose, s_l)
         self.error_m = float(np.hypot(*error))
@@ -745,15 +768,46 @@ class FormationController:
         held = self._held = calm and self.error_m <= s.leader.xy_goal_tolerance \
             and self._progress.stalled(self.error_m, t) and (self._held or t - self._t_layer <= NO_PROGRESS_S)
         settled = self.error_m < s.settle_tolerance_m
-        if settled and not rigid and not turning and not self._hears_leader:  # along the path: a fifth of it
+        if settled and not rigid and not turning and not ending and not self._hears_leader:  # along the path: a fifth
             th = float(self.frame.heading(s_l + float(self.shape.x_at(self.sigma, [self.me])[0])))
             settled = abs(error[0] * math.cos(th) + error[1] * math.sin(th)) < SETTLE_ALONG * s.settle_tolerance_m
         if still and (settled or held):
             desired = np.zeros(2)  # settled (or as near as it gets) beside standing neighbours: stop
-        if not rigid and not turning:
+        if not rigid and not turning and not ending:
             desired = self._make_room(pose, desired, s_l)  # even when settled: it blocks them
         self.desired_xy = pose[:2] + error
         return Answer(unicycle_command(desired, pose[2], vel, s.dt_s, s.limits, s.unicycle))
+
+    def _end_angle(self, s_l: float) -> float:
+        """How far the formation has turned round the leader at the goal
+        (:meth:`PathFrame.end_angle`): from the leader's yaw when this
+        follower hears the leader; else the leader's own figure as its
+        references relay it (:attr:`ArcEstimate.turn_rad`, set by
+        :meth:`_leader_arc` this step); without a fresh relay, from its
+        reference neighbours' places round the leader's slot against their
+        unturned slots (their circular mean; references within 0.3 m of the
+        leader's slot tell nothing). That last estimate is off by as much as
+        the references stand off their slots: in a chain it turned the tail
+        of a column by the whole of a 0.09 rad turn the leader never made."""
+        fr = self.frame
+        if s_l < fr.length_m - fr.end_within_m:
+            return 0.0
+        if self._hears_leader:
+            return fr.end_angle(s_l, float(self.nb_odom[self._leader_j, 2]))
+        if self.arc is not None:
+            return self.arc.turn_rad
+        pairs = self._reference_pairs()
+        base = fr.desired(s_l, self.sigma, [k for _j, k in pairs])
+        c = fr.curve(s_l)[0]
+        ang = []
+        for (j, _k), b in zip(pairs, base, strict=True):
+            d0, d = b - c, self.nb_odom[j, :2] - c
+            if math.hypot(d0[0], d0[1]) > 0.3:
+                ang.append(math.atan2(d[1], d[0]) - math.atan2(d0[1], d0[0]))
+        if not ang:
+            return 0.0
+        turned = consensus.formation_heading(np.array(ang), np.ones(len(ang)))
+        return fr.end_angle(s_l, float(fr.heading(fr.length_m)) + turned)
 
     def _leader_arc(self, t: float) -> float:
         """The leader's arc length on the path, from what this follower hears;
@@ -764,10 +818,11 @@ class FormationController:
         if self._hears_leader:
             s_l = fr.project(self.nb_odom[self._leader_j, :2], lo, hi)
             odo = self.nb_odom[self._leader_j]
-            self.arc = ArcEstimate(s_l, float(odo[3]) * math.cos(odo[2] - fr.heading(s_l)), t, self.path_key)
+            self.arc = ArcEstimate(s_l, float(odo[3]) * math.cos(odo[2] - fr.heading(s_l)), t, self.path_key,
+                                   fr.end_angle(s_l, float(odo[2])))
         elif relayed is not None:
             s_l = min(max(relayed.s_m, lo), hi)
-            self.arc = ArcEstimate(s_l, relayed.rate_mps, t, self.path_key)
+            self.arc = ArcEstimate(s_l, relayed.rate_mps, t, self.path_key, relayed.turn_rad)
         elif self._s_leader is None:  # the first call: from the shape of now
             slots = self.shape.slots_at(self.sigma)
             est = [fr.project(self.nb_odom[j, :2], lo + slots[k, 0], hi + slots[k, 0]) - slots[k, 0]
@@ -813,7 +868,8 @@ class FormationController:
             return None
         s = float(np.mean([e.s_m + e.rate_mps * (t - e.t) for e in fresh]))
         rate = float(np.mean([e.rate_mps for e in fresh]))
-        return ArcEstimate(s, rate, t, self.path_key)
+        turn = float(np.mean([e.turn_rad for e in fresh]))
+        return ArcEstimate(s, rate, t, self.path_key, turn)
 
     def _reference_pairs(self) -> list[tuple[int, int]]:
         """``(j, k)``: neighbour ``j`` (its row in ``nb_odom``) and its agent index ``k``, for the

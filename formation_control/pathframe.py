@@ -71,6 +71,18 @@ would take it for progress: in a chain of five round the last bend the
 error added up to 0.30 m at the tail. The followers' law, the leader's
 formation feedback and the arrival test use the same rule.
 
+Turning to the goal's yaw
+-------------------------
+At the goal the leader turns in place to the goal's yaw. When the goal gives
+a yaw of its own, the slots turn with it, rigidly round the leader's slot
+(:meth:`PathFrame.end_slots`), by as much as the leader has turned so far
+(:meth:`PathFrame.end_angle`): a line abreast that came up an aisle to a
+goal facing across it ends across the goal's yaw, not the aisle's. Before
+the path is used the slots' sweep round the goal is checked against the
+map (every slot's arc clear by ``radius + margin``); where it is not clear,
+only the leader turns and the slots stay as the last leg left them
+(:attr:`PathFrame.end_turn_blocked`).
+
 Every error raises :class:`agv_common.errors.ParameterError`.
 """
 
@@ -84,6 +96,7 @@ import numpy as np
 from numpy.typing import ArrayLike
 
 from agv_common.errors import ParameterError
+from formation_control.consensus import LeaderGains
 from formation_control.shape import SIGMA_COLUMN_X, SIGMA_FULL, SIGMA_ORDERED, FormationShape
 
 __all__ = ["PathFrame", "shared_frame"]
@@ -115,25 +128,42 @@ JOIN_M = 1.0
 #: half-step (m of the leader's travel) of the central difference in :meth:`PathFrame.desired_rate`
 RATE_STEP_M = 0.05
 
+#: A last pose's yaw this close to the path's last segment heading is that
+#: heading: the goal gave no yaw of its own (the planner's default,
+#: :func:`agv_ros.conversions.array_to_path`), and the formation does not turn.
+OWN_YAW_RAD = 1e-6
+#: The formation turns round the leader at the goal only for a goal yaw more
+#: than this from the path's heading there.
+END_TURN_MIN_RAD = 0.05
+#: ... and only once the leader has turned more than this toward it (a leader
+#: that corrects its heading on the last metre does not swing the slots).
+END_TURN_START_RAD = 0.05
+#: The slots' sweep round the goal is checked for clearance every this many radians.
+END_SWEEP_STEP_RAD = 0.05
+
 
 _SHARED: weakref.WeakValueDictionary = weakref.WeakValueDictionary()
 
 
 def shared_frame(path: ArrayLike, shape: FormationShape, clearance: ClearanceFn | None = None, *,
-                 start_heading: float | None = None) -> PathFrame:
-    """``PathFrame(path, shape, clearance, start_heading=start_heading)``,
-    built once per process for the same path, shape (:attr:`FormationShape.key`),
-    clearance function (the same object) and start heading, and shared while
-    someone holds it (a frame is not changed after it is built).
+                 start_heading: float | None = None, end_yaw: float | None = None,
+                 end_within_m: float | None = None) -> PathFrame:
+    """``PathFrame(path, shape, clearance, start_heading=..., end_yaw=...,
+    end_within_m=...)``, built once per process for the same path, shape
+    (:attr:`FormationShape.key`), clearance function (the same object),
+    start heading and end, and shared while someone holds it (a frame is not
+    changed after it is built).
 
     A process that hosts many formation nodes of one formation (``agv-fleet
     up``'s host processes) otherwise builds the same frame once per node
     (about 70 ms each for a 1 km path: 7 s for 100 nodes)."""
     pts = np.ascontiguousarray(path, dtype=float)
-    key = (pts.shape, pts.tobytes(), shape.key, clearance, None if start_heading is None else float(start_heading))
+    key = (pts.shape, pts.tobytes(), shape.key, clearance, None if start_heading is None else float(start_heading),
+           None if end_yaw is None else float(end_yaw), None if end_within_m is None else float(end_within_m))
     frame = _SHARED.get(key)
     if frame is None:
-        frame = PathFrame(pts, shape, clearance, start_heading=start_heading)
+        frame = PathFrame(pts, shape, clearance, start_heading=start_heading, end_yaw=end_yaw,
+                          end_within_m=end_within_m)
         _SHARED[key] = frame
     return frame
 
@@ -174,6 +204,19 @@ class PathFrame:
         first (:class:`formation_control.controller.FormationController`).
     max_start_kink_rad : float, optional
         See ``start_heading`` (default pi / 2).
+    end_yaw : float, optional
+        The yaw the leader turns to at the goal (the path's last pose's). A
+        yaw of the goal's own (not the last segment's heading: see
+        :data:`OWN_YAW_RAD`) more than :data:`END_TURN_MIN_RAD` from the
+        path's heading at the goal makes the formation turn round the leader
+        with it there (:attr:`end_turn_rad`, :meth:`end_angle`,
+        :meth:`end_slots`), when the slots' sweep is clear of the map's
+        obstacles by ``radius + margin``; else only the leader turns
+        (:attr:`end_turn_blocked`).
+    end_within_m : float, optional
+        The leader's turn at the goal counts within this arc length of the
+        goal (its ``xy_goal_tolerance``; default that of
+        :class:`formation_control.consensus.LeaderGains`).
     heading_window_m : float, optional
         Half-length of the chord that gives the path's heading (default:
         ``max(1, y_max)``, so a corner is rounded over about the formation's
@@ -185,7 +228,8 @@ class PathFrame:
 
     def __init__(self, path: ArrayLike, shape: FormationShape, clearance: ClearanceFn | None = None, *,
                  heading: float = 0.0, start_heading: float | None = None, heading_window_m: float | None = None,
-                 curvature_factor: float = 0.8, max_start_kink_rad: float = 0.5 * math.pi) -> None:
+                 curvature_factor: float = 0.8, max_start_kink_rad: float = 0.5 * math.pi,
+                 end_yaw: float | None = None, end_within_m: float | None = None) -> None:
         self.shape = shape
         pts = _dedupe(path)
         self.points = pts
@@ -276,6 +320,72 @@ class PathFrame:
         self._schedule_s, self._schedule_tau = self._build_schedule()
         #: every slot of the user's formation round the leader's start (s_L = 0)
         self._start_slots = self._on_curve(shape.slots.copy())
+        #: the formation's turn round the leader at the goal, to the goal's own yaw
+        #: (signed rad, the way the leader turns; 0: none)
+        self.end_turn_rad = 0.0
+        #: the goal gives a yaw of its own, but the slots' sweep round the goal is not clear
+        self.end_turn_blocked = False
+        self.end_within_m = float(LeaderGains.xy_goal_tolerance if end_within_m is None else end_within_m)
+        if not (math.isfinite(self.end_within_m) and self.end_within_m >= 0.0):
+            raise ParameterError(f"end_within_m must be finite and >= 0, got {end_within_m!r}")
+        if end_yaw is not None and pts.shape[0] > 1:
+            self._end_turn(float(end_yaw), shape)
+
+    def _end_turn(self, end_yaw: float, shape: FormationShape) -> None:
+        """Set :attr:`end_turn_rad` (or :attr:`end_turn_blocked`) for a goal yaw ``end_yaw``."""
+        last = math.atan2(self._u1[1], self._u1[0])
+        if abs(math.remainder(end_yaw - last, 2.0 * math.pi)) <= OWN_YAW_RAD:
+            return  # the last segment's heading: the goal gave no yaw
+        end = self.length_m
+        turn = math.remainder(end_yaw - float(self.heading(end)), 2.0 * math.pi)
+        if abs(turn) <= END_TURN_MIN_RAD:
+            return
+        if self._clearance_fn is not None:
+            # every slot's arc round the goal, as the formation turns rigidly there
+            base = self.desired(end)
+            c = self.curve(end)[0]
+            a = np.linspace(0.0, turn, int(math.ceil(abs(turn) / END_SWEEP_STEP_RAD)) + 1)
+            swept = np.stack([self._turned_slots(base, c, float(v)) for v in a]).reshape(-1, 2)
+            st = shape.settings
+            if not self._clear_of(swept, st.radius_m + st.margin_m).all():
+                self.end_turn_blocked = True
+                return
+        self.end_turn_rad = turn
+
+    @staticmethod
+    def _turned_slots(slots: np.ndarray, centre: np.ndarray, angle: float) -> np.ndarray:
+        """``slots`` (M, 2) turned by ``angle`` round ``centre`` (2,)."""
+        ca, sa = math.cos(angle), math.sin(angle)
+        d = slots - centre
+        return centre + np.column_stack([ca * d[:, 0] - sa * d[:, 1], sa * d[:, 0] + ca * d[:, 1]])
+
+    def end_turned(self, yaw: float) -> float:
+        """How far a yaw ``yaw`` is turned from the path's heading at the goal
+        toward :attr:`end_turn_rad` (rad, unwrapped round the turn's middle: 0
+        at the path's heading, ``end_turn_rad`` at the goal's yaw)."""
+        turn = self.end_turn_rad
+        return math.remainder(yaw - float(self.heading(self.length_m)) - 0.5 * turn, 2.0 * math.pi) + 0.5 * turn
+
+    def end_angle(self, s_leader: float, heading_yaw: float) -> float:
+        """The formation's turn round the leader at the goal so far (rad,
+        signed as :attr:`end_turn_rad`; 0 outside that turn): the leader
+        within :attr:`end_within_m` of the goal along the path and its yaw
+        ``heading_yaw`` (as the followers estimate it) turned more than
+        :data:`END_TURN_START_RAD` toward the goal's yaw; at most the whole turn."""
+        turn = self.end_turn_rad
+        if turn == 0.0 or s_leader < self.length_m - self.end_within_m:
+            return 0.0
+        a = self.end_turned(heading_yaw) * math.copysign(1.0, turn)  # along the turn's way
+        if a <= END_TURN_START_RAD:
+            return 0.0
+        return math.copysign(min(a, abs(turn)), turn)
+
+    def end_slots(self, s_leader: float, angle: float, sigma: float | None = None,
+                  rows: ArrayLike | None = None) -> np.ndarray:
+        """:meth:`desired` turned by ``angle`` round the leader's own slot
+        ``P(s_leader)``: the slots while the formation turns round the leader
+        at the goal (:meth:`end_angle`)."""
+        return self._turned_slots(self.desired(s_leader, sigma, rows), self.curve(s_leader)[0], angle)
 
     def _window_samples(self, s: np.ndarray, on_path: np.ndarray, k: int, shape: FormationShape,
                         clearance: ClearanceFn | None) -> np.ndarray:

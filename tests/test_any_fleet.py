@@ -103,6 +103,31 @@ graph: {n_left: [north], n_right: [north, n_left]}
     assert np.hypot(run.pose[-1, 0, 0] - 3.0, run.pose[-1, 0, 1] - 40.0) <= FORMATION["xy_goal_tolerance"].default
 
 
+@pytest.mark.parametrize("graph", [None, {"agv2": ["agv1"], "agv3": ["agv2"]}], ids=["star", "chain"])
+def test_the_formation_turns_round_its_leader_to_the_goals_yaw(tmp_path, graph):
+    """A line abreast drives east to a goal that faces north: at the goal the
+    leader turns, and the slots turn round it with it, so the line ends
+    across the goal's yaw (east-west), not across the last leg's. Before,
+    the followers stood north and south of the leader (the slots of the
+    last leg), 1.4 m from where the goal's yaw puts them. In the chain agv3
+    does not hear the leader: it gets the turn relayed with the leader's
+    progress (``ArcEstimate.turn_rad``)."""
+    m = _map(tmp_path, OPEN)
+    goal = (16.0, 6.0, 0.5 * math.pi)
+    abreast = [[0.0, 1.0], [0.0, -1.0]]
+    run = run_offline(_fleet(m, (3.0, 6.0, 0.0), goal, abreast, graph=graph))
+    _check(run, m)
+    np.testing.assert_allclose(run.formations[0].plan.path[-1], goal[:2])  # the path ends at the goal
+    lead = run.pose[-1, 0]
+    assert abs(math.remainder(lead[2] - goal[2], 2 * math.pi)) <= FORMATION["yaw_goal_tolerance"].default
+    c, s = math.cos(lead[2]), math.sin(lead[2])  # the slots turned as far as the leader (within the yaw tolerance)
+    for k, (sx, sy) in enumerate(abreast, start=1):
+        want = lead[:2] + np.array([c * sx - s * sy, s * sx + c * sy])
+        assert np.hypot(*(run.pose[-1, k, :2] - want)) <= FORMATION["xy_goal_tolerance"].default, k
+    # the last recorded slots (what arrival checked) are the turned ones
+    np.testing.assert_allclose(run.desired[-1, 1:], run.pose[-1, 1:, :2], atol=FORMATION["xy_goal_tolerance"].default)
+
+
 def test_formation_wider_than_the_aisle_passes_it(tmp_path):
     # a 3 m wide aisle (x 12..22) between two shelf blocks; the V is 4 m wide
     block = "." * 11 + "#" * 11 + "." * 22

@@ -398,3 +398,52 @@ def test_controllers_of_one_process_share_a_path_frame():
     del fa
     gc.collect()
     assert gone() is None
+
+
+def test_a_goal_yaw_of_its_own_turns_the_slots_round_the_leader_at_the_goal():
+    sh = FormationShape(ABREAST, 0)
+    path = np.array([[0.0, 0.0], [10.0, 0.0]])
+    fr = PathFrame(path, sh, end_yaw=0.5 * math.pi)  # the last leg runs along +x, the goal faces +y
+    assert fr.end_turn_rad == pytest.approx(0.5 * math.pi) and not fr.end_turn_blocked
+    end = fr.length_m
+    # before the leader has turned, or away from the goal: no turn (the slots as along the path)
+    assert fr.end_angle(end, 0.03) == 0.0 and fr.end_angle(end, -0.4) == 0.0
+    assert fr.end_angle(end - 1.0, 1.0) == 0.0
+    # as far as the leader has turned, never more than the whole turn
+    assert fr.end_angle(end, 0.7) == pytest.approx(0.7)
+    assert fr.end_angle(end, 2.0) == pytest.approx(0.5 * math.pi)
+    goal = fr.curve(end)[0]
+    turned = fr.end_slots(end, 0.5 * math.pi)
+    np.testing.assert_allclose(turned, goal + np.array([[0.0, 0.0], [-1.5, 0.0], [1.5, 0.0]]), atol=1e-9)
+    np.testing.assert_allclose(fr.end_slots(end, 0.0), fr.desired(end), atol=1e-12)  # no jump at its start
+
+
+def test_a_turn_to_a_goal_yaw_goes_the_leaders_way_and_half_way_round_is_unambiguous():
+    sh = FormationShape(ABREAST, 0)
+    fr = PathFrame(np.array([[0.0, 0.0], [10.0, 0.0]]), sh, end_yaw=-2.5)
+    assert fr.end_turn_rad == pytest.approx(-2.5)
+    assert fr.end_turned(0.0) == pytest.approx(0.0) and fr.end_turned(-2.5) == pytest.approx(-2.5)
+    assert fr.end_turned(-1.25) == pytest.approx(-1.25)
+    assert fr.end_angle(fr.length_m, -1.25) == pytest.approx(-1.25)
+
+
+def test_no_turn_at_the_goal_without_a_yaw_of_its_own_or_without_room():
+    sh = FormationShape(ABREAST, 0)
+    path = np.array([[0.0, 0.0], [10.0, 0.0], [10.3, 0.4]])  # ends with a short hook
+    hook = math.atan2(0.4, 0.3)
+    # the last pose's yaw is the hook's own heading: the goal gave none
+    assert PathFrame(path, sh, end_yaw=hook).end_turn_rad == 0.0
+    assert not PathFrame(path, sh, end_yaw=hook).end_turn_blocked
+    # an aisle 2.4 m wide (walls 1.2 m either side of the path): the abreast closes into a
+    # column in it, and at the goal the column's tail (1 and 2 m behind) cannot swing round
+    def wall(p):
+        p = np.asarray(p, dtype=float).reshape(-1, 2)
+        return np.minimum(0.7 - p[:, 1], p[:, 1] + 1.7)
+    blocked = PathFrame(np.array([[0.0, -0.5], [10.0, -0.5]]), sh, wall, end_yaw=0.5 * math.pi)
+    assert blocked.end_turn_rad == 0.0 and blocked.end_turn_blocked
+    assert blocked.end_angle(blocked.length_m, 1.5) == 0.0
+    # in an aisle 3.4 m wide it contracts to a narrower abreast (1 m to either side), which can
+    def far(p):
+        p = np.asarray(p, dtype=float).reshape(-1, 2)
+        return np.minimum(1.2 - p[:, 1], p[:, 1] + 2.2)
+    assert PathFrame(np.array([[0.0, -0.5], [10.0, -0.5]]), sh, far, end_yaw=0.5 * math.pi).end_turn_rad > 0.0

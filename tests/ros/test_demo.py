@@ -121,12 +121,21 @@ def _demo_process(out, args: list[str], acts) -> tuple[int, str]:
                 lines.append(line)
                 if line.startswith("[demo] t=") and float(line.split("t=")[1].split()[0]) >= at:
                     break
+            else:  # its output ended first: say how, not only that the act found nothing to do
+                raise AssertionError(f"the demo exited with code {proc.wait()} before sim time {at} s:\n"
+                                     + "".join(lines[-80:]) + _logs_tail(out))
             act(proc)
         rest, _ = proc.communicate(timeout=300)
     finally:
         if proc.poll() is None:
             proc.kill()
     return proc.returncode, "".join(lines) + rest
+
+
+def _logs_tail(out, chars: int = 1500) -> str:
+    """The end of every node log of a demo run in ``out`` (for a failure's message)."""
+    return "".join(f"\n--- {log.name}:\n{log.read_text(errors='replace')[-chars:]}"
+                   for log in sorted((pathlib.Path(out) / "logs").glob("*.log")))
 
 
 def _node_pid(module: str, namespace: str, domain: str) -> int | None:

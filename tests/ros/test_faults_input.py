@@ -11,6 +11,7 @@ import copy
 import math
 import os
 import pathlib
+import subprocess
 
 import numpy as np
 import pytest
@@ -128,7 +129,10 @@ def _assert_refused(proc, words: str) -> None:
     # about 30 processes start at once on 2 cores, and in a fresh clone each
     # also compiles the project's modules on first import: the first wait
     # covers all their start-ups (it took over 60 s once in a fresh clone)
-    rc = proc.wait(150.0)
+    try:
+        rc = proc.wait(150.0)
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"still running after 150 s (the machine's load, or a hang): {proc.describe()}")
     out = proc.output()
     assert rc == 1, proc.describe()
     assert "refusing to start" in out and words in out, proc.describe()

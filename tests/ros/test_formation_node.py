@@ -219,9 +219,9 @@ def test_the_leaders_progress_is_relayed_on_leader_arc(ros_context, ros_node):
     leader) publishes its estimate of the leader's progress on
     /agv2/leader_arc before its command; agv3 reads it, carried forward to its
     own step; a message in another frame is dropped and counted."""
-    from geometry_msgs.msg import PointStamped
+    from geometry_msgs.msg import PoseStamped
 
-    from agv_ros.conversions import arc_estimate_msg, point_to_arc_estimate
+    from agv_ros.conversions import arc_estimate_msg, msg_to_arc_estimate
     from formation_control.controller import ArcEstimate, path_key
 
     node, ex = ros_node
@@ -235,9 +235,9 @@ def test_the_leaders_progress_is_relayed_on_leader_arc(ros_context, ros_node):
     for f in (f2, f3):
         ex.add_node(f)
     arcs: list = []
-    node.create_subscription(PointStamped, "/agv2/leader_arc", arcs.append, STATE)  # the bad one below too
+    node.create_subscription(PoseStamped, "/agv2/leader_arc", arcs.append, STATE)  # the bad one below too
     pubs = {a: node.create_publisher(Odometry, f"/{a}/odom", STATE) for a in ("agv1", "agv2", "agv3")}
-    fake = node.create_publisher(PointStamped, "/agv2/leader_arc", STATE)
+    fake = node.create_publisher(PoseStamped, "/agv2/leader_arc", STATE)
     try:
         assert f2.ctl.arc_wanted and f3.ctl.arc_sources == (0,) and not f3.ctl.arc_wanted
         assert spin_until(ex, lambda: f2.path is not None and f3.path is not None
@@ -247,7 +247,7 @@ def test_the_leaders_progress_is_relayed_on_leader_arc(ros_context, ros_node):
         pubs["agv2"].publish(_odom(4.5, 0.0, 0.0, 0.05))
         assert spin_until(ex, lambda: len(arcs) >= 1, 5.0)
         key = path_key(np.array(pts))
-        first = point_to_arc_estimate(arcs[0])
+        first = msg_to_arc_estimate(arcs[0])
         np.testing.assert_allclose([first.s_m, first.rate_mps, first.t], [6.0, 0.5, 0.05], atol=1e-9)
         assert first.path_key == key
         assert spin_until(ex, lambda: f3.ctl.nb_arc[0] is not None, 5.0)

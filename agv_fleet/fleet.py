@@ -33,8 +33,10 @@ Rules (every violation raises :class:`FleetError` naming the key at fault):
   ``follower`` or ``parked``; at least one leader), ``start`` ``[x, y, yaw]``
   (3 finite numbers, metres/radians, on the map and in a free cell), a
   leader's ``goal`` ``[x, y]`` or ``[x, y, yaw]`` (required, on the map,
-  free), and for a follower ``slot`` ``[x, y]`` (required; its place in its
-  leader's body frame). A leader may give ``slot: [0, 0]`` only. ``role: parked``
+  free; with a yaw the formation ends turned to it where its slots have
+  room to swing round the goal, :mod:`formation_control.pathframe`), and
+  for a follower ``slot`` ``[x, y]`` (required; its place in its leader's
+  body frame). A leader may give ``slot: [0, 0]`` only. ``role: parked``
   is an AGV with no node (a parked vehicle, a pallet the map does not
   show): a disc of the simulator's radius at ``start`` that never moves,
   collides and shows in every scan, but is not in the planner's map, in

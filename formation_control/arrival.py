@@ -119,7 +119,7 @@ def desired_positions(frame, shape, leader_pose: ArrayLike, mode: str = "path") 
     if end:
         # the leader turns to the goal's yaw and the slots round it (PathFrame.end_slots),
         # moved by its offset from its own slot as below
-        return lp[:2] + frame.end_slots(s_l, end, sigma) - frame.curve(s_l)[0]
+        return frame.end_round(s_l, lp, end, sigma)
     if mode == "path" and not rigid:
         # the slots round where the leader is: its offset from its own slot on
         # the path (a corner's rounding, its tracking error) moves them all, as

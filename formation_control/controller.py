@@ -705,7 +705,7 @@ class FormationController:
         if self.settings.frame == "path" and not rigid:
             end = self.frame.end_angle(s_l, float(leader_pose[2]))
             if end:  # turning round the leader at the goal (as arrival.desired_positions)
-                return leader_pose[:2] + self.frame.end_slots(s_l, end, self.sigma) - self.frame.curve(s_l)[0]
+                return self.frame.end_round(s_l, leader_pose, end, self.sigma)
             return self.frame.desired_round(s_l, leader_pose, self.leader_i, self.sigma)  # as arrival.desired_positions
         slots = self.shape.slots_at(self.frame.rotate_sigma if rigid else self.sigma)
         return leader_pose[:2] + slots @ consensus.rotation(leader_pose[2]).T

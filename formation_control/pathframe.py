@@ -387,6 +387,13 @@ class PathFrame:
         at the goal (:meth:`end_angle`)."""
         return self._turned_slots(self.desired(s_leader, sigma, rows), self.curve(s_leader)[0], angle)
 
+    def end_round(self, s_leader: float, leader_xy: ArrayLike, angle: float, sigma: float | None = None) -> np.ndarray:
+        """:meth:`end_slots` moved by the leader's offset from its own slot, so
+        the leader's row is its position (as :meth:`desired_round` along the
+        path): the arrival test's and the leader's view during the turn at the goal."""
+        return np.asarray(leader_xy, dtype=float)[:2] + self.end_slots(s_leader, angle, sigma) \
+            - self.curve(s_leader)[0]
+
     def _window_samples(self, s: np.ndarray, on_path: np.ndarray, k: int, shape: FormationShape,
                         clearance: ClearanceFn | None) -> np.ndarray:
         """Half-width (in samples, at most ``k``) of the average that rounds

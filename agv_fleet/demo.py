@@ -52,6 +52,8 @@ __all__ = ["main", "run_demo", "SUMMARY_KEYS", "DEFAULT_FLEET", "ERROR_DEFINITIO
 DEFAULT_FLEET = pathlib.Path(__file__).resolve().parent / "fleets" / "warehouse.yaml"
 #: After the run, how long (wall s) the recording may take to receive the last step's messages.
 DRAIN_S = 10.0
+#: Wall seconds between two looks at the node processes (exits, restarts due) during the run.
+SUPERVISE_EVERY_S = 0.05
 
 #: What each key of summary.json means.
 SUMMARY_KEYS = {
@@ -585,7 +587,7 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
             if ports.ports:
                 say(f"[demo] {ports.describe()}")
             group.start()
-            next_print = 0.0
+            next_print = next_check = 0.0
             lead_label = "leader to goal" if len(mon.views) == 1 else "farthest leader to goal"
             while True:
                 ex.spin_once(timeout_sec=0.05)
@@ -611,12 +613,14 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
                 if time.monotonic() - wall0 > wall_timeout_s:
                     reason = f"wall-time timeout ({wall_timeout_s:g} s)"
                     break
-                if server is not None:
-                    server.check()
-                why = supervisor.check()
-                if why:
-                    reason = f"node process exited: {why}"
-                    break
+                if time.monotonic() >= next_check:  # the processes' exits: a waitpid each, not at every message
+                    next_check = time.monotonic() + SUPERVISE_EVERY_S
+                    if server is not None:
+                        server.check()
+                    why = supervisor.check()
+                    if why:
+                        reason = f"node process exited: {why}"
+                        break
             mon.frozen = True  # the run's figures end here
             if rec is not None and mon.t_rows:
                 # the recording ends at the same step; on a loaded machine its

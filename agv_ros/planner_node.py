@@ -82,7 +82,7 @@ from agv_ros.conversions import (
     array_to_path,
     diagnostic_array,
     grid_to_occupancy,
-    odometry_to_arrays,
+    odometry_wire_to_arrays,
     pose_array_to_points,
     pose_stamped_to_xy_yaw,
     sec_to_time,
@@ -130,7 +130,8 @@ class PlannerNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", STATUS)
         self._map_pub.publish(grid_to_occupancy(self._loaded.values, self._loaded.resolution,
                                                 self._loaded.origin, self.get_clock().now().to_msg()))
-        self.create_subscription(Odometry, f"/{self._leader}/odom", self._on_odom, STATE)
+        # bytes (agv_ros.cdr): the planner reads the leader's pose at every step and uses it only to plan
+        self.create_subscription(Odometry, f"/{self._leader}/odom", self._on_odom, STATE, raw=True)
         self.create_subscription(PoseStamped, "goal_pose", self._on_goal_pose, 10)
         self.create_subscription(PoseArray, f"/{self._leader}/blocked", self._on_blocked, 10)
 
@@ -211,15 +212,17 @@ class PlannerNode(Node):
             self._request(cfg.goal, "goal parameter")
 
     # ------------------------------------------------------------ inputs
-    def _on_odom(self, msg: Odometry) -> None:
+    def _on_odom(self, buf: bytes) -> None:
         try:
-            pose, _vel, _t = odometry_to_arrays(msg, "map")
+            pose, _vel, _t = odometry_wire_to_arrays(buf, "map")
         except MessageError as exc:
             self.get_logger().warn(f"ignoring leader odometry: {exc}", throttle_duration_sec=5.0)
             return
         with self._lock:
+            first = self._odom is None
             self._odom = (float(pose[0]), float(pose[1]), float(pose[2]))
-            self._lock.notify_all()
+            if first and self._pending is not None:  # the worker waits for a goal and a pose, not for every pose
+                self._lock.notify_all()
 
     def _on_goal_pose(self, msg: PoseStamped) -> None:
         if msg.header.frame_id != "map":
@@ -375,7 +378,7 @@ def main(args=None) -> int:
     (1 when the map or a parameter is invalid at start-up)."""
     argv = list(sys.argv if args is None else args)
     return run_node(argv, PlannerNode, logger_name="planner", refuse=(MapError, ParameterError, PlanningError),
-                    executor="single", describe=_refusal)
+                    describe=_refusal)
 
 
 if __name__ == "__main__":

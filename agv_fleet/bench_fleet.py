@@ -29,6 +29,17 @@ same run:
    RMS and peak formation error, time to goal. The paper (Liang et al. 2022)
    claims the formation is kept but gives no number.
 
+4. **Where a step's CPU goes** (the budget; ``--no-budget`` skips it): for
+   every lock-step row, the formation processes' and the simulator's CPU
+   milliseconds per step (the row's CPU over its steps per second), and, run
+   in this process right after the rows on the same generated fleet, the
+   law's own milliseconds per step without ROS (:func:`agv_fleet.bench_law.run_law`:
+   the controllers, answered one by one for ``per-process`` rows and in one
+   ``answer_many`` call for hosted ones, as the nodes answer). Their
+   difference is what the messages, the executors and the nodes'
+   bookkeeping cost per step. The law's median follower answer is the part
+   of the odom -> cmd_vel latency that no transport can remove.
+
 Outputs ``fleet.json`` and ``fleet.png`` (RTF and latency vs N) in ``--out``.
 """
 
@@ -52,7 +63,7 @@ from agv_fleet.processes import REPO_ROOT, ProcessGroup, child_env, claim_domain
 from agv_ros.host_specs import dump_host_specs
 from agv_ros.signals import StopSignals
 
-__all__ = ["main", "make_fleet", "machine_busy_s", "proc_cpu_s", "proc_rss_mb"]
+__all__ = ["main", "make_fleet", "machine_busy_s", "measure_budget", "proc_cpu_s", "proc_rss_mb"]
 
 DT = 0.05
 SPACING_M = 1.5
@@ -529,6 +540,54 @@ def _table(floor: dict | None, rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def _hosted(row: dict) -> bool:
+    """A row whose formation nodes share host processes (they answer together)."""
+    return not row["layout"].startswith("per-process")
+
+
+def measure_budget(rows: list[dict], steps: int = 100, warmup: int = 20) -> list[dict]:
+    """The law's cost without ROS for every (N, layer, hosting) of ``rows``
+    (:func:`agv_fleet.bench_law.run_law` on the same generated fleet, in
+    this process): ``law_ms_per_step`` (median over ``steps`` steps of the
+    sum of the fleet's answers), ``follower_us`` (median answer; nan when
+    answered together), keyed by ``n``, ``safety`` and ``together``."""
+    from agv_fleet.bench_law import run_law
+
+    keys = sorted({(r["n"], bool(r["safety"]), _hosted(r)) for r in rows})
+    out = []
+    for n, safety, together in keys:
+        _say(f"budget: the law alone, N={n}, layer {'on' if safety else 'off'}"
+             f"{', answered together' if together else ''} ({steps} steps after {warmup})")
+        law = run_law(n, steps, warmup, safety, together)
+        out.append({"n": n, "safety": safety, "together": together, "law_ms_per_step": law["step_ms"],
+                    "follower_us": law["follower_us"]})
+    return out
+
+
+def _budget_table(rows: list[dict], laws: list[dict]) -> str:
+    """Per lock-step row: CPU ms per step of the formation processes and the
+    simulator, the law's ms per step without ROS, and the rest."""
+    law_of = {(w["n"], w["safety"], w["together"]): w for w in laws}
+    hdr = (f"{'N':>4} {'layout':<26} {'wall ms/step':>12} {'form CPU ms':>11} {'law ms':>8} {'rest ms':>8} "
+           f"{'sim CPU ms':>10} {'all CPU ms':>10} {'law us/answer':>13}")
+    lines = ["where a step's CPU goes (the same run; the law alone in this process, no ROS):", hdr, "-" * len(hdr)]
+    for r in rows:
+        w = law_of.get((r["n"], bool(r["safety"]), _hosted(r)))
+        if w is None or not r["steps_per_s"] > 0:
+            continue
+        per = 1e3 / r["steps_per_s"]
+        form, sim = r["cpu_formation_total"] * per, r["cpu_sim"] * per
+        lines.append(f"{r['n']:>4} {r['layout']:<26} {per:>12.2f} {form:>11.2f} {w['law_ms_per_step']:>8.2f} "
+                     f"{form - w['law_ms_per_step']:>8.2f} {sim:>10.2f} {form + sim:>10.2f} "
+                     f"{_fmt(w['follower_us'], '.0f'):>13}")
+    lines.append("wall ms/step = 1000 / steps/s; form CPU ms = the formation processes' CPU per step (summed); "
+                 "law ms = the sum of the fleet's answers per step, median (agv_fleet.bench_law.run_law: one by "
+                 "one for per-process rows, one answer_many call for hosted ones); rest = form CPU - law "
+                 "(messages, executors, the nodes' bookkeeping); all CPU ms over wall ms/step = the cores kept "
+                 f"busy ({os.cpu_count()} here); law us/answer = a follower's median answer (per-process rows)")
+    return "\n".join(lines)
+
+
 def _plot(path: pathlib.Path, floor: dict | None, rows: list[dict]) -> None:
     import matplotlib
 
@@ -606,6 +665,8 @@ def _parser() -> argparse.ArgumentParser:
     p.add_argument("--executor", choices=("events", "single"), default="events",
                    help="executor of every process, ping-pong included (default events)")
     p.add_argument("--no-warehouse", action="store_true", help="skip the warehouse formation-quality run")
+    p.add_argument("--no-budget", action="store_true",
+                   help="skip the law's own cost per step beside every row (the budget table)")
     p.add_argument("--out", default="out/bench/fleet", help="output directory (default out/bench/fleet)")
     p.add_argument("--multi-host", default=None, metavar="N[,N]",
                    help="also run N AGVs over three hosts (network namespaces on a bridge; root needed): the "
@@ -718,13 +779,15 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
              f"{r['latency_median_ms']:.2f} ms (start-up: connected after {r['connect_s']:.1f} s, "
              f"{args.warmup} warm-up steps done after {r['startup_s']:.1f} s)"
              + (f"; MiB through each host's interface: {r['host_traffic_mb']}" if "host_traffic_mb" in r else ""))
+    lock_rows = [r for r in rows if r["layout"] != "three hosts"]
+    laws = [] if args.no_budget or not lock_rows else measure_budget(lock_rows)
     wh = None
     if not args.no_warehouse:
         _say("warehouse demo (formation quality)")
         wh = measure_warehouse(out)
     total = time.monotonic() - t_start
     cmd = "agv-fleet bench fleet " + " ".join(argv if argv is not None else sys.argv[1:])
-    text = [f"$ {cmd.strip()}", _table(floor, rows)]
+    text = [f"$ {cmd.strip()}", _table(floor, rows)] + ([_budget_table(lock_rows, laws)] if laws else [])
     if wh is not None:
         text.append(
             f"warehouse (agv_fleet/fleets/warehouse.yaml, 3 AGVs, lock-step): goal reached {wh['goal_reached']} "
@@ -741,7 +804,8 @@ def _main(args: argparse.Namespace, argv: list[str] | None) -> int:
     text.append(f"total wall time {total:.0f} s")
     report = "\n".join(text)
     print(report)  # noqa: T201
-    doc = {"command": cmd.strip(), "floor": floor, "scale": rows, "warehouse": wh, "total_wall_s": total,
+    doc = {"command": cmd.strip(), "floor": floor, "scale": rows, "budget": laws, "warehouse": wh,
+           "total_wall_s": total,
            "notes": {"latency": "sim publishes AGV i's odometry -> sim receives its cmd_vel, wall ms",
                      "cpu": "(utime+stime) / wall over the measured steps, /proc/<pid>/stat",
                      "rss": "VmRSS at the end of the measured steps, MiB",

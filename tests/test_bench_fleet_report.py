@@ -1,10 +1,13 @@
-"""``agv-fleet bench fleet``'s report, without ROS: a run with no latency samples still draws."""
+"""``agv-fleet bench fleet``'s report, without ROS: a run with no latency samples still draws; the
+budget splits a step's CPU into the law and the rest."""
 
 from __future__ import annotations
 
 import math
 
-from agv_fleet.bench_fleet import _plot, _table
+import pytest
+
+from agv_fleet.bench_fleet import _budget_table, _plot, _table, measure_budget
 
 
 def _row(layout: str, rtf: float, lat: float) -> dict:
@@ -22,3 +25,29 @@ def test_rows_without_latency_samples_are_drawn_and_tabled(tmp_path):
     assert out.stat().st_size > 0
     text = _table({"median_ms": 0.5, "p99_ms": 1.0, "rounds": 10, "executor": "events"}, rows)
     assert "one-process-params-on" in text and "14.5" in text  # the start-up column
+
+
+def test_the_budget_splits_a_steps_cpu_into_the_law_and_the_rest():
+    # 25 steps/s: 40 ms a step; the formation processes at 0.9 CPU s/s are 36 ms of CPU a step
+    rows = [_row("one-process", 1.25, 12.0), _row("per-process", 1.25, 12.0)]
+    laws = [{"n": 300, "safety": True, "together": True, "law_ms_per_step": 30.0, "follower_us": math.nan},
+            {"n": 300, "safety": True, "together": False, "law_ms_per_step": 20.0, "follower_us": 650.0}]
+    for r in rows:
+        r["safety"] = True
+    text = _budget_table(rows, laws)
+    hosted = next(line for line in text.splitlines() if " one-process " in line).split()
+    # N, layout, wall ms, form CPU ms, law ms, rest ms, sim CPU ms, all CPU ms, law us
+    assert [float(v) for v in hosted[2:8]] == pytest.approx([40.0, 36.0, 30.0, 6.0, 4.0, 40.0])
+    assert hosted[8] == "-"
+    alone = next(line for line in text.splitlines() if " per-process " in line).split()
+    assert float(alone[4]) == pytest.approx(20.0) and float(alone[5]) == pytest.approx(16.0) and alone[8] == "650"
+
+
+def test_the_budget_times_the_law_once_per_size_layer_and_hosting():
+    rows = [{"n": 3, "safety": True, "layout": "per-process"}, {"n": 3, "safety": True, "layout": "one-process"},
+            {"n": 3, "safety": False, "layout": "one-process (no safety)"},
+            {"n": 3, "safety": True, "layout": "one-process"}]
+    laws = measure_budget(rows, steps=3, warmup=2)
+    assert [(w["n"], w["safety"], w["together"]) for w in laws] == [(3, False, True), (3, True, False), (3, True, True)]
+    assert all(w["law_ms_per_step"] > 0.0 for w in laws)
+    assert laws[1]["follower_us"] > 0.0 and math.isnan(laws[2]["follower_us"])

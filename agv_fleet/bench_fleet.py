@@ -29,16 +29,18 @@ same run:
    RMS and peak formation error, time to goal. The paper (Liang et al. 2022)
    claims the formation is kept but gives no number.
 
-4. **Where a step's CPU goes** (the budget; ``--no-budget`` skips it): for
-   every lock-step row, the formation processes' and the simulator's CPU
-   milliseconds per step (the row's CPU over its steps per second), and, run
-   in this process right after the rows on the same generated fleet, the
-   law's own milliseconds per step without ROS (:func:`agv_fleet.bench_law.run_law`:
-   the controllers, answered one by one for ``per-process`` rows and in one
-   ``answer_many`` call for hosted ones, as the nodes answer). Their
-   difference is what the messages, the executors and the nodes'
-   bookkeeping cost per step. The law's median follower answer is the part
-   of the odom -> cmd_vel latency that no transport can remove.
+4. **Where a step's CPU goes** (the budget): for every lock-step row, the
+   formation processes' and the simulator's CPU milliseconds per step (the
+   row's CPU over its steps per second) and the part of it the laws took, by
+   the nodes' own account over the same window (``law_cpu_s`` and
+   ``answers`` in their ``/diagnostics``: thread CPU time of the law, the
+   safety layer and the unicycle mapping); the difference is what the
+   messages, the executors and the nodes' bookkeeping cost per step. Beside
+   it (``--no-budget`` skips this), the same fleet's laws without ROS, run
+   in this process after the rows (:func:`agv_fleet.bench_law.run_law`: one
+   by one for ``per-process`` rows, in one ``answer_many`` call for hosted
+   ones, as the nodes answer), and a follower's median answer: the part of
+   the odom -> cmd_vel latency that no transport can remove.
 
 Outputs ``fleet.json`` and ``fleet.png`` (RTF and latency vs N) in ``--out``.
 """
@@ -298,6 +300,38 @@ class _TimedPub:
         return getattr(self._pub, name)
 
 
+class _LawReports:
+    """The formation nodes' own account of their law's CPU time
+    (``law_cpu_s`` and ``answers`` in their ``/diagnostics``), read at two
+    marks: the window's start and end."""
+
+    def __init__(self) -> None:
+        self.latest: dict[str, tuple[int, float]] = {}  # agent -> (answers, law_cpu_s) of its latest report
+        self.marks: list[dict[str, tuple[int, float]]] = []
+
+    def on_diagnostics(self, msg) -> None:
+        for st in msg.status:
+            if st.name.startswith("formation: "):
+                vals = {kv.key: kv.value for kv in st.values}
+                try:
+                    self.latest[st.name[len("formation: "):]] = (int(vals["answers"]), float(vals["law_cpu_s"]))
+                except (KeyError, ValueError):
+                    continue
+
+    def mark(self) -> None:
+        self.marks.append(dict(self.latest))
+
+    def ms_per_step(self, n: int) -> float:
+        """The fleet's law CPU ms per step between the two marks: the sum over
+        the AGVs of each one's CPU per answer (nan unless all ``n`` reported
+        new answers at both marks)."""
+        if len(self.marks) < 2:
+            return math.nan
+        a, b = self.marks[0], self.marks[-1]
+        per = [(b[k][1] - a[k][1]) / (b[k][0] - a[k][0]) for k in b if k in a and b[k][0] > a[k][0]]
+        return 1e3 * float(sum(per)) if len(per) == n else math.nan
+
+
 def _timed_sim_class():
     from agv_ros.sim_node import SimNode
 
@@ -344,13 +378,14 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
     """
     import rclpy
     import yaml
+    from diagnostic_msgs.msg import DiagnosticArray
     from nav_msgs.msg import Path
     from rclpy.context import Context
     from rclpy.parameter import Parameter
     from rclpy.signals import SignalHandlerOptions
 
     from agv_ros.conversions import array_to_path, sec_to_time
-    from agv_ros.qos import LATCHED
+    from agv_ros.qos import LATCHED, STATUS
     from agv_ros.runtime import make_executor, shutdown_executor
 
     fleet = make_fleet(n)
@@ -369,6 +404,8 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
         path_pub = path_node.create_publisher(Path, "/leader_path", LATCHED)
         pts = np.column_stack([np.linspace(x0, x0 + 1000.0, 1001), np.full(1001, y0)])
         path_pub.publish(array_to_path(pts, sec_to_time(0.0)))
+        law_cpu = _LawReports()
+        path_node.create_subscription(DiagnosticArray, "/diagnostics", law_cpu.on_diagnostics, STATUS)
         wall0 = time.monotonic()
         if layout == "per-process":
             for name in fleet["agents"]:
@@ -432,6 +469,7 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
         k0, t0, w0 = sim.n_steps, sim.state.t_s, time.monotonic()
         to0 = sim.n_lockstep_timeouts
         sim.record = True
+        law_cpu.mark()
 
         def measured() -> bool:
             if time.monotonic() - w0 > 600.0:
@@ -440,6 +478,7 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
 
         _spin_until(ex, ctx, measured)
         sim.record = False
+        law_cpu.mark()
         wall = time.monotonic() - w0
         cpu1 = {k: proc_cpu_s(p) for k, p in pids.items()}
         busy1 = machine_busy_s()
@@ -470,6 +509,7 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
             "leader_speed_mps": float(sim.state.vel[0, 0]),
             "max_slot_error_m": float(np.hypot(*err.T).max()),
             "cpu_other": max(0.0, (busy1 - busy0 - sum(cpu1[k] - cpu0[k] for k in pids)) / wall),
+            "law_cpu_ms_per_step": law_cpu.ms_per_step(n),
         }
     finally:
         shutdown_executor(ex, [sim])
@@ -569,22 +609,26 @@ def _budget_table(rows: list[dict], laws: list[dict]) -> str:
     simulator, the law's ms per step without ROS, and the rest."""
     law_of = {(w["n"], w["safety"], w["together"]): w for w in laws}
     hdr = (f"{'N':>4} {'layout':<26} {'wall ms/step':>12} {'form CPU ms':>11} {'law ms':>8} {'rest ms':>8} "
-           f"{'sim CPU ms':>10} {'all CPU ms':>10} {'law us/answer':>13}")
-    lines = ["where a step's CPU goes (the same run; the law alone in this process, no ROS):", hdr, "-" * len(hdr)]
+           f"{'law alone':>9} {'sim CPU ms':>10} {'all CPU ms':>10} {'law us/answer':>13}")
+    lines = ["where a step's CPU goes (the same run):", hdr, "-" * len(hdr)]
     for r in rows:
         w = law_of.get((r["n"], bool(r["safety"]), _hosted(r)))
         if w is None or not r["steps_per_s"] > 0:
             continue
         per = 1e3 / r["steps_per_s"]
         form, sim = r["cpu_formation_total"] * per, r["cpu_sim"] * per
-        lines.append(f"{r['n']:>4} {r['layout']:<26} {per:>12.2f} {form:>11.2f} {w['law_ms_per_step']:>8.2f} "
-                     f"{form - w['law_ms_per_step']:>8.2f} {sim:>10.2f} {form + sim:>10.2f} "
+        law = r.get("law_cpu_ms_per_step", math.nan)
+        lines.append(f"{r['n']:>4} {r['layout']:<26} {per:>12.2f} {form:>11.2f} {_fmt(law, '.2f'):>8} "
+                     f"{_fmt(form - law, '.2f'):>8} {w['law_ms_per_step']:>9.2f} {sim:>10.2f} {form + sim:>10.2f} "
                      f"{_fmt(w['follower_us'], '.0f'):>13}")
     lines.append("wall ms/step = 1000 / steps/s; form CPU ms = the formation processes' CPU per step (summed); "
-                 "law ms = the sum of the fleet's answers per step, median (agv_fleet.bench_law.run_law: one by "
-                 "one for per-process rows, one answer_many call for hosted ones); rest = form CPU - law "
-                 "(messages, executors, the nodes' bookkeeping); all CPU ms over wall ms/step = the cores kept "
-                 f"busy ({os.cpu_count()} here); law us/answer = a follower's median answer (per-process rows)")
+                 "law ms = the CPU the nodes' laws took per step, by their own account (law_cpu_s in their "
+                 "/diagnostics: law, safety layer, unicycle mapping; summed over the AGVs); rest = form CPU - law "
+                 "(messages, executors, the nodes' bookkeeping); law alone = the same fleet's laws without ROS in "
+                 "this process after the rows (agv_fleet.bench_law.run_law: median wall ms of a step's answers, "
+                 "one by one for per-process rows, one answer_many call for hosted ones); all CPU ms over wall "
+                 f"ms/step = the cores kept busy ({os.cpu_count()} here); law us/answer = a follower's median "
+                 "answer alone (per-process rows)")
     return "\n".join(lines)
 
 

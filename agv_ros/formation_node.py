@@ -244,9 +244,12 @@ class AnswerBatch:
             return 0
         for node, _ in due:
             del self.pending[node]
+        t0 = time.thread_time()
         answers = answer_many([node.ctl for node, _ in due], [x[0] for _, x in due], [x[1] for _, x in due],
                               [x[2] for _, x in due], [node.scan for node, _ in due], [laws[node] for node, _ in due])
+        share = (time.thread_time() - t0) / len(due)  # one call for all: each node its share of its CPU time
         for (node, (pose, _, t, _)), ans in zip(due, answers, strict=True):
+            node.law_cpu_s += share
             node._answered()
             node._deliver(ans, pose, t)
         self.flushes += 1
@@ -339,6 +342,9 @@ class FormationNode(Node):
         self.last_cmd = np.zeros(2)
         self.hold_reason = ""
         # counters
+        #: CPU seconds (this thread's) the law took so far: FormationController.law and .answer, the
+        #: safety layer and the unicycle mapping included (a host's answer_many shared out evenly)
+        self.law_cpu_s = 0.0
         self.n_answers = 0
         self.n_bad_odom = 0
         self.n_bad_path = 0
@@ -461,7 +467,9 @@ class FormationNode(Node):
         """The formation law of the waiting step ``t``, computed once
         (:meth:`FormationController.law`) and kept until the step is answered."""
         if self._law is None or self._law[0] != t:
+            t0 = time.thread_time()
             self._law = (t, self.ctl.law(pose, vel, t))
+            self.law_cpu_s += time.thread_time() - t0
         return self._law[1]
 
     def _answered(self) -> None:
@@ -585,7 +593,10 @@ class FormationNode(Node):
             return
         law = self.law_of(pose, vel, t)
         self._answered()
-        self._deliver(self.ctl.answer(pose, vel, t, self.scan, law), pose, t)
+        t0 = time.thread_time()
+        ans = self.ctl.answer(pose, vel, t, self.scan, law)
+        self.law_cpu_s += time.thread_time() - t0
+        self._deliver(ans, pose, t)
 
     def _deliver(self, ans: Answer, pose: np.ndarray, t: float) -> None:
         """Log, report and publish the answer ``ans`` to own odometry ``pose`` of step ``t``."""
@@ -653,7 +664,7 @@ class FormationNode(Node):
             self._diag(level, text, t)
 
     def _diag(self, level: str, text: str, t: float) -> None:
-        values = {"role": self.role, "t": f"{t:.3f}", "answers": self.n_answers,
+        values = {"role": self.role, "t": f"{t:.3f}", "answers": self.n_answers, "law_cpu_s": f"{self.law_cpu_s:.6f}",
                   "bad_odometry": self.n_bad_odom, "holds": self.n_holds,
                   "cmd_v": f"{self.last_cmd[0]:.3f}", "cmd_omega": f"{self.last_cmd[1]:.3f}"}
         if self.role == "leader":

@@ -32,15 +32,36 @@ def test_the_budget_splits_a_steps_cpu_into_the_law_and_the_rest():
     rows = [_row("one-process", 1.25, 12.0), _row("per-process", 1.25, 12.0)]
     laws = [{"n": 300, "safety": True, "together": True, "law_ms_per_step": 30.0, "follower_us": math.nan},
             {"n": 300, "safety": True, "together": False, "law_ms_per_step": 20.0, "follower_us": 650.0}]
-    for r in rows:
-        r["safety"] = True
+    for r, law in zip(rows, (27.0, math.nan), strict=True):
+        r["safety"], r["law_cpu_ms_per_step"] = True, law  # the nodes' own account (nan: not every node reported)
     text = _budget_table(rows, laws)
     hosted = next(line for line in text.splitlines() if " one-process " in line).split()
-    # N, layout, wall ms, form CPU ms, law ms, rest ms, sim CPU ms, all CPU ms, law us
-    assert [float(v) for v in hosted[2:8]] == pytest.approx([40.0, 36.0, 30.0, 6.0, 4.0, 40.0])
-    assert hosted[8] == "-"
+    # N, layout, wall ms, form CPU ms, law ms, rest ms, law alone, sim CPU ms, all CPU ms, law us
+    assert [float(v) for v in hosted[2:9]] == pytest.approx([40.0, 36.0, 27.0, 9.0, 30.0, 4.0, 40.0])
+    assert hosted[9] == "-"
     alone = next(line for line in text.splitlines() if " per-process " in line).split()
-    assert float(alone[4]) == pytest.approx(20.0) and float(alone[5]) == pytest.approx(16.0) and alone[8] == "650"
+    assert alone[4:6] == ["-", "-"] and float(alone[6]) == pytest.approx(20.0) and alone[9] == "650"
+
+
+def test_the_law_reports_give_the_fleets_law_cpu_per_step_between_two_marks():
+    from types import SimpleNamespace as NS
+
+    from agv_fleet.bench_fleet import _LawReports
+
+    def diag(name, answers, cpu):
+        return NS(status=[NS(name=f"formation: {name}", values=[NS(key="answers", value=str(answers)),
+                                                                NS(key="law_cpu_s", value=f"{cpu:.6f}")]),
+                          NS(name="agv_sim: step", values=[])])
+
+    rep = _LawReports()
+    rep.on_diagnostics(diag("agv1", 100, 0.5))
+    rep.on_diagnostics(diag("agv2", 90, 0.25))
+    rep.mark()
+    rep.on_diagnostics(diag("agv1", 300, 0.9))  # 2 ms a step
+    rep.on_diagnostics(diag("agv2", 190, 0.35))  # 1 ms a step
+    rep.mark()
+    assert rep.ms_per_step(2) == pytest.approx(3.0)
+    assert math.isnan(rep.ms_per_step(3))  # an AGV that never reported: no figure rather than a low one
 
 
 def test_the_budget_times_the_law_once_per_size_layer_and_hosting():

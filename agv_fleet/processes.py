@@ -38,6 +38,8 @@ import threading
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 
+from agv_ros.entry import node_blas_threads
+
 __all__ = [
     "REPO_ROOT",
     "DEFAULT_GRACE_S",
@@ -91,9 +93,9 @@ def child_env(base: Mapping[str, str] | None = None, extra: Mapping[str, str] | 
     dict
         A new environment: :data:`REPO_ROOT` first on ``PYTHONPATH`` (each
         entry once, empty entries dropped), ``PYTHONUNBUFFERED=1`` (output
-        lines arrive as they are written), ``OPENBLAS_NUM_THREADS=1`` unless
-        set (a node's matrices are a few rows: BLAS threads only cost each
-        of a fleet's processes CPU at start-up) and the discovery settings.
+        lines arrive as they are written), ``OPENBLAS_NUM_THREADS`` as the
+        nodes' console scripts set it (:func:`agv_ros.entry.node_blas_threads`)
+        and the discovery settings.
 
     Raises
     ------
@@ -106,7 +108,7 @@ def child_env(base: Mapping[str, str] | None = None, extra: Mapping[str, str] | 
     parts = [str(REPO_ROOT)] + [p for p in env.get("PYTHONPATH", "").split(os.pathsep) if p]
     env["PYTHONPATH"] = os.pathsep.join(dict.fromkeys(parts))
     env["PYTHONUNBUFFERED"] = "1"
-    env.setdefault("OPENBLAS_NUM_THREADS", "1")
+    node_blas_threads(env)
     if domain_id is not None:
         env["ROS_DOMAIN_ID"] = str(_check_domain(domain_id))
     if discovery_range is not None:

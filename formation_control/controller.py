@@ -794,8 +794,9 @@ class FormationController:
             return 0.0
         if self._hears_leader:
             return fr.end_angle(s_l, float(self.nb_odom[self._leader_j, 2]))
-        if self.arc is not None:
-            return self.arc.turn_rad
+        if self.arc is not None:  # relayed: within this frame's own turn (0 .. end_turn_rad), whoever sent it
+            turn = fr.end_turn_rad
+            return min(max(self.arc.turn_rad, min(turn, 0.0)), max(turn, 0.0))
         pairs = self._reference_pairs()
         base = fr.desired(s_l, self.sigma, [k for _j, k in pairs])
         c = fr.curve(s_l)[0]

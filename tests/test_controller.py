@@ -591,3 +591,22 @@ def test_a_follower_in_front_of_its_references_in_a_column_drives_to_its_slot_at
     slot = c.frame.desired(c._s_leader, c.sigma)[2]
     _, c = nominal_speed(0.0, agv2_left_m=0.08)  # agv2 8 cm left of its slot: agv3's slot too
     np.testing.assert_allclose(c.desired_xy - slot, [0.0, 0.08], atol=0.005)
+
+
+def test_a_relayed_turn_at_the_goal_stays_within_the_frames_own_turn():
+    """A follower that does not hear the leader turns its slots at the goal
+    by the turn its references relay (``ArcEstimate.turn_rad``), but never
+    past the frame's own turn or the other way round, whoever sent it."""
+    from formation_control.controller import ArcEstimate
+    from formation_control.shape import ShapeSettings
+
+    kw = dict(slots=np.array([[0.0, 0.0], [-1.5, 0.0], [-3.0, 0.0]]), frame="path", shape=ShapeSettings(),
+              extras=LeaderExtras(feedback_gain_per_m=0.0))
+    f = FormationController(_settings("agv3", **kw))
+    f.set_path(np.array([[0.0, 0.0], [20.0, 0.0]]), 0.0, math.pi / 2)  # the goal's yaw: a quarter turn left
+    turn = f.frame.end_turn_rad
+    np.testing.assert_allclose(turn, math.pi / 2)
+    end = f.frame.length_m
+    for relayed, used in ((3.0, turn), (-0.5, 0.0), (0.4, 0.4)):
+        f.arc = ArcEstimate(end, 0.0, 1.0, f.path_key, relayed)
+        np.testing.assert_allclose(f._end_angle(end), used, err_msg=f"relayed {relayed}")

@@ -382,10 +382,11 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
     from nav_msgs.msg import Path
     from rclpy.context import Context
     from rclpy.parameter import Parameter
+    from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
     from rclpy.signals import SignalHandlerOptions
 
     from agv_ros.conversions import array_to_path, sec_to_time
-    from agv_ros.qos import LATCHED, STATUS
+    from agv_ros.qos import LATCHED
     from agv_ros.runtime import make_executor, shutdown_executor
 
     fleet = make_fleet(n)
@@ -405,7 +406,9 @@ def measure_scale(n: int, layout: str, steps: int, warmup: int, executor: str, w
         pts = np.column_stack([np.linspace(x0, x0 + 1000.0, 1001), np.full(1001, y0)])
         path_pub.publish(array_to_path(pts, sec_to_time(0.0)))
         law_cpu = _LawReports()
-        path_node.create_subscription(DiagnosticArray, "/diagnostics", law_cpu.on_diagnostics, STATUS)
+        # every node reports at the same sim time: a queue for all of them (STATUS keeps 50 of a burst)
+        deep = QoSProfile(depth=2 * n + 50, history=HistoryPolicy.KEEP_LAST, reliability=ReliabilityPolicy.RELIABLE)
+        path_node.create_subscription(DiagnosticArray, "/diagnostics", law_cpu.on_diagnostics, deep)
         wall0 = time.monotonic()
         if layout == "per-process":
             for name in fleet["agents"]:

@@ -428,27 +428,30 @@ def _keeps_clearance(raw_grid: GridMap, radius: float, p0: np.ndarray, p1: np.nd
     return bool(np.min(clearance(raw_grid, pts)) >= radius - 1e-9)
 
 
-def _leave_start_straight(raw_grid: GridMap, radius: float, pts: np.ndarray, reach: int) -> np.ndarray:
-    """``pts`` (from the exact start) with a way out of the inflated zone
-    that turns back (by more than 90 degrees at one of ``pts[1 .. reach - 1]``)
-    cut short: straight from the start to the farthest of ``pts[2 ..
-    reach]`` that the segment reaches through free cells without coming
-    closer to the obstacles than ``radius`` or than the start already is.
-
-    The escape cells lead to the nearest cell whose centre is outside the
-    inflation, whichever way the path goes on from there; a start that is
-    itself clear of the radius (its cell's centre is not: a start on a
-    cell's edge near a shelf) would otherwise hop to that centre and turn
-    back (an AGV starting at a cell corner next to the inflation drove
-    0.7 m the wrong way and turned 2.7 rad on the spot before it)."""
+def _straight_from_end(raw_grid: GridMap, radius: float, pts: np.ndarray, reach: int) -> np.ndarray:
+    """``pts`` (from an exact end: the start, or the goal for a path read
+    backwards) with a way through the inflated zone round that end that
+    turns back (by more than 90 degrees at one of ``pts[1 .. reach - 1]``)
+    cut short: straight from the end to the farthest of ``pts[2 .. reach]``
+    that the segment reaches through free cells keeping ``radius`` from the
+    obstacles (the shortcuts' own test). Only for an end that is itself
+    clear of ``radius``: its cell's centre is not (an end on a cell's edge
+    near a shelf), and the escape cells lead to the nearest cell whose
+    centre is clear, whichever way the path goes on from there; an AGV that
+    started at a cell corner next to the inflation drove 0.7 m the wrong
+    way and turned 2.7 rad on the spot because of it. An end really inside
+    the inflation keeps its escape."""
     head = np.diff(pts[:reach + 1], axis=0)
+    if head.shape[0] < 2:
+        return pts
     ang = np.arctan2(head[:, 1], head[:, 0])
-    if head.shape[0] < 2 or np.max(np.abs(np.remainder(np.diff(ang) + np.pi, 2 * np.pi) - np.pi)) <= np.pi / 2:
-        return pts  # no turn back on the way out: the escape stays as planned
+    if np.max(np.abs(np.remainder(np.diff(ang) + np.pi, 2 * np.pi) - np.pi)) <= np.pi / 2:
+        return pts  # no turn back: the escape stays as planned
     s = pts[0]
-    need = min(float(radius), float(clearance(raw_grid, s[None, :])[0]))
+    if float(clearance(raw_grid, s[None, :])[0]) < radius:
+        return pts
     for j in range(min(reach, len(pts) - 1), 1, -1):
-        if segment_free(raw_grid, s, pts[j]) and _keeps_clearance(raw_grid, need, s, pts[j]):
+        if segment_free(raw_grid, s, pts[j]) and _keeps_clearance(raw_grid, radius, s, pts[j]):
             return np.vstack([s[None, :], pts[j:]])
     return pts
 
@@ -475,7 +478,9 @@ def _plan_escaping(raw_grid: GridMap, grid: GridMap, start_xy: ArrayLike, goal_x
     if exact:
         pts = attach_exact_ends(raw_grid, pts, start_xy, goal_xy, kw.get("visible"))
         if len(out) > 1:
-            pts = _leave_start_straight(raw_grid, radius, pts, len(out) + 1)
+            pts = _straight_from_end(raw_grid, radius, pts, len(out) + 1)
+        if len(back) > 1:  # the same at the goal, the path read backwards
+            pts = np.ascontiguousarray(_straight_from_end(raw_grid, radius, pts[::-1], len(back) + 1)[::-1])
     length = _polyline_length(pts)
     note = f"{len(out) - 1} + {len(back) - 1} cells to leave/enter the {radius:g} m inflation at the start/goal"
     return replace(inner, path=pts, length_m=length, message=f"path of {length:.4f} m ({note}){_notes(inner)}")

@@ -252,24 +252,27 @@ def test_a_radius_that_walls_the_goal_off_falls_back_to_a_smaller_one():
     assert "walled off" in first.message
 
 
-def test_a_start_clear_of_the_inflation_in_a_cell_inside_it_leaves_straight():
-    """The warehouse fleet file's leader at (4, 35), a cell corner 2.24 m from
-    a shelf's corner: clear of the 1.9 m inflation itself, but the centre of
+@pytest.mark.parametrize("end", ["start", "goal"])
+def test_an_end_clear_of_the_inflation_in_a_cell_inside_it_is_left_straight(end):
+    """An untuned fleet file's leader at (4, 35), a cell corner 2.24 m from a
+    shelf's corner: clear of the 1.9 m inflation itself, but the centre of
     its cell is not. The way out of the inflated zone led to the nearest
     free cell's centre, north-west, and the path turned back south from
-    there (2.36 rad on the spot for the AGV); now it leaves straight, keeping
-    the inflation's clearance."""
+    there (2.36 rad on the spot for the AGV; as a goal, 2.82 rad just before
+    it); now the path leaves (reaches) the point straight, keeping the
+    inflation's clearance."""
     from agv_common.clearance import clearance, planning_grid
     from formation_planner.maps import load_map
 
     raw = load_map("warehouse").grid()
-    start = np.array([4.0, 35.0])
-    assert clearance(raw, start[None, :])[0] > 1.9 and planning_grid(raw, 1.9).occupied[35, 4]
-    fb = plan_with_fallback(raw, start, (40.5, 6.2), [1.9], "astar", smooth=True)
+    corner, far = np.array([4.0, 35.0]), (40.5, 6.2)
+    assert clearance(raw, corner[None, :])[0] > 1.9 and planning_grid(raw, 1.9).occupied[35, 4]
+    a, b = (corner, far) if end == "start" else (far, corner)
+    fb = plan_with_fallback(raw, a, b, [1.9], "astar", smooth=True)
     assert fb.result.ok
-    p = fb.result.path
-    np.testing.assert_array_equal(p[0], start)
+    p = fb.result.path if end == "start" else fb.result.path[::-1]  # from the corner on
+    np.testing.assert_array_equal(p[0], corner)
     d = np.diff(p[:3], axis=0)
     assert abs(math.remainder(math.atan2(d[1, 1], d[1, 0]) - math.atan2(d[0, 1], d[0, 0]), 2 * math.pi)) < math.pi / 2
-    line = start + np.linspace(0.0, 1.0, 200)[:, None] * (p[1] - start)
-    assert segment_free(raw, start, p[1]) and clearance(raw, line).min() >= 1.9 - 1e-9
+    line = corner + np.linspace(0.0, 1.0, 200)[:, None] * (p[1] - corner)
+    assert segment_free(raw, corner, p[1]) and clearance(raw, line).min() >= 1.9 - 1e-9

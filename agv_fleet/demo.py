@@ -746,7 +746,7 @@ def run_demo(fleet_path, out, *, timeout_s: float = 600.0, wall_timeout_s: float
                        mon.parked)
     ok = summary["goal_reached"] and summary["collisions"] == 0
     say(f"[demo] {'ARRIVED' if ok else 'FAILED'} ({reason}): sim {t_end:.1f} s in {wall_total:.1f} s wall "
-        f"({summary['steps_per_s']} steps/s), collisions {summary['collisions']}, path "
+        f"({summary['steps_per_s']} steps/s from the first odometry on), collisions {summary['collisions']}, path "
         f"{summary['path_length_m']} m by {summary['planner']}, formation error rms "
         f"{summary['formation_rms_error_m']} m / max {summary['formation_max_error_m']} m; outputs in {out}")
     return summary

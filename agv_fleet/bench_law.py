@@ -4,7 +4,7 @@
 law's cost hides among messages, executors and other processes. This bench
 runs the same controllers (:class:`formation_control.controller.FormationController`,
 configured from the same parameters as the bench fleet's formation nodes)
-on the same generated fleets (:func:`agv_fleet.bench_fleet.make_fleet`: a
+on the same generated fleets (:func:`agv_fleet.bench_fleetgen.make_fleet`: a
 leader on a 1 km straight path, followers on a grid behind it, each hearing
 the one or two AGVs nearest it that are closer to the leader), closed
 through :func:`agv_sim.kinematics.step` and the simulator's scans
@@ -37,7 +37,7 @@ import time
 
 import numpy as np
 
-from agv_fleet.bench_fleet import DT, _formation_params, make_fleet
+from agv_fleet.bench_fleetgen import DT, formation_params, make_fleet
 from agv_ros.schemas import FORMATION, SIM, clear_shared_formations
 from agv_sim.kinematics import make_state, step
 from agv_sim.scan import scan_ranges
@@ -71,7 +71,7 @@ def run_law(n: int, steps: int, warmup: int, safety: bool, together: bool = Fals
     clear_shared_formations()
     t_set = 0.0
     for name in names:
-        params = {**_formation_params(fleet, name, safety), "agent": name}
+        params = {**formation_params(fleet, name, safety), "agent": name}
         params.pop("use_sim_time")
         t0 = time.perf_counter()
         settings = FORMATION.configure(FORMATION.resolve(params)).controller

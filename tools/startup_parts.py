@@ -19,13 +19,13 @@ import time
 import yaml
 
 import agv_ros.schemas as schemas
-from agv_fleet.bench_fleet import _formation_params, make_fleet
+from agv_fleet.bench_fleetgen import formation_params, make_fleet
 
 
 def main() -> int:
     n = int(sys.argv[1]) if len(sys.argv) > 1 else 300
     fleet = make_fleet(n)
-    specs = [{"namespace": f"/{a}", "parameters": _formation_params(fleet, a, True)} for a in fleet["agents"]]
+    specs = [{"namespace": f"/{a}", "parameters": formation_params(fleet, a, True)} for a in fleet["agents"]]
     t0 = time.perf_counter()
     text = yaml.safe_dump(specs)
     t1 = time.perf_counter()
@@ -45,7 +45,7 @@ def main() -> int:
         t2 = time.perf_counter()
         print(f"N={n} spec file, common parameters once (agv_ros.host_specs): {len(text) / 1e3:.1f} kB, "  # noqa: T201
               f"write {t1 - t0:.3f} s, read {t2 - t1:.3f} s")
-    values = [{**{k: v for k, v in _formation_params(fleet, a, True).items() if k != "use_sim_time"}, "agent": a}
+    values = [{**{k: v for k, v in formation_params(fleet, a, True).items() if k != "use_sim_time"}, "agent": a}
               for a in fleet["agents"]]
     for r in range(3):
         clear = getattr(schemas, "clear_shared_formations", None)

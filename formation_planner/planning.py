@@ -34,6 +34,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike
 
+from agv_common.angles import wrap_angle
 from agv_common.clearance import clearance, planning_grid
 from agv_common.errors import ErrorCode, PlanningError
 from agv_common.grid import GridMap
@@ -445,7 +446,7 @@ def _straight_from_end(raw_grid: GridMap, radius: float, pts: np.ndarray, reach:
     if head.shape[0] < 2:
         return pts
     ang = np.arctan2(head[:, 1], head[:, 0])
-    if np.max(np.abs(np.remainder(np.diff(ang) + np.pi, 2 * np.pi) - np.pi)) <= np.pi / 2:
+    if np.max(np.abs(wrap_angle(np.diff(ang)))) <= np.pi / 2:
         return pts  # no turn back: the escape stays as planned
     s = pts[0]
     if float(clearance(raw_grid, s[None, :])[0]) < radius:
